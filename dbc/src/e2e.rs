@@ -1,0 +1,192 @@
+//! End-to-end protection: an alive counter and a CRC-8 checksum per frame.
+//!
+//! The checksum is CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xorout 0xFF) over the CAN id's
+//! low and high byte followed by every data byte except the checksum's own byte. Putting the
+//! id first (like AUTOSAR E2E profile 1's data id) means a frame copied onto another id fails
+//! the check even if its payload is otherwise well formed.
+
+use crc::{CRC_8_SAE_J1850, Crc};
+
+use crate::error::{E2eConfigError, E2eError};
+use crate::signal::{BitLayout, Signal};
+
+const CRC8: Crc<u8> = Crc::<u8>::new(&CRC_8_SAE_J1850);
+
+/// Where a message keeps its alive counter and checksum.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct E2e {
+    counter: BitLayout,
+    checksum: BitLayout,
+    /// Byte holding the checksum, skipped when computing the CRC.
+    checksum_byte: usize,
+}
+
+impl E2e {
+    /// Builds the protection from a counter and a checksum signal of the same message.
+    pub fn new(counter: &Signal, checksum: &Signal) -> Result<Self, E2eConfigError> {
+        let cl = *counter.layout();
+        let sl = *checksum.layout();
+        let (first, last) = sl.byte_span();
+        if sl.len() != 8 || first != last {
+            return Err(E2eConfigError::ChecksumNotOneByte {
+                signal: checksum.name().to_owned(),
+            });
+        }
+        if !(1..=8).contains(&cl.len()) {
+            return Err(E2eConfigError::CounterWidth {
+                signal: counter.name().to_owned(),
+                bits: cl.len(),
+            });
+        }
+        let (cf, cla) = cl.byte_span();
+        if (cf..=cla).contains(&first) {
+            return Err(E2eConfigError::Overlap {
+                counter: counter.name().to_owned(),
+                checksum: checksum.name().to_owned(),
+            });
+        }
+        Ok(Self {
+            counter: cl,
+            checksum: sl,
+            checksum_byte: first,
+        })
+    }
+
+    pub const fn counter_layout(&self) -> &BitLayout {
+        &self.counter
+    }
+
+    pub const fn checksum_layout(&self) -> &BitLayout {
+        &self.checksum
+    }
+
+    /// Number of distinct counter values (16 for a 4-bit counter).
+    pub const fn counter_modulus(&self) -> u16 {
+        1u16 << self.counter.len()
+    }
+
+    /// The counter value that follows `counter`, wrapping at [`Self::counter_modulus`].
+    pub const fn next_counter(&self, counter: u8) -> u8 {
+        ((counter as u16 + 1) % self.counter_modulus()) as u8
+    }
+
+    /// A fresh [`CounterTracker`] for this counter's width.
+    pub const fn counter_tracker(&self) -> CounterTracker {
+        CounterTracker::new(self.counter_modulus())
+    }
+
+    fn needed(&self) -> usize {
+        self.counter
+            .bytes_needed()
+            .max(self.checksum.bytes_needed())
+    }
+
+    fn check_len(&self, data: &[u8]) -> Result<(), E2eError> {
+        let needed = self.needed();
+        if data.len() < needed {
+            return Err(E2eError::ShortData {
+                needed,
+                found: data.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The checksum `data` should carry on CAN id `id` (its low 16 bits are used).
+    pub fn compute_checksum(&self, id: u32, data: &[u8]) -> Result<u8, E2eError> {
+        self.check_len(data)?;
+        let id_bytes = [(id & 0xFF) as u8, ((id >> 8) & 0xFF) as u8];
+        let mut digest = CRC8.digest();
+        digest.update(&id_bytes);
+        let (before, after) = data.split_at(self.checksum_byte.min(data.len()));
+        digest.update(before);
+        digest.update(after.get(1..).unwrap_or_default());
+        Ok(digest.finalize())
+    }
+
+    /// Writes `counter` (taken modulo the counter's width) and then the checksum.
+    pub fn protect(&self, id: u32, data: &mut [u8], counter: u8) -> Result<(), E2eError> {
+        self.check_len(data)?;
+        let short = E2eError::ShortData {
+            needed: self.needed(),
+            found: data.len(),
+        };
+        self.counter.insert(u64::from(counter), data).ok_or(short)?;
+        let crc = self.compute_checksum(id, data)?;
+        self.checksum.insert(u64::from(crc), data).ok_or(short)
+    }
+
+    /// Verifies the checksum and returns the frame's alive counter.
+    pub fn check(&self, id: u32, data: &[u8]) -> Result<u8, E2eError> {
+        let expected = self.compute_checksum(id, data)?;
+        let short = E2eError::ShortData {
+            needed: self.needed(),
+            found: data.len(),
+        };
+        // Both fields are at most 8 bits wide (checked in `new`), so the casts are exact.
+        let found = self.checksum.extract(data).ok_or(short)? as u8;
+        if found != expected {
+            return Err(E2eError::BadChecksum { expected, found });
+        }
+        Ok(self.counter.extract(data).ok_or(short)? as u8)
+    }
+}
+
+/// What a received alive counter says about the frame sequence.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum CounterStatus {
+    /// Exactly one more than the previous counter.
+    Ok,
+    /// Same counter as the previous frame: a stuck sender or a duplicated frame.
+    Repeated,
+    /// Frames were lost (or reordered). The tracker continues from `found`.
+    Skipped { expected: u8, found: u8 },
+    /// First frame, or first after [`CounterTracker::reset`]: nothing to compare with.
+    Resync,
+}
+
+/// Follows one message's alive counter. Pure state machine: no clock, no IO.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct CounterTracker {
+    modulus: u16,
+    last: Option<u8>,
+}
+
+impl CounterTracker {
+    /// A tracker for counters that count `0..modulus` and wrap (`modulus` 0 is taken as 1).
+    pub const fn new(modulus: u16) -> Self {
+        Self {
+            modulus: if modulus == 0 { 1 } else { modulus },
+            last: None,
+        }
+    }
+
+    /// Forgets the previous counter (e.g. after a timeout), so the next frame resyncs.
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
+
+    /// The last counter accepted, if any.
+    pub const fn last(&self) -> Option<u8> {
+        self.last
+    }
+
+    /// Classifies `counter` (taken modulo the tracker's modulus) against the previous one.
+    pub fn observe(&mut self, counter: u8) -> CounterStatus {
+        let found = (u16::from(counter) % self.modulus) as u8;
+        let Some(last) = self.last else {
+            self.last = Some(found);
+            return CounterStatus::Resync;
+        };
+        if found == last {
+            return CounterStatus::Repeated;
+        }
+        let expected = ((u16::from(last) + 1) % self.modulus) as u8;
+        self.last = Some(found);
+        if found == expected {
+            CounterStatus::Ok
+        } else {
+            CounterStatus::Skipped { expected, found }
+        }
+    }
+}

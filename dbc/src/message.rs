@@ -1,0 +1,189 @@
+//! One CAN message: its signals, DLC, cycle time and E2E protection.
+
+use crate::e2e::E2e;
+use crate::error::{DecodeError, DlcError, E2eConfigError, E2eError};
+use crate::signal::{Multiplex, Signal};
+
+/// Suffixes of the naming convention `<PFX>_AliveCounter` / `<PFX>_Checksum`.
+pub const ALIVE_COUNTER_SUFFIX: &str = "_AliveCounter";
+pub const CHECKSUM_SUFFIX: &str = "_Checksum";
+
+/// A message of the database with its signal decoders.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Message {
+    pub(crate) id: u32,
+    pub(crate) extended: bool,
+    pub(crate) name: String,
+    pub(crate) size: usize,
+    pub(crate) transmitter: Option<String>,
+    pub(crate) cycle_time_ms: Option<u64>,
+    pub(crate) comment: Option<String>,
+    pub(crate) signals: Vec<Signal>,
+    pub(crate) multiplexor: Option<usize>,
+    pub(crate) e2e: Option<E2e>,
+}
+
+impl Message {
+    /// CAN id; extended ids carry bit 31 (`CAN_EFF_FLAG`), as in `can-dbc`'s `MessageId::raw`.
+    pub const fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// The id without the extended flag.
+    pub const fn arbitration_id(&self) -> u32 {
+        self.id & 0x1FFF_FFFF
+    }
+
+    pub const fn is_extended(&self) -> bool {
+        self.extended
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Declared data length in bytes (the DLC of classic CAN).
+    pub const fn size(&self) -> usize {
+        self.size
+    }
+
+    pub fn transmitter(&self) -> Option<&str> {
+        self.transmitter.as_deref()
+    }
+
+    /// `GenMsgCycleTime` of the message (or the attribute's default), in milliseconds.
+    pub const fn cycle_time_ms(&self) -> Option<u64> {
+        self.cycle_time_ms
+    }
+
+    pub fn comment(&self) -> Option<&str> {
+        self.comment.as_deref()
+    }
+
+    pub fn signals(&self) -> &[Signal] {
+        &self.signals
+    }
+
+    pub fn signal(&self, name: &str) -> Option<&Signal> {
+        self.signals.iter().find(|s| s.name == name)
+    }
+
+    pub fn signal_index(&self, name: &str) -> Option<usize> {
+        self.signals.iter().position(|s| s.name == name)
+    }
+
+    pub fn signal_mut(&mut self, name: &str) -> Option<&mut Signal> {
+        self.signals.iter_mut().find(|s| s.name == name)
+    }
+
+    /// Rejects frames whose length differs from the declared size.
+    pub fn check_len(&self, data: &[u8]) -> Result<(), DlcError> {
+        if data.len() == self.size {
+            Ok(())
+        } else {
+            Err(DlcError::WrongDlc {
+                expected: self.size,
+                found: data.len(),
+            })
+        }
+    }
+
+    /// E2E protection found by the naming convention at load time, or set with [`Self::set_e2e`].
+    pub const fn e2e(&self) -> Option<&E2e> {
+        self.e2e.as_ref()
+    }
+
+    /// Replaces (or removes) the message's E2E protection.
+    pub fn set_e2e(&mut self, e2e: Option<E2e>) {
+        self.e2e = e2e;
+    }
+
+    /// E2E protection from explicitly named signals, for DBCs that do not follow the
+    /// `<PFX>_AliveCounter` / `<PFX>_Checksum` convention.
+    pub fn e2e_with(&self, counter_name: &str, checksum_name: &str) -> Result<E2e, E2eConfigError> {
+        let find = |name: &str| {
+            self.signal(name)
+                .ok_or_else(|| E2eConfigError::NoSuchSignal {
+                    message: self.name.clone(),
+                    signal: name.to_owned(),
+                })
+        };
+        E2e::new(find(counter_name)?, find(checksum_name)?)
+    }
+
+    /// E2E protection by the naming convention: exactly one `<PFX>_AliveCounter` with a
+    /// matching `<PFX>_Checksum`. `Ok(None)` when the message has no such pair.
+    pub fn e2e_by_convention(&self) -> Result<Option<E2e>, E2eConfigError> {
+        let mut found = None;
+        for counter in &self.signals {
+            let Some(prefix) = counter.name.strip_suffix(ALIVE_COUNTER_SUFFIX) else {
+                continue;
+            };
+            let checksum_name = format!("{prefix}{CHECKSUM_SUFFIX}");
+            if let Some(checksum) = self.signal(&checksum_name) {
+                if found.is_some() {
+                    // Two counter/checksum pairs: ambiguous, let the user say which.
+                    return Ok(None);
+                }
+                found = Some(E2e::new(counter, checksum)?);
+            }
+        }
+        Ok(found)
+    }
+
+    /// Writes the alive counter and checksum with the message's own id.
+    pub fn protect(&self, data: &mut [u8], counter: u8) -> Result<(), E2eError> {
+        self.e2e
+            .as_ref()
+            .ok_or(E2eError::NotProtected)?
+            .protect(self.id, data, counter)
+    }
+
+    /// Checks the checksum with the message's own id and returns the alive counter.
+    pub fn check(&self, data: &[u8]) -> Result<u8, E2eError> {
+        self.e2e
+            .as_ref()
+            .ok_or(E2eError::NotProtected)?
+            .check(self.id, data)
+    }
+
+    /// Whether signal `index` is present in `data` (always, unless it is multiplexed).
+    pub fn is_present(&self, index: usize, data: &[u8]) -> Result<bool, DecodeError> {
+        let Some(signal) = self.signals.get(index) else {
+            return Ok(false);
+        };
+        match (signal.multiplex, self.multiplexor) {
+            (Multiplex::Muxed(value), Some(switch)) => match self.signals.get(switch) {
+                Some(s) => Ok(s.decode_raw(data)? == value),
+                None => Ok(false),
+            },
+            (Multiplex::Muxed(_), None) => Ok(false),
+            _ => Ok(true),
+        }
+    }
+
+    /// Decodes signal `index`, reporting [`DecodeError::MuxInactive`] for a multiplexed
+    /// signal whose switch value does not select it.
+    pub fn decode_signal(&self, index: usize, data: &[u8]) -> Result<f64, DecodeError> {
+        let Some(signal) = self.signals.get(index) else {
+            return Err(DecodeError::MuxInactive);
+        };
+        if !matches!(signal.multiplex, Multiplex::Muxed(_)) || self.is_present(index, data)? {
+            signal.decode(data)
+        } else {
+            Err(DecodeError::MuxInactive)
+        }
+    }
+
+    /// Every signal present in `data` with its decoded value, without allocating.
+    pub fn decode_all<'a>(
+        &'a self,
+        data: &'a [u8],
+    ) -> impl Iterator<Item = (&'a Signal, Result<f64, DecodeError>)> + 'a {
+        self.signals
+            .iter()
+            .enumerate()
+            .filter(move |(i, _)| self.is_present(*i, data).unwrap_or(true))
+            .map(move |(_, s)| (s, s.decode(data)))
+    }
+}

@@ -1,0 +1,527 @@
+//! One signal: where its bits sit in a frame and how raw bits map to a physical value.
+
+use crate::error::{DecodeError, EncodeError};
+
+/// Bit numbering of a signal, as declared by `@1` (Intel) or `@0` (Motorola) in the DBC.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ByteOrder {
+    /// `@1`: little-endian; the start bit is the signal's least significant bit.
+    Intel,
+    /// `@0`: big-endian; the start bit is the signal's most significant bit, numbered in
+    /// DBC's sawtooth order (bit 7 of byte 0 is 7, the next bit down the frame is 6, ...,
+    /// bit 0 of byte 0 is 0, then bit 7 of byte 1 is 15).
+    Motorola,
+}
+
+/// How the raw bits are interpreted before factor and offset apply.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ValueKind {
+    /// `+`: unsigned integer.
+    Unsigned,
+    /// `-`: two's complement integer.
+    Signed,
+    /// `SIG_VALTYPE_ ... : 1`: IEEE 754 single (length must be 32).
+    Float32,
+    /// `SIG_VALTYPE_ ... : 2`: IEEE 754 double (length must be 64).
+    Float64,
+}
+
+/// Position of a bit field in a frame, with everything the hot path needs precomputed.
+///
+/// A field of up to 64 bits spans at most 9 bytes, so it is gathered into a `u128`, shifted
+/// and masked; no loops over individual bits and no allocation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct BitLayout {
+    start_bit: u16,
+    len: u8,
+    order: ByteOrder,
+    /// First and last (inclusive) byte the field touches.
+    first_byte: u8,
+    last_byte: u8,
+    /// Right shift applied to the gathered bytes to bring the field's LSB to bit 0.
+    shift: u8,
+}
+
+/// Why a [`BitLayout`] cannot be built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum LayoutError {
+    #[error("signal length {0} is outside 1..=64 bits")]
+    BadLength(u64),
+    #[error(
+        "signal (start bit {start_bit}, length {len}) does not fit in a {frame_len}-byte frame"
+    )]
+    OutsideFrame {
+        start_bit: u64,
+        len: u64,
+        frame_len: usize,
+    },
+}
+
+impl BitLayout {
+    /// Builds the layout of a field declared `start_bit|len@order` in a frame of `frame_len` bytes.
+    pub fn new(
+        start_bit: u64,
+        len: u64,
+        order: ByteOrder,
+        frame_len: usize,
+    ) -> Result<Self, LayoutError> {
+        if !(1..=64).contains(&len) {
+            return Err(LayoutError::BadLength(len));
+        }
+        let outside = LayoutError::OutsideFrame {
+            start_bit,
+            len,
+            frame_len,
+        };
+        let frame_bits = (frame_len as u64).saturating_mul(8);
+        if start_bit >= frame_bits {
+            return Err(outside);
+        }
+        let (first, last, shift) = match order {
+            ByteOrder::Intel => {
+                let msb = start_bit + len - 1;
+                if msb >= frame_bits {
+                    return Err(outside);
+                }
+                (start_bit / 8, msb / 8, start_bit % 8)
+            }
+            ByteOrder::Motorola => {
+                // Linear big-endian position: byte-major, MSB of each byte first.
+                let msb_lin = (start_bit / 8) * 8 + (7 - start_bit % 8);
+                let lsb_lin = msb_lin + len - 1;
+                if lsb_lin >= frame_bits {
+                    return Err(outside);
+                }
+                (msb_lin / 8, lsb_lin / 8, 7 - lsb_lin % 8)
+            }
+        };
+        // frame_len is at most 64 for anything we accept, so these fit (checked anyway).
+        let to_u8 = |v: u64| u8::try_from(v).map_err(|_| outside);
+        let to_u16 = |v: u64| u16::try_from(v).map_err(|_| outside);
+        Ok(Self {
+            start_bit: to_u16(start_bit)?,
+            len: to_u8(len)?,
+            order,
+            first_byte: to_u8(first)?,
+            last_byte: to_u8(last)?,
+            shift: to_u8(shift)?,
+        })
+    }
+
+    /// The start bit as written in the DBC.
+    pub const fn start_bit(&self) -> u16 {
+        self.start_bit
+    }
+
+    /// Length in bits (1..=64).
+    pub const fn len(&self) -> u8 {
+        self.len
+    }
+
+    /// Never true: a layout has at least one bit. Present for clippy's `len_without_is_empty`.
+    pub const fn is_empty(&self) -> bool {
+        false
+    }
+
+    pub const fn byte_order(&self) -> ByteOrder {
+        self.order
+    }
+
+    /// First and last (inclusive) byte index the field touches.
+    pub const fn byte_span(&self) -> (usize, usize) {
+        (self.first_byte as usize, self.last_byte as usize)
+    }
+
+    /// Minimum number of data bytes a frame needs to carry this field.
+    pub const fn bytes_needed(&self) -> usize {
+        self.last_byte as usize + 1
+    }
+
+    /// All-ones mask of the field's width, in the low bits.
+    pub const fn mask(&self) -> u64 {
+        if self.len >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << self.len) - 1
+        }
+    }
+
+    fn span<'a>(&self, data: &'a [u8]) -> Option<&'a [u8]> {
+        data.get(self.first_byte as usize..=self.last_byte as usize)
+    }
+
+    /// Extracts the raw bits (unsigned, not sign-extended).
+    pub fn extract(&self, data: &[u8]) -> Option<u64> {
+        let bytes = self.span(data)?;
+        let gathered = match self.order {
+            ByteOrder::Intel => bytes
+                .iter()
+                .rev()
+                .fold(0u128, |acc, &b| (acc << 8) | u128::from(b)),
+            ByteOrder::Motorola => bytes
+                .iter()
+                .fold(0u128, |acc, &b| (acc << 8) | u128::from(b)),
+        };
+        // Truncation to u64 is the masking step: the field is at most 64 bits wide.
+        Some(((gathered >> self.shift) as u64) & self.mask())
+    }
+
+    /// Writes `raw` (already within [`Self::mask`]) into the field, leaving other bits alone.
+    /// Returns `None` when `data` is too short.
+    pub fn insert(&self, raw: u64, data: &mut [u8]) -> Option<()> {
+        let first = self.first_byte as usize;
+        let last = self.last_byte as usize;
+        let bytes = data.get_mut(first..=last)?;
+        let value = u128::from(raw & self.mask()) << self.shift;
+        let mask = u128::from(self.mask()) << self.shift;
+        let n = bytes.len();
+        for (j, byte) in bytes.iter_mut().enumerate() {
+            // Intel: byte j of the span holds bits 8j..; Motorola: the last byte holds the LSBs.
+            let k = match self.order {
+                ByteOrder::Intel => j,
+                ByteOrder::Motorola => n - 1 - j,
+            };
+            let m = (mask >> (8 * k)) as u8;
+            let v = (value >> (8 * k)) as u8;
+            *byte = (*byte & !m) | (v & m);
+        }
+        Some(())
+    }
+}
+
+/// Multiplexing role of a signal within its message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Multiplex {
+    /// An ordinary signal, present in every frame.
+    Plain,
+    /// The multiplexer switch (`M`).
+    Switch,
+    /// Present only when the message's switch has this raw value (`m<value>`).
+    Muxed(u64),
+}
+
+/// A signal's decoder and encoder, built once from the DBC.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Signal {
+    pub(crate) name: String,
+    pub(crate) layout: BitLayout,
+    pub(crate) kind: ValueKind,
+    pub(crate) factor: f64,
+    pub(crate) offset: f64,
+    /// DBC `[min|max]`; enforced only when `min < max` (DBC writes `[0|0]` for "no range").
+    pub(crate) min: f64,
+    pub(crate) max: f64,
+    /// Raw integer bounds for encoding: the DBC range (if any) intersected with what the
+    /// field can represent.
+    pub(crate) raw_lo: f64,
+    pub(crate) raw_hi: f64,
+    pub(crate) unit: String,
+    pub(crate) sna_raw: Option<u64>,
+    pub(crate) value_descriptions: Vec<(i64, String)>,
+    pub(crate) comment: Option<String>,
+    pub(crate) receivers: Vec<String>,
+    pub(crate) multiplex: Multiplex,
+}
+
+impl Signal {
+    /// Builds a signal; `min`/`max` follow the DBC convention (`min >= max` means no range).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn new(
+        name: String,
+        layout: BitLayout,
+        kind: ValueKind,
+        factor: f64,
+        offset: f64,
+        min: f64,
+        max: f64,
+        unit: String,
+    ) -> Self {
+        let mut signal = Self {
+            name,
+            layout,
+            kind,
+            factor,
+            offset,
+            min,
+            max,
+            raw_lo: 0.0,
+            raw_hi: 0.0,
+            unit,
+            sna_raw: None,
+            value_descriptions: Vec::new(),
+            comment: None,
+            receivers: Vec::new(),
+            multiplex: Multiplex::Plain,
+        };
+        signal.compute_raw_bounds();
+        signal
+    }
+
+    fn compute_raw_bounds(&mut self) {
+        let bits = i32::from(self.layout.len);
+        let (mut lo, mut hi) = match self.kind {
+            ValueKind::Unsigned => (0.0, 2f64.powi(bits) - 1.0),
+            ValueKind::Signed => (-(2f64.powi(bits - 1)), 2f64.powi(bits - 1) - 1.0),
+            ValueKind::Float32 | ValueKind::Float64 => (f64::NEG_INFINITY, f64::INFINITY),
+        };
+        if self.has_range() && matches!(self.kind, ValueKind::Unsigned | ValueKind::Signed) {
+            // Small slack so that a DBC max of 650 with factor 0.01 admits raw 65000 despite
+            // 650/0.01 landing a hair off the integer in binary floating point.
+            let a = (self.min - self.offset) / self.factor;
+            let b = (self.max - self.offset) / self.factor;
+            let (a, b) = if a <= b { (a, b) } else { (b, a) };
+            lo = lo.max((a - 1e-6).ceil());
+            hi = hi.min((b + 1e-6).floor());
+        }
+        self.raw_lo = lo;
+        self.raw_hi = hi;
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub const fn layout(&self) -> &BitLayout {
+        &self.layout
+    }
+
+    pub const fn start_bit(&self) -> u16 {
+        self.layout.start_bit
+    }
+
+    /// Length in bits.
+    pub const fn bit_len(&self) -> u8 {
+        self.layout.len
+    }
+
+    pub const fn byte_order(&self) -> ByteOrder {
+        self.layout.order
+    }
+
+    pub const fn kind(&self) -> ValueKind {
+        self.kind
+    }
+
+    pub const fn is_signed(&self) -> bool {
+        matches!(self.kind, ValueKind::Signed)
+    }
+
+    pub const fn factor(&self) -> f64 {
+        self.factor
+    }
+
+    pub const fn offset(&self) -> f64 {
+        self.offset
+    }
+
+    /// DBC minimum (physical).
+    pub const fn min(&self) -> f64 {
+        self.min
+    }
+
+    /// DBC maximum (physical).
+    pub const fn max(&self) -> f64 {
+        self.max
+    }
+
+    /// Whether the DBC declares a usable `[min|max]` (it does unless `min >= max`, e.g. `[0|0]`).
+    pub fn has_range(&self) -> bool {
+        self.min < self.max
+    }
+
+    pub fn unit(&self) -> &str {
+        &self.unit
+    }
+
+    pub fn comment(&self) -> Option<&str> {
+        self.comment.as_deref()
+    }
+
+    pub fn receivers(&self) -> &[String] {
+        &self.receivers
+    }
+
+    pub const fn multiplex(&self) -> Multiplex {
+        self.multiplex
+    }
+
+    /// Raw bit pattern meaning "signal not available", if one is declared.
+    pub const fn not_available_raw(&self) -> Option<u64> {
+        self.sna_raw
+    }
+
+    /// Overrides the SNA raw value (e.g. from a config for a vehicle DBC that does not
+    /// declare `VAL_ ... "SNA"`). The pattern is masked to the signal width.
+    pub fn set_not_available_raw(&mut self, raw: Option<u64>) {
+        self.sna_raw = raw.map(|r| r & self.layout.mask());
+    }
+
+    /// `VAL_` entries as (raw value, description); signed signals use signed raw values.
+    pub fn value_descriptions(&self) -> &[(i64, String)] {
+        &self.value_descriptions
+    }
+
+    /// The `VAL_` description for a raw value, e.g. `"Tracking"` for `EstimatorMode` 1.
+    pub fn describe(&self, raw: u64) -> Option<&str> {
+        let key = self.raw_as_i64(raw);
+        self.value_descriptions
+            .iter()
+            .find(|(v, _)| *v == key)
+            .map(|(_, d)| d.as_str())
+    }
+
+    /// Raw bits as an integer: sign-extended for signed signals, as-is otherwise.
+    pub fn raw_as_i64(&self, raw: u64) -> i64 {
+        match self.kind {
+            ValueKind::Signed => {
+                let unused = 64 - u32::from(self.layout.len);
+                ((raw << unused) as i64) >> unused
+            }
+            _ => raw as i64,
+        }
+    }
+
+    fn short(&self, found: usize) -> DecodeError {
+        DecodeError::ShortData {
+            needed: self.layout.bytes_needed(),
+            found,
+        }
+    }
+
+    /// The raw bit pattern (unsigned, not sign-extended) of this signal in `data`.
+    pub fn decode_raw(&self, data: &[u8]) -> Result<u64, DecodeError> {
+        self.layout
+            .extract(data)
+            .ok_or_else(|| self.short(data.len()))
+    }
+
+    /// Physical value of a raw bit pattern, without SNA or range checks.
+    pub fn raw_to_physical(&self, raw: u64) -> f64 {
+        let scaled = match self.kind {
+            ValueKind::Unsigned => raw as f64,
+            ValueKind::Signed => self.raw_as_i64(raw) as f64,
+            ValueKind::Float32 => f64::from(f32::from_bits(raw as u32)),
+            ValueKind::Float64 => f64::from_bits(raw),
+        };
+        scaled * self.factor + self.offset
+    }
+
+    /// Decodes the physical value, rejecting SNA, non-finite floats and values outside the
+    /// DBC range.
+    pub fn decode(&self, data: &[u8]) -> Result<f64, DecodeError> {
+        let raw = self.decode_raw(data)?;
+        if self.sna_raw == Some(raw) {
+            return Err(DecodeError::NotAvailable);
+        }
+        let value = self.raw_to_physical(raw);
+        if !value.is_finite() {
+            return Err(DecodeError::NotFinite);
+        }
+        let in_range = match self.kind {
+            ValueKind::Unsigned | ValueKind::Signed => {
+                let r = match self.kind {
+                    ValueKind::Signed => self.raw_as_i64(raw) as f64,
+                    _ => raw as f64,
+                };
+                r >= self.raw_lo && r <= self.raw_hi
+            }
+            ValueKind::Float32 | ValueKind::Float64 => {
+                !self.has_range() || (value >= self.min && value <= self.max)
+            }
+        };
+        if in_range {
+            Ok(value)
+        } else {
+            Err(DecodeError::OutOfRange {
+                value,
+                min: self.min,
+                max: self.max,
+            })
+        }
+    }
+
+    /// Writes a raw bit pattern. Fails if it is wider than the signal.
+    pub fn encode_raw(&self, raw: u64, data: &mut [u8]) -> Result<(), EncodeError> {
+        if raw & !self.layout.mask() != 0 {
+            return Err(EncodeError::RawTooWide {
+                raw,
+                bits: self.layout.len,
+            });
+        }
+        let found = data.len();
+        self.layout.insert(raw, data).ok_or(EncodeError::ShortData {
+            needed: self.layout.bytes_needed(),
+            found,
+        })
+    }
+
+    /// Writes the signal's "not available" raw value.
+    pub fn encode_not_available(&self, data: &mut [u8]) -> Result<(), EncodeError> {
+        let raw = self.sna_raw.ok_or(EncodeError::NoNotAvailableValue)?;
+        self.encode_raw(raw, data)
+    }
+
+    /// Physical bounds that [`Self::encode`] accepts (DBC range intersected with what fits).
+    pub fn encodable_range(&self) -> (f64, f64) {
+        match self.kind {
+            ValueKind::Unsigned | ValueKind::Signed => {
+                let a = self.raw_lo * self.factor + self.offset;
+                let b = self.raw_hi * self.factor + self.offset;
+                if a <= b { (a, b) } else { (b, a) }
+            }
+            ValueKind::Float32 | ValueKind::Float64 => {
+                if self.has_range() {
+                    (self.min, self.max)
+                } else {
+                    (f64::NEG_INFINITY, f64::INFINITY)
+                }
+            }
+        }
+    }
+
+    /// Physical value to raw bit pattern, rounding to the nearest step of `factor`.
+    pub fn physical_to_raw(&self, value: f64) -> Result<u64, EncodeError> {
+        if !value.is_finite() {
+            return Err(EncodeError::NotFinite);
+        }
+        let out_of_range = || {
+            let (min, max) = self.encodable_range();
+            EncodeError::OutOfRange { value, min, max }
+        };
+        let scaled = (value - self.offset) / self.factor;
+        let raw = match self.kind {
+            ValueKind::Unsigned | ValueKind::Signed => {
+                let r = scaled.round();
+                if !(r >= self.raw_lo && r <= self.raw_hi) {
+                    return Err(out_of_range());
+                }
+                // In range, so the cast is exact; the mask turns negatives into two's complement.
+                (r as i64 as u64) & self.layout.mask()
+            }
+            ValueKind::Float32 | ValueKind::Float64 => {
+                if self.has_range() && !(value >= self.min && value <= self.max) {
+                    return Err(out_of_range());
+                }
+                if matches!(self.kind, ValueKind::Float32) {
+                    let f = scaled as f32;
+                    if !f.is_finite() {
+                        return Err(out_of_range());
+                    }
+                    u64::from(f.to_bits())
+                } else {
+                    scaled.to_bits()
+                }
+            }
+        };
+        if self.sna_raw == Some(raw) {
+            return Err(EncodeError::WouldBeNotAvailable { value });
+        }
+        Ok(raw)
+    }
+
+    /// Encodes a physical value into `data`, leaving the other bits alone.
+    pub fn encode(&self, value: f64, data: &mut [u8]) -> Result<(), EncodeError> {
+        let raw = self.physical_to_raw(value)?;
+        self.encode_raw(raw, data)
+    }
+}
