@@ -1,0 +1,166 @@
+//! The gains file: the output of an LMI design, loaded by the daemon and the simulator.
+//!
+//! It is TOML and self-describing: besides γ, X and the L_i it records the envelope, premise
+//! bounds, vehicle and tyre it was designed for, so a consumer can check that it matches.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::fuzzy::{Envelope, SectorBounds, TsModel};
+use crate::tyre::Tyre;
+use crate::vehicle::QuarterVehicle;
+
+/// Errors loading or saving a gains file.
+#[derive(Debug, thiserror::Error)]
+pub enum GainsError {
+    /// The file could not be read or written.
+    #[error("gains file {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The TOML did not parse into a gains file.
+    #[error("gains file {path}: {source}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: toml::de::Error,
+    },
+    /// Serialisation failed.
+    #[error("gains serialisation: {0}")]
+    Serialize(#[from] toml::ser::Error),
+    /// A value in the file is unusable.
+    #[error("gains file {path}: {reason}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// How the design was posed, recorded for traceability.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DesignSettings {
+    /// Lipschitz-type bound U (as U·I) on the premise-mismatch term d. 0 neglects d.
+    pub u: f64,
+    /// ΔB1 = H F E with H = h_scale·B1.
+    pub h_scale: f64,
+    /// E in ΔB1 = H F E.
+    pub e: f64,
+    /// Radius of the pole-region disk, 1/s (the error poles of each rule lie in it).
+    pub pole_radius: f64,
+    /// Centre of that disk on the real axis, 1/s (negative).
+    pub pole_center: f64,
+}
+
+/// The certificate of a design, recomputed from the returned variables (not read from the solver).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Certificate {
+    /// Smallest eigenvalue of X (> 0).
+    pub x_min_eigenvalue: f64,
+    /// Largest eigenvalue of each LMI (24) matrix, i = 1..4 (< 0).
+    pub lmi_max_eigenvalues: [f64; 4],
+    /// Largest eigenvalue of each pole-region LMI (< 0), if one was imposed.
+    #[serde(default)]
+    pub pole_region_max_eigenvalues: Vec<f64>,
+}
+
+/// A designed observer: γ, the Lyapunov matrix and the four gains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gains {
+    /// Achieved H∞ level.
+    pub gamma: f64,
+    /// Lyapunov matrix X, row-major.
+    pub x: [[f64; 2]; 2],
+    /// Observer gains L_i (2×1 each), in rule order.
+    pub l: [[f64; 2]; 4],
+    /// The operating envelope.
+    pub envelope: Envelope,
+    /// Premise bounds over that envelope.
+    pub bounds: SectorBounds,
+    /// The vehicle designed for.
+    pub vehicle: QuarterVehicle,
+    /// The tyre designed for.
+    pub tyre: Tyre,
+    /// How the problem was posed.
+    pub settings: DesignSettings,
+    /// The certificate.
+    pub certificate: Certificate,
+}
+
+impl Gains {
+    /// Parses a gains file's text; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, GainsError> {
+        let gains: Gains = toml::from_str(text).map_err(|source| GainsError::Parse {
+            path: origin.to_owned(),
+            source,
+        })?;
+        gains.validate(origin)?;
+        Ok(gains)
+    }
+
+    /// Reads and validates a gains file.
+    pub fn load(path: &Path) -> Result<Self, GainsError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| GainsError::Io {
+            path: origin.clone(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &origin)
+    }
+
+    /// The TOML text of the file.
+    pub fn to_toml_string(&self) -> Result<String, GainsError> {
+        Ok(toml::to_string_pretty(self)?)
+    }
+
+    /// Writes the file.
+    pub fn save(&self, path: &Path) -> Result<(), GainsError> {
+        let text = self.to_toml_string()?;
+        std::fs::write(path, text).map_err(|source| GainsError::Io {
+            path: path.display().to_string(),
+            source,
+        })
+    }
+
+    /// The T-S model these gains belong to.
+    pub fn model(&self) -> TsModel {
+        TsModel::from_bounds(self.vehicle, self.envelope, self.bounds)
+    }
+
+    /// Checks that every number is finite and the certificate says what a valid design says.
+    pub fn validate(&self, origin: &str) -> Result<(), GainsError> {
+        let invalid = |reason: String| GainsError::Invalid {
+            path: origin.to_owned(),
+            reason,
+        };
+        let numbers = std::iter::once(self.gamma)
+            .chain(self.x.iter().flatten().copied())
+            .chain(self.l.iter().flatten().copied());
+        if numbers.into_iter().any(|v| !v.is_finite()) {
+            return Err(invalid("non-finite gamma, X or L".into()));
+        }
+        self.vehicle
+            .validate()
+            .map_err(|e| invalid(e.to_string()))?;
+        self.envelope
+            .validate()
+            .map_err(|e| invalid(e.to_string()))?;
+        self.tyre.validate().map_err(|e| invalid(e.to_string()))?;
+        if self.certificate.x_min_eigenvalue <= 0.0 {
+            return Err(invalid("certificate: X is not positive definite".into()));
+        }
+        if self.certificate.lmi_max_eigenvalues.iter().any(|e| *e >= 0.0) {
+            return Err(invalid("certificate: an LMI is not negative definite".into()));
+        }
+        Ok(())
+    }
+}
