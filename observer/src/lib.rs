@@ -10,6 +10,7 @@
 pub mod estimators;
 pub mod fuzzy;
 pub mod gains;
+pub mod paper;
 pub mod plant;
 pub mod sensors;
 pub mod slip;

@@ -1,0 +1,126 @@
+//! The paper's T-S fuzzy observer with estimated premise variables, eq. (16):
+//! `x̂' = Σ μ_i(ξ̂) [A_i x̂ + L_i (y − C x̂)] + B2 u`.
+
+use nalgebra::Vector2;
+
+use super::{Estimate, Estimator, LowSpeedGate, Measurement, Mode, finite_dt};
+use crate::fuzzy::{TsModel, premise_at};
+use crate::gains::Gains;
+use crate::slip::slip;
+use crate::tyre::Tyre;
+
+/// Largest Euler substep as a fraction of the fastest error time constant.
+const SUBSTEP_FRACTION: f64 = 0.25;
+/// Upper bound on substeps per call, so a long gap cannot cost unbounded CPU.
+const MAX_SUBSTEPS: usize = 64;
+
+/// The fuzzy observer for one wheel.
+#[derive(Debug, Clone)]
+pub struct FuzzyObserver {
+    model: TsModel,
+    tyre: Tyre,
+    gains: [Vector2<f64>; 4],
+    /// Largest rate (1/s) of any rule's error dynamics; sets the substep.
+    rate_bound: f64,
+    state: Vector2<f64>,
+    gate: LowSpeedGate,
+    initialised: bool,
+}
+
+impl FuzzyObserver {
+    /// An observer running on designed gains.
+    pub fn new(gains: &Gains) -> Self {
+        let model = gains.model();
+        let l = gains.l.map(|[a, b]| Vector2::new(a, b));
+        let rate_bound = (0..4)
+            .map(|i| (model.a[i] - l[i] * model.c).norm())
+            .fold(1.0, f64::max);
+        Self {
+            gate: LowSpeedGate::new(model.envelope.speed_min_mps),
+            model,
+            tyre: gains.tyre,
+            gains: l,
+            rate_bound,
+            state: Vector2::zeros(),
+            initialised: false,
+        }
+    }
+
+    /// The T-S model in use.
+    pub fn model(&self) -> &TsModel {
+        &self.model
+    }
+
+    fn derivative(&self, x: &Vector2<f64>, y: f64, u: f64) -> Vector2<f64> {
+        let radius = self.model.vehicle.wheel_radius_m;
+        let env = &self.model.envelope;
+        let slip_hat = slip(x[0], x[1], radius, env.speed_min_mps);
+        let premise = premise_at(&self.tyre, &self.model.vehicle, env, slip_hat, x[0]);
+        let grades = self.model.memberships(premise);
+        let gain = self
+            .gains
+            .iter()
+            .zip(&grades)
+            .fold(Vector2::zeros(), |acc, (l, m)| acc + l * *m);
+        self.model.blended(&grades) * x + gain * (y - x[1]) + self.model.b2 * u
+    }
+
+    fn estimate(&self, m: &Measurement) -> Estimate {
+        let radius = self.model.vehicle.wheel_radius_m;
+        Estimate {
+            speed_mps: self.state[0],
+            wheel_speed_radps: self.state[1],
+            slip: slip(
+                self.state[0],
+                m.wheel_speed_radps,
+                radius,
+                self.model.envelope.speed_min_mps,
+            ),
+            mode: self.gate.mode(),
+        }
+    }
+}
+
+impl Estimator for FuzzyObserver {
+    fn name(&self) -> &'static str {
+        "fuzzy"
+    }
+
+    fn reset(&mut self, m: &Measurement) {
+        let omega = super::finite_or(m.wheel_speed_radps, 0.0);
+        self.state = Vector2::new(omega * self.model.vehicle.wheel_radius_m, omega);
+        self.gate.reset(self.state[0]);
+        self.initialised = true;
+    }
+
+    fn step(&mut self, dt_s: f64, m: &Measurement) -> Estimate {
+        if !self.initialised || !m.is_finite() {
+            if !self.initialised {
+                self.reset(m);
+            }
+            return self.estimate(m);
+        }
+        let radius = self.model.vehicle.wheel_radius_m;
+        let wheel_linear_mps = m.wheel_speed_radps * radius;
+        match self.gate.update(self.state[0], wheel_linear_mps) {
+            Mode::LowSpeed => {
+                // Outside the model's envelope: follow the wheel, keep the state consistent.
+                self.state = Vector2::new(wheel_linear_mps.max(0.0), m.wheel_speed_radps);
+            }
+            Mode::Tracking => {
+                let dt_s = finite_dt(dt_s);
+                let steps = ((dt_s * self.rate_bound / SUBSTEP_FRACTION).ceil() as usize)
+                    .clamp(1, MAX_SUBSTEPS);
+                let h = dt_s / steps as f64;
+                for _ in 0..steps {
+                    let dx = self.derivative(&self.state, m.wheel_speed_radps, m.brake_torque_nm);
+                    self.state += dx * h;
+                }
+                if !self.state.iter().all(|x| x.is_finite()) {
+                    self.reset(m);
+                }
+            }
+        }
+        self.estimate(m)
+    }
+}
