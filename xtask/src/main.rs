@@ -1,0 +1,133 @@
+//! `cargo xtask`: the project's automation, in Rust so that it runs wherever
+//! cargo does. `demo` and `test` are the two commands a new user needs; both
+//! first install missing system packages (`deps`). `vcan-run` gives any command
+//! a real SocketCAN `vcan0`: on the host when its kernel has vcan, otherwise in
+//! a small qemu VM that shares the host's root.
+
+mod deps;
+mod stages;
+mod systemd;
+mod util;
+mod vcan;
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(name = "cargo xtask", about = "estimatord project automation")]
+struct Cli {
+    #[command(subcommand)]
+    task: Task,
+}
+
+#[derive(Debug, Subcommand)]
+enum Task {
+    /// Install missing system packages (apt), Python modules (pip) and Rust components.
+    Deps,
+    /// The paper reproduction: tables on stdout, plots in out/paper/.
+    Demo,
+    /// The whole test suite, stage by stage (what CI runs).
+    Test {
+        /// Run only these stages (repeatable); see --list.
+        #[arg(long = "only", value_name = "STAGE")]
+        only: Vec<String>,
+        /// List the stages and exit.
+        #[arg(long)]
+        list: bool,
+    },
+    /// `systemd-analyze verify` and the `security` exposure bound on systemd/*.service.
+    SystemdCheck,
+    /// Run a command where a real SocketCAN vcan0 is up (host, or a qemu VM).
+    VcanRun {
+        #[command(flatten)]
+        vm: VmArgs,
+        /// The command and its arguments.
+        #[arg(last = true, required = true, value_name = "CMD")]
+        cmd: Vec<String>,
+    },
+    /// Run the tests/vcan/*.sh scripts on vcan0, all in one VM boot.
+    VcanTest {
+        #[command(flatten)]
+        vm: VmArgs,
+        /// Run only these scripts (default: every tests/vcan/*.sh).
+        scripts: Vec<String>,
+    },
+}
+
+#[derive(Debug, clap::Args)]
+struct VmArgs {
+    /// Use the qemu VM even if the host kernel has vcan.
+    #[arg(long)]
+    vm: bool,
+    /// Give up (and fail) after this many seconds.
+    #[arg(long, default_value_t = 600, value_name = "SECS")]
+    timeout: u64,
+}
+
+impl VmArgs {
+    fn options(&self) -> vcan::Options {
+        vcan::Options {
+            force_vm: self.vm,
+            timeout: Duration::from_secs(self.timeout),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse().task) {
+        Ok(code) => ExitCode::from(code),
+        Err(err) => {
+            eprintln!("xtask: error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs one task; the value is the process exit code.
+fn run(task: Task) -> Result<u8> {
+    match task {
+        Task::Deps => deps::ensure().map(|()| 0),
+        Task::Demo => {
+            deps::ensure()?;
+            util::run(util::cargo().args([
+                "run",
+                "--release",
+                "-p",
+                "report",
+                "--bin",
+                "report",
+                "--",
+                "paper",
+                "--out",
+                "out/paper",
+            ]))?;
+            Ok(0)
+        }
+        Task::Test { only, list } => {
+            if list {
+                println!("{}", stages::stage_names());
+                return Ok(0);
+            }
+            deps::ensure()?;
+            stages::run(&only).map(|()| 0)
+        }
+        Task::SystemdCheck => {
+            deps::ensure()?;
+            systemd::check().map(|()| 0)
+        }
+        Task::VcanRun { vm, cmd } => {
+            deps::ensure()?;
+            let code = vcan::run(&cmd, &vm.options())?;
+            // Exit codes above 255 cannot happen from a shell; clamp just in case.
+            Ok(u8::try_from(code).unwrap_or(u8::MAX))
+        }
+        Task::VcanTest { vm, scripts } => {
+            deps::ensure()?;
+            vcan::test(&scripts, &vm.options())?;
+            Ok(0)
+        }
+    }
+}

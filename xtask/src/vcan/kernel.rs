@@ -1,0 +1,283 @@
+//! The guest kernel: Debian's own `linux-image-amd64` kernel, fetched with
+//! `apt-get download`, unpacked with `dpkg -x` and indexed with `depmod -b`.
+//! The unpacked tree is cached under `target/vcan-vm/kernel/<package>/` and
+//! re-used; it is refreshed only when the distribution's kernel changes.
+
+use std::collections::HashMap;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+
+use crate::util::{self, Privilege};
+
+/// The meta-package whose dependency names the current kernel package.
+const META_PACKAGE: &str = "linux-image-amd64";
+const COMPLETE_MARKER: &str = ".xtask-complete";
+
+#[derive(Debug)]
+pub struct Kernel {
+    /// e.g. `6.1.0-58-amd64`.
+    pub version: String,
+    pub vmlinuz: PathBuf,
+    modules_dir: PathBuf,
+    /// Module name (normalised, `-` as `_`) -> path relative to `modules_dir`.
+    paths: HashMap<String, String>,
+    /// Module name -> names of the modules it needs.
+    deps: HashMap<String, Vec<String>>,
+    builtin: Vec<String>,
+}
+
+/// Fetches (or re-uses) the kernel under `cache_dir`.
+pub fn ensure(cache_dir: &Path) -> Result<Kernel> {
+    let kernel_dir = cache_dir.join("kernel");
+    let package = match kernel_package() {
+        Ok(package) => package,
+        Err(err) => {
+            // Offline, or no apt lists: fall back to a kernel fetched earlier.
+            let cached = newest_cached(&kernel_dir).with_context(|| {
+                format!(
+                    "cannot find the kernel package ({err:#}) and none is cached in {}",
+                    kernel_dir.display()
+                )
+            })?;
+            eprintln!("vcan-run: using cached {cached} ({err:#})");
+            cached
+        }
+    };
+    let version = package
+        .strip_prefix("linux-image-")
+        .with_context(|| format!("unexpected kernel package name `{package}`"))?
+        .to_owned();
+    let root = kernel_dir.join(&package);
+    if !root.join(COMPLETE_MARKER).exists() {
+        fetch(&kernel_dir, &package, &version, &root)?;
+    }
+    Kernel::load(&root, &version)
+}
+
+/// The package `linux-image-amd64` depends on, e.g. `linux-image-6.1.0-58-amd64`.
+fn kernel_package() -> Result<String> {
+    let out = util::output(Command::new("apt-cache").args(["depends", META_PACKAGE]))?;
+    parse_depends(&out)
+        .with_context(|| format!("no linux-image dependency in `apt-cache depends {META_PACKAGE}`"))
+}
+
+fn parse_depends(apt_cache_depends: &str) -> Option<String> {
+    apt_cache_depends
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("Depends:"))
+        .map(str::trim)
+        .find(|dep| dep.starts_with("linux-image-") && *dep != META_PACKAGE)
+        .map(str::to_owned)
+}
+
+fn newest_cached(kernel_dir: &Path) -> Option<String> {
+    let mut cached: Vec<(std::time::SystemTime, String)> = fs::read_dir(kernel_dir)
+        .ok()?
+        .filter_map(Result::ok)
+        .filter(|e| e.path().join(COMPLETE_MARKER).exists())
+        .filter_map(|e| {
+            let modified = e.metadata().and_then(|m| m.modified()).ok()?;
+            Some((modified, e.file_name().to_string_lossy().into_owned()))
+        })
+        .collect();
+    cached.sort();
+    cached.pop().map(|(_, name)| name)
+}
+
+fn fetch(kernel_dir: &Path, package: &str, version: &str, root: &Path) -> Result<()> {
+    eprintln!(
+        "vcan-run: fetching {package} (once; cached in {})",
+        kernel_dir.display()
+    );
+    let scratch = kernel_dir.join(format!(".fetch-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&scratch);
+    fs::create_dir_all(&scratch)?;
+    let result = (|| -> Result<()> {
+        download(package, &scratch)?;
+        let deb = fs::read_dir(&scratch)?
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .find(|p| p.extension().is_some_and(|x| x == "deb"))
+            .context("apt-get download produced no .deb")?;
+        let tree = scratch.join("tree");
+        util::run(Command::new("dpkg").arg("-x").arg(&deb).arg(&tree))?;
+        util::run(Command::new("depmod").arg("-b").arg(&tree).arg(version))?;
+        fs::rename(&deb, tree.join("package.deb"))?;
+        fs::write(tree.join(COMPLETE_MARKER), format!("{package}\n"))?;
+        // Publish atomically; a concurrent run may have won the race, which is fine.
+        if fs::rename(&tree, root).is_err() && !root.join(COMPLETE_MARKER).exists() {
+            bail!("could not move the kernel into {}", root.display());
+        }
+        Ok(())
+    })();
+    let _ = fs::remove_dir_all(&scratch);
+    result
+}
+
+fn download(package: &str, into: &Path) -> Result<()> {
+    let attempt = || {
+        let mut cmd = Command::new("apt-get");
+        cmd.args(["download", "-q"]);
+        if util::is_root() {
+            // apt's `_apt` sandbox user cannot write into target/; as root say so instead of warning.
+            cmd.args(["-o", "APT::Sandbox::User=root"]);
+        }
+        util::run(cmd.arg(package).current_dir(into))
+    };
+    if attempt().is_ok() {
+        return Ok(());
+    }
+    // Stale or empty package lists are the usual cause; refresh them if we may.
+    let privilege = Privilege::detect();
+    if privilege == Privilege::None {
+        bail!("`apt-get download {package}` failed; try `sudo apt-get update` and run again");
+    }
+    util::run(privilege.command("apt-get").args(["update", "-q"]))?;
+    attempt()
+}
+
+impl Kernel {
+    fn load(root: &Path, version: &str) -> Result<Self> {
+        let vmlinuz = root.join("boot").join(format!("vmlinuz-{version}"));
+        if !vmlinuz.exists() {
+            bail!("{} is missing from the kernel package", vmlinuz.display());
+        }
+        let modules_dir = ["lib/modules", "usr/lib/modules"]
+            .iter()
+            .map(|d| root.join(d).join(version))
+            .find(|d| d.join("modules.dep").exists())
+            .with_context(|| format!("no modules.dep for {version} under {}", root.display()))?;
+        let dep_text = fs::read_to_string(modules_dir.join("modules.dep"))?;
+        let (paths, deps) = parse_modules_dep(&dep_text);
+        let builtin = fs::read_to_string(modules_dir.join("modules.builtin"))
+            .unwrap_or_default()
+            .lines()
+            .map(module_name)
+            .collect();
+        Ok(Self {
+            version: version.to_owned(),
+            vmlinuz,
+            modules_dir,
+            paths,
+            deps,
+            builtin,
+        })
+    }
+
+    /// The `.ko` files to `insmod`, in load order (dependencies first), for
+    /// `wanted` and everything they need. Built-in modules are left out.
+    pub fn modules_in_load_order(&self, wanted: &[&str]) -> Result<Vec<PathBuf>> {
+        let mut order: Vec<String> = Vec::new();
+        for name in wanted {
+            self.visit(&normalise(name), &mut order, 0)?;
+        }
+        order
+            .iter()
+            .map(|name| {
+                let rel = self
+                    .paths
+                    .get(name)
+                    .with_context(|| format!("module `{name}` has no path in modules.dep"))?;
+                if !rel.ends_with(".ko") {
+                    bail!("module {rel} is compressed; the initramfs loader needs plain .ko files");
+                }
+                Ok(self.modules_dir.join(rel))
+            })
+            .collect()
+    }
+
+    fn visit(&self, name: &str, order: &mut Vec<String>, depth: usize) -> Result<()> {
+        if depth > 64 {
+            bail!("module dependency cycle at {name}");
+        }
+        if order.iter().any(|n| n == name) || self.builtin.iter().any(|n| n == name) {
+            return Ok(());
+        }
+        let Some(needs) = self.deps.get(name) else {
+            bail!("kernel {} has no module `{name}`", self.version);
+        };
+        for dep in needs {
+            self.visit(dep, order, depth + 1)?;
+        }
+        order.push(name.to_owned());
+        Ok(())
+    }
+}
+
+type ModulePaths = HashMap<String, String>;
+type ModuleDeps = HashMap<String, Vec<String>>;
+
+/// Parses `kernel/fs/9p/9p.ko: kernel/fs/netfs/netfs.ko kernel/net/9p/9pnet.ko`.
+fn parse_modules_dep(text: &str) -> (ModulePaths, ModuleDeps) {
+    let mut paths = HashMap::new();
+    let mut deps = HashMap::new();
+    for line in text.lines() {
+        let Some((module, needs)) = line.split_once(':') else {
+            continue;
+        };
+        let name = module_name(module);
+        paths.insert(name.clone(), module.trim().to_owned());
+        deps.insert(name, needs.split_whitespace().map(module_name).collect());
+    }
+    (paths, deps)
+}
+
+/// `kernel/net/can/can-raw.ko` -> `can_raw` (modprobe treats `-` and `_` alike).
+fn module_name(path: &str) -> String {
+    let file = path.trim().rsplit('/').next().unwrap_or_default();
+    let stem = file.split(".ko").next().unwrap_or(file);
+    normalise(stem)
+}
+
+fn normalise(name: &str) -> String {
+    name.replace('-', "_")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_kernel_package_comes_from_the_meta_package() {
+        let out = "linux-image-amd64\n  Depends: linux-image-6.1.0-58-amd64\n";
+        assert_eq!(
+            parse_depends(out).as_deref(),
+            Some("linux-image-6.1.0-58-amd64")
+        );
+        assert_eq!(parse_depends("linux-image-amd64\n"), None);
+    }
+
+    #[test]
+    fn modules_load_after_their_dependencies() {
+        let dep = "kernel/fs/9p/9p.ko: kernel/fs/netfs/netfs.ko kernel/net/9p/9pnet.ko\n\
+                   kernel/fs/netfs/netfs.ko:\n\
+                   kernel/net/9p/9pnet.ko:\n\
+                   kernel/net/9p/9pnet_virtio.ko: kernel/net/9p/9pnet.ko kernel/drivers/virtio/virtio.ko\n\
+                   kernel/net/can/can-raw.ko: kernel/net/can/can.ko\n\
+                   kernel/net/can/can.ko:\n";
+        let (paths, deps) = parse_modules_dep(dep);
+        let kernel = Kernel {
+            version: "test".into(),
+            vmlinuz: PathBuf::new(),
+            modules_dir: PathBuf::from("/m"),
+            paths,
+            deps,
+            builtin: vec!["virtio".into()],
+        };
+        let order = kernel
+            .modules_in_load_order(&["9p", "9pnet_virtio", "can-raw"])
+            .unwrap();
+        let names: Vec<String> = order
+            .iter()
+            .map(|p| module_name(&p.to_string_lossy()))
+            .collect();
+        assert_eq!(
+            names,
+            ["netfs", "9pnet", "9p", "9pnet_virtio", "can", "can_raw"]
+        );
+        assert!(kernel.modules_in_load_order(&["nope"]).is_err());
+    }
+}
