@@ -147,6 +147,13 @@ pub enum CandumpError {
     /// Something after the frame other than a lone `R`/`T` direction.
     #[error("unexpected text after the frame")]
     TrailingField,
+    /// A line longer than any candump line (reported by line readers, not
+    /// by [`parse_line`]).
+    #[error("line longer than {max} bytes")]
+    LineTooLong {
+        /// The limit.
+        max: usize,
+    },
 }
 
 use CandumpError as E;
@@ -513,7 +520,10 @@ mod tests {
                 Frame::new_remote(CanId::extended(0x123).unwrap(), 4).unwrap(),
             ),
             ("00000123#01", Frame::extended(0x123, &[1]).unwrap()),
-            ("1FFFFFFF#0102", Frame::extended(0x1FFF_FFFF, &[1, 2]).unwrap()),
+            (
+                "1FFFFFFF#0102",
+                Frame::extended(0x1FFF_FFFF, &[1, 2]).unwrap(),
+            ),
             (
                 "20000004#000C000000000000",
                 Frame::new_error(ErrorClass::CONTROLLER, &[0, 0x0C, 0, 0, 0, 0, 0, 0]).unwrap(),
@@ -548,22 +558,40 @@ mod tests {
             ("1718031234.567890 vcan0 1A0#01", E::MissingTimestamp),
             ("() vcan0 1A0#01", E::TimestampSyntax),
             ("(abc.567890) vcan0 1A0#01", E::TimestampSyntax),
-            ("(1718031234) vcan0 1A0#01", E::TimestampFraction { digits: 0 }),
-            ("(1718031234.5678) vcan0 1A0#01", E::TimestampFraction { digits: 4 }),
-            ("(1718031234.5678901) vcan0 1A0#01", E::TimestampFraction { digits: 7 }),
+            (
+                "(1718031234) vcan0 1A0#01",
+                E::TimestampFraction { digits: 0 },
+            ),
+            (
+                "(1718031234.5678) vcan0 1A0#01",
+                E::TimestampFraction { digits: 4 },
+            ),
+            (
+                "(1718031234.5678901) vcan0 1A0#01",
+                E::TimestampFraction { digits: 7 },
+            ),
             ("(1718031234.567890 vcan0 1A0#01", E::TimestampSyntax),
             ("(1718031234.567890)vcan0 1A0#01", E::TimestampSyntax),
-            ("(99999999999999999999.000000) vcan0 1A0#01", E::TimestampOverflow),
+            (
+                "(99999999999999999999.000000) vcan0 1A0#01",
+                E::TimestampOverflow,
+            ),
             ("(18446744073709.551616) vcan0 1A0#01", E::TimestampOverflow),
             ("(1718031234.567890)", E::MissingInterface),
             ("(1718031234.567890)   ", E::MissingInterface),
             ("(1718031234.567890) vcan0", E::MissingFrame),
             ("(1718031234.567890) vcan0 1A00102", E::MissingSeparator),
             ("(1718031234.567890) vcan0 1A#01", E::IdWidth { digits: 2 }),
-            ("(1718031234.567890) vcan0 01A0#01", E::IdWidth { digits: 4 }),
+            (
+                "(1718031234.567890) vcan0 01A0#01",
+                E::IdWidth { digits: 4 },
+            ),
             ("(1718031234.567890) vcan0 #01", E::IdWidth { digits: 0 }),
             ("(1718031234.567890) vcan0 1G0#01", E::IdNotHex),
-            ("(1718031234.567890) vcan0 800#01", E::StandardIdOutOfRange { id: 0x800 }),
+            (
+                "(1718031234.567890) vcan0 800#01",
+                E::StandardIdOutOfRange { id: 0x800 },
+            ),
             (
                 "(1718031234.567890) vcan0 40000000#01",
                 E::ExtendedIdOutOfRange { id: 0x4000_0000 },
@@ -576,7 +604,10 @@ mod tests {
                 "(1718031234.567890) vcan0 60000001#01",
                 E::ExtendedIdOutOfRange { id: 0x6000_0001 },
             ),
-            ("(1718031234.567890) vcan0 1A0##500112233", E::CanFdUnsupported),
+            (
+                "(1718031234.567890) vcan0 1A0##500112233",
+                E::CanFdUnsupported,
+            ),
             ("(1718031234.567890) vcan0 1A0#R9", E::RemoteDlc),
             ("(1718031234.567890) vcan0 1A0#R12", E::RemoteDlc),
             ("(1718031234.567890) vcan0 1A0#RX", E::RemoteDlc),
@@ -588,7 +619,10 @@ mod tests {
                 "(1718031234.567890) vcan0 1A0#010203040506070809",
                 E::DataTooLong { bytes: 9 },
             ),
-            ("(1718031234.567890) vcan0 1A0#1122334455667788_E", E::Len8DlcUnsupported),
+            (
+                "(1718031234.567890) vcan0 1A0#1122334455667788_E",
+                E::Len8DlcUnsupported,
+            ),
             ("(1718031234.567890) vcan0 1A0#01 extra", E::TrailingField),
             ("(1718031234.567890) vcan0 1A0#01 R R", E::TrailingField),
             ("(1718031234.567890) vc\u{e9}n0 1A0#01", E::BadInterface),
@@ -608,13 +642,19 @@ mod tests {
         );
         // candump pads seconds to 10 digits (`%010lu`).
         let f = Frame::standard(0x5, &[0xAB, 0xCD]).unwrap();
-        assert_eq!(line(5_000_001, "can0", &f), "(0000000005.000001) can0 005#ABCD\n");
+        assert_eq!(
+            line(5_000_001, "can0", &f),
+            "(0000000005.000001) can0 005#ABCD\n"
+        );
         let f = Frame::extended(0x123, &[]).unwrap();
         assert_eq!(line(0, "can0", &f), "(0000000000.000000) can0 00000123#\n");
         let f = Frame::new_remote(CanId::standard(0x7FF).unwrap(), 0).unwrap();
         assert_eq!(line(0, "can0", &f), "(0000000000.000000) can0 7FF#R\n");
         let f = Frame::new_remote(CanId::extended(0x1FFF_FFFF).unwrap(), 3).unwrap();
-        assert_eq!(line(0, "can0", &f), "(0000000000.000000) can0 1FFFFFFF#R3\n");
+        assert_eq!(
+            line(0, "can0", &f),
+            "(0000000000.000000) can0 1FFFFFFF#R3\n"
+        );
         let f = Frame::new_error(ErrorClass::BUS_OFF, &[0; 8]).unwrap();
         assert_eq!(
             line(u64::MAX, "can0", &f),

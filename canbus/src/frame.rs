@@ -69,7 +69,10 @@ impl CanId {
     /// An extended id, `None` above 0x1FFFFFFF.
     pub const fn extended(id: u32) -> Option<Self> {
         if id <= CAN_EFF_MASK {
-            Some(Self { raw: id, extended: true })
+            Some(Self {
+                raw: id,
+                extended: true,
+            })
         } else {
             None
         }
@@ -417,6 +420,9 @@ mod tests {
         assert_eq!(a.checked_duration_since(b), None);
         assert!((b.seconds_since(a) - 0.01).abs() < 1e-12);
         assert!((a.seconds_since(b) + 0.01).abs() < 1e-12);
-        assert_eq!(Timestamp::from_system_time(UNIX_EPOCH), Timestamp::default());
+        assert_eq!(
+            Timestamp::from_system_time(UNIX_EPOCH),
+            Timestamp::default()
+        );
     }
 }

@@ -1,0 +1,224 @@
+//! Open a source or sink from a [`BusSpec`].
+
+use std::pin::Pin;
+
+use tokio::io::{AsyncBufRead, AsyncWrite, BufReader};
+
+use super::{BusError, CanBus, FrameSink, FrameSource, LogSink, LogSource, Received};
+use crate::frame::{CanId, Frame, Timestamp};
+use crate::spec::{BusSpec, LogPath};
+
+/// A boxed log reader (file or stdin).
+pub type DynBufRead = Pin<Box<dyn AsyncBufRead + Send>>;
+/// A boxed log writer (file or stdout).
+pub type DynWrite = Pin<Box<dyn AsyncWrite + Send>>;
+
+/// How to open a source.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SourceOptions {
+    /// SocketCAN: kernel filter for these ids only; `None` receives all.
+    /// Ignored for logs (the consumer drops unknown ids itself).
+    pub filter: Option<Vec<CanId>>,
+    /// SocketCAN: also receive error frames, so they can be counted.
+    pub receive_error_frames: bool,
+    /// Logs: skip and count malformed lines instead of failing.
+    pub skip_malformed: bool,
+}
+
+impl Default for SourceOptions {
+    /// All ids, error frames on, strict log parsing.
+    fn default() -> Self {
+        Self {
+            filter: None,
+            receive_error_frames: true,
+            skip_malformed: false,
+        }
+    }
+}
+
+/// How to open a sink.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SinkOptions {
+    /// Logs: the interface name written on each line (e.g. `vcan0`).
+    pub log_interface: String,
+}
+
+impl Default for SinkOptions {
+    fn default() -> Self {
+        Self {
+            log_interface: "vcan0".to_owned(),
+        }
+    }
+}
+
+/// A source opened from a spec.
+#[derive(Debug)]
+pub enum BusSource {
+    /// `can:IFACE`.
+    Can(CanBus),
+    /// `log:PATH` or `log:-`.
+    Log(LogSource<DynBufRead>),
+}
+
+/// A sink opened from a spec.
+#[derive(Debug)]
+pub enum BusSink {
+    /// `can:IFACE`.
+    Can(CanBus),
+    /// `log:PATH` or `log:-`.
+    Log(LogSink<DynWrite>),
+}
+
+/// Open a source: a SocketCAN socket (filters and error mask set per
+/// `options`) or a candump log on a file or stdin. Inside a tokio runtime.
+pub async fn open_source(spec: &BusSpec, options: &SourceOptions) -> Result<BusSource, BusError> {
+    match spec {
+        BusSpec::Can(iface) => {
+            let bus = CanBus::open(iface)?;
+            if let Some(ids) = &options.filter {
+                bus.set_filters(ids)?;
+            }
+            bus.set_receive_errors(options.receive_error_frames)?;
+            Ok(BusSource::Can(bus))
+        }
+        BusSpec::Log(path) => {
+            let reader: DynBufRead = match path {
+                LogPath::Stdio => Box::pin(BufReader::with_capacity(64 * 1024, tokio::io::stdin())),
+                LogPath::File(path) => {
+                    let file =
+                        tokio::fs::File::open(path)
+                            .await
+                            .map_err(|source| BusError::OpenLog {
+                                path: path.clone(),
+                                source,
+                            })?;
+                    Box::pin(BufReader::with_capacity(64 * 1024, file))
+                }
+            };
+            Ok(BusSource::Log(
+                LogSource::new(reader).skip_malformed(options.skip_malformed),
+            ))
+        }
+    }
+}
+
+/// Open a sink: a send-only SocketCAN socket (it receives nothing, so its
+/// queue never fills) or a candump log on a file (created or truncated)
+/// or stdout.
+pub async fn open_sink(spec: &BusSpec, options: &SinkOptions) -> Result<BusSink, BusError> {
+    match spec {
+        BusSpec::Can(iface) => {
+            let bus = CanBus::open(iface)?;
+            bus.set_filters(&[])?;
+            bus.set_receive_errors(false)?;
+            Ok(BusSink::Can(bus))
+        }
+        BusSpec::Log(path) => {
+            let writer: DynWrite = match path {
+                LogPath::Stdio => Box::pin(tokio::io::stdout()),
+                LogPath::File(path) => {
+                    Box::pin(tokio::fs::File::create(path).await.map_err(|source| {
+                        BusError::OpenLog {
+                            path: path.clone(),
+                            source,
+                        }
+                    })?)
+                }
+            };
+            Ok(BusSink::Log(LogSink::new(writer, &options.log_interface)?))
+        }
+    }
+}
+
+impl FrameSource for BusSource {
+    async fn recv(&mut self) -> Result<Option<Received>, BusError> {
+        match self {
+            Self::Can(bus) => bus.recv().await,
+            Self::Log(log) => log.recv().await,
+        }
+    }
+}
+
+impl FrameSink for BusSink {
+    async fn send(&mut self, timestamp: Timestamp, frame: &Frame) -> Result<(), BusError> {
+        match self {
+            Self::Can(bus) => bus.send(timestamp, frame).await,
+            Self::Log(log) => log.send(timestamp, frame).await,
+        }
+    }
+
+    async fn flush(&mut self) -> Result<(), BusError> {
+        match self {
+            Self::Can(bus) => bus.flush().await,
+            Self::Log(log) => log.flush().await,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn temp_path(name: &str) -> PathBuf {
+        std::env::temp_dir().join(format!("canbus-{}-{name}", std::process::id()))
+    }
+
+    #[tokio::test]
+    async fn log_file_round_trip_through_specs() {
+        let path = temp_path("round-trip.log");
+        let spec: BusSpec = format!("log:{}", path.display()).parse().unwrap();
+        let options = SinkOptions {
+            log_interface: "can1".into(),
+        };
+        let mut sink = open_sink(&spec, &options).await.unwrap();
+        let frames: Vec<Frame> = (0..50u16)
+            .map(|i| Frame::standard(i, &i.to_be_bytes()).unwrap())
+            .collect();
+        for (i, f) in frames.iter().enumerate() {
+            sink.send(Timestamp::from_micros(1_000_000 * i as u64 + 7), f)
+                .await
+                .unwrap();
+        }
+        sink.flush().await.unwrap();
+        drop(sink);
+
+        let mut source = open_source(&spec, &SourceOptions::default()).await.unwrap();
+        let mut back = Vec::new();
+        while let Some(r) = source.recv().await.unwrap() {
+            back.push(r.frame);
+        }
+        assert_eq!(back, frames);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            text.starts_with("(0000000000.000007) can1 000#0000\n"),
+            "{text}"
+        );
+        std::fs::remove_file(&path).unwrap();
+    }
+
+    #[tokio::test]
+    async fn missing_log_is_a_typed_error() {
+        let path = temp_path("does-not-exist.log");
+        let spec = BusSpec::Log(LogPath::File(path.clone()));
+        match open_source(&spec, &SourceOptions::default()).await {
+            Err(BusError::OpenLog { path: p, source }) => {
+                assert_eq!(p, path);
+                assert_eq!(source.kind(), std::io::ErrorKind::NotFound);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[tokio::test]
+    async fn sink_interface_is_validated() {
+        let spec = BusSpec::Log(LogPath::Stdio);
+        let options = SinkOptions {
+            log_interface: String::new(),
+        };
+        assert!(matches!(
+            open_sink(&spec, &options).await,
+            Err(BusError::InvalidInterface(_))
+        ));
+    }
+}
