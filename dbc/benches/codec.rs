@@ -1,1 +1,71 @@
-fn main() {}
+//! Hot path of the daemon per frame: look up the message, check DLC and E2E, track the
+//! counter, decode its signals; and build one output frame (encode + protect).
+//! Run: `cargo bench -p dbc --bench codec`.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use dbc::{CounterTracker, Database, Message};
+
+/// Decodes one input frame the way the daemon does; returns the sum so nothing is elided.
+fn decode_frame(db: &Database, tracker: &mut CounterTracker, id: u32, data: &[u8]) -> f64 {
+    let Some(msg) = db.message(id) else {
+        return f64::NAN;
+    };
+    if msg.check_len(data).is_err() {
+        return f64::NAN;
+    }
+    let Ok(counter) = msg.check(data) else {
+        return f64::NAN;
+    };
+    black_box(tracker.observe(counter));
+    let mut sum = 0.0;
+    // The two wheel speeds (the E2E fields are checked above, not decoded as values).
+    for s in msg.signals().iter().take(2) {
+        sum += s.decode(data).unwrap_or(f64::NAN);
+    }
+    sum
+}
+
+fn encode_frame(msg: &Message, speed_mps: f64, counter: u8) -> [u8; 8] {
+    let mut data = [0u8; 8];
+    let signals = msg.signals();
+    if let (Some(speed), Some(valid)) = (signals.first(), signals.get(1)) {
+        let _ = speed.encode(speed_mps, &mut data);
+        let _ = valid.encode(1.0, &mut data);
+    }
+    let _ = msg.protect(&mut data, counter);
+    data
+}
+
+fn bench(c: &mut Criterion) {
+    let Ok(db) = Database::builtin() else {
+        panic!("vehicle.dbc must parse");
+    };
+    let Some(out_msg) = db.message(0x300) else {
+        panic!("VehicleSpeedEstimate missing");
+    };
+    // 1A0#3930307500005053: WheelSpeed_FL 123.45, WheelSpeed_FR 300.00, counter 5.
+    let input = [0x39, 0x30, 0x30, 0x75, 0x00, 0x00, 0x50, 0x53];
+    let mut tracker = CounterTracker::new(16);
+
+    c.bench_function("decode_frame_0x1A0", |b| {
+        b.iter(|| {
+            tracker.reset();
+            decode_frame(&db, &mut tracker, black_box(0x1A0), black_box(&input))
+        });
+    });
+    c.bench_function("encode_frame_0x300", |b| {
+        b.iter(|| encode_frame(out_msg, black_box(27.78), black_box(7)));
+    });
+    c.bench_function("decode_plus_encode", |b| {
+        b.iter(|| {
+            tracker.reset();
+            let v = decode_frame(&db, &mut tracker, black_box(0x1A0), black_box(&input));
+            encode_frame(out_msg, black_box(v * 0.05), black_box(7))
+        });
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
