@@ -408,7 +408,7 @@ fn broken_dbc_text_comes_back_as_errors() {
 #[test]
 fn from_path_reads_files_and_reports_missing_ones() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("vehicle.dbc");
-    assert_eq!(Database::from_path(&path).unwrap(), builtin());
+    assert_eq!(&Database::from_path(&path).unwrap(), builtin());
     let missing = path.with_file_name("no-such.dbc");
     assert!(matches!(
         Database::from_path(&missing),

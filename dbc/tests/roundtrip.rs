@@ -52,7 +52,7 @@ fn every_signal_round_trips_at_its_range_ends() {
         for s in msg.signals() {
             let (lo, hi) = raw_bounds(s);
             for raw in [lo, lo + 1, (lo + hi) / 2, hi - 1, hi] {
-                check_signal(&db, msg.id(), s, raw, [0xA5; 8]);
+                check_signal(db, msg.id(), s, raw, [0xA5; 8]);
             }
             count += 1;
         }
@@ -75,7 +75,7 @@ proptest! {
                 let (lo, hi) = raw_bounds(s);
                 let span = (hi - lo) as u64 + 1;
                 let raw = lo + (pick % span) as i64;
-                check_signal(&db, msg.id(), s, raw, background);
+                check_signal(db, msg.id(), s, raw, background);
             }
         }
     }

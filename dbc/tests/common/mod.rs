@@ -19,6 +19,8 @@ pub fn to_cansend(id: u32, data: &[u8]) -> String {
     format!("{id:03X}#{hex}")
 }
 
-pub fn builtin() -> dbc::Database {
-    dbc::Database::builtin().expect("vehicle.dbc parses")
+/// vehicle.dbc, parsed once per test binary.
+pub fn builtin() -> &'static dbc::Database {
+    static DB: std::sync::OnceLock<dbc::Database> = std::sync::OnceLock::new();
+    DB.get_or_init(|| dbc::Database::builtin().expect("vehicle.dbc parses"))
 }
