@@ -1,0 +1,32 @@
+//! The companion simulator of estimatord: a braking vehicle on the CAN bus.
+//!
+//! It runs the observer core's closed-loop plant (one body on one to four quarter-vehicle
+//! wheels, each on its own road, bang-bang ABS through a first-order actuator, RK4 at 1 ms),
+//! samples the wheel speeds, brake pressures and body acceleration through the core's sensor
+//! models (window mean + gain + bias + noise, 100 Hz), and encodes them through the same
+//! `vehicle.dbc` codec and E2E protection the daemon decodes with, with faults injected as the
+//! scenario says. It never depends on the daemon.
+//!
+//! The library is the pure part: [`Scenario`] (TOML, validated, see [`scenario`] for every
+//! key) and [`Simulation`], which yields one [`Cycle`] of frames and truth per sensor period
+//! with no clock and no I/O. The `sim-bus` binary is the thin async shell that paces cycles (or
+//! not) and writes them to a `canbus` sink and the truth CSV ([`truth`]).
+//!
+//! ```
+//! let scenario = sim_bus::Scenario::builtin("dry-asphalt").ok_or("missing")??;
+//! let mut sim = sim_bus::Simulation::new(&scenario)?;
+//! let cycle = sim.next_cycle()?.ok_or("ended")?;
+//! assert_eq!(cycle.timestamp.as_micros(), sim_bus::DEFAULT_EPOCH_US + 10_000);
+//! assert_eq!(cycle.frames.len(), 3); // WheelSpeedsFront, BrakePressuresFront, VehicleAccel
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+pub mod scenario;
+pub mod sim;
+pub mod truth;
+
+pub use scenario::{
+    BUILTIN, ControllerKind, Fault, FaultKind, MessageName, Road, RoadChange, Scenario,
+    ScenarioError, WheelPos,
+};
+pub use sim::{Cycle, DEFAULT_EPOCH_US, EndReason, SimError, Simulation, TruthRow, WheelTruth};
