@@ -16,6 +16,7 @@ const APT_PACKAGES: &[&str] = &[
     "qemu-system-x86", // the vcan VM, where the host kernel has no CAN
     "busybox-static",  // the VM's initramfs userland
     "kmod",            // depmod for the VM kernel's modules
+    "xz-utils",        // unpacks the VM kernel once, so qemu boots it without decompressing
     "iproute2",        // `ip link add dev vcan0 type vcan`
     "systemd",         // systemd-analyze for the unit checks
     "python3",
@@ -97,13 +98,31 @@ fn is_installed(listing: &str, pkg: &str) -> bool {
 }
 
 fn missing_python_modules() -> Vec<(&'static str, &'static str)> {
-    PIP_MODULES
-        .iter()
-        .copied()
-        .filter(|(import, _)| {
-            !util::succeeds(Command::new("python3").args(["-c", &format!("import {import}")]))
-        })
-        .collect()
+    let imports: Vec<&str> = PIP_MODULES.iter().map(|(import, _)| *import).collect();
+    match unimportable(&imports) {
+        Ok(missing) => PIP_MODULES
+            .iter()
+            .copied()
+            .filter(|(import, _)| missing.iter().any(|m| m == import))
+            .collect(),
+        // No usable python3 at all: everything is missing (apt installs python3 first).
+        Err(_) => PIP_MODULES.to_vec(),
+    }
+}
+
+/// The modules python3 cannot find. find_spec locates a module without
+/// importing it, so this is one quick interpreter start.
+fn unimportable(imports: &[&str]) -> Result<Vec<String>> {
+    const PROBE: &str = "import importlib.util, sys\n\
+                         for m in sys.argv[1:]:\n    \
+                         print(m if importlib.util.find_spec(m) is None else '')";
+    let listing = util::output(Command::new("python3").args(["-c", PROBE]).args(imports))?;
+    Ok(listing
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .map(str::to_owned)
+        .collect())
 }
 
 fn pip_works() -> bool {
@@ -213,6 +232,12 @@ fn install_rustup(components: &[&str]) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn python_modules_are_probed_without_importing() {
+        let missing = unimportable(&["sys", "no_such_module_for_xtask"]).unwrap();
+        assert_eq!(missing, ["no_such_module_for_xtask"]);
+    }
 
     #[test]
     fn only_fully_installed_packages_count() {

@@ -80,7 +80,7 @@ fn main() -> ExitCode {
     match run(Cli::parse().task) {
         Ok(code) => ExitCode::from(code),
         Err(err) => {
-            eprintln!("xtask: error: {err:#}");
+            eprintln!("error: {err:#}");
             ExitCode::FAILURE
         }
     }

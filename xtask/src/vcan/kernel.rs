@@ -5,8 +5,9 @@
 
 use std::collections::HashMap;
 use std::fs;
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
 
 use anyhow::{Context, Result, bail};
 
@@ -20,7 +21,8 @@ const COMPLETE_MARKER: &str = ".xtask-complete";
 pub struct Kernel {
     /// e.g. `6.1.0-58-amd64`.
     pub version: String,
-    pub vmlinuz: PathBuf,
+    /// What qemu's `-kernel` boots: the uncompressed `vmlinux` where possible, else `vmlinuz`.
+    pub image: PathBuf,
     modules_dir: PathBuf,
     /// Module name (normalised, `-` as `_`) -> path relative to `modules_dir`.
     paths: HashMap<String, String>,
@@ -32,6 +34,7 @@ pub struct Kernel {
 /// Fetches (or re-uses) the kernel under `cache_dir`.
 pub fn ensure(cache_dir: &Path) -> Result<Kernel> {
     let kernel_dir = cache_dir.join("kernel");
+    remove_dead_fetches(&kernel_dir);
     let package = match kernel_package() {
         Ok(package) => package,
         Err(err) => {
@@ -85,6 +88,23 @@ fn newest_cached(kernel_dir: &Path) -> Option<String> {
         .collect();
     cached.sort();
     cached.pop().map(|(_, name)| name)
+}
+
+/// Removes `.fetch-PID` folders of runs that were killed mid-download.
+fn remove_dead_fetches(kernel_dir: &Path) {
+    let Ok(entries) = fs::read_dir(kernel_dir) else {
+        return;
+    };
+    for entry in entries.filter_map(Result::ok) {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let dead = name
+            .strip_prefix(".fetch-")
+            .and_then(|pid| pid.parse::<u32>().ok())
+            .is_some_and(|pid| !Path::new("/proc").join(pid.to_string()).exists());
+        if dead {
+            let _ = fs::remove_dir_all(entry.path());
+        }
+    }
 }
 
 fn fetch(kernel_dir: &Path, package: &str, version: &str, root: &Path) -> Result<()> {
@@ -145,6 +165,13 @@ impl Kernel {
         if !vmlinuz.exists() {
             bail!("{} is missing from the kernel package", vmlinuz.display());
         }
+        let image = match uncompressed_image(root, version, &vmlinuz) {
+            Ok(vmlinux) => vmlinux,
+            Err(err) => {
+                eprintln!("vcan-run: booting the compressed kernel (slower): {err:#}");
+                vmlinuz
+            }
+        };
         let modules_dir = ["lib/modules", "usr/lib/modules"]
             .iter()
             .map(|d| root.join(d).join(version))
@@ -159,7 +186,7 @@ impl Kernel {
             .collect();
         Ok(Self {
             version: version.to_owned(),
-            vmlinuz,
+            image,
             modules_dir,
             paths,
             deps,
@@ -205,6 +232,53 @@ impl Kernel {
         order.push(name.to_owned());
         Ok(())
     }
+}
+
+/// The kernel as a plain ELF `vmlinux`, extracted once next to the package tree.
+///
+/// Under TCG, the bzImage's own xz decompression takes about 4 of a boot's 9
+/// seconds. A kernel built with `CONFIG_PVH=y` (Debian's is) carries a PVH entry
+/// note, so qemu can boot the uncompressed ELF directly and skip that step.
+fn uncompressed_image(root: &Path, version: &str, vmlinuz: &Path) -> Result<PathBuf> {
+    let vmlinux = root.join("vmlinux");
+    if vmlinux.exists() {
+        return Ok(vmlinux);
+    }
+    let config =
+        fs::read_to_string(root.join("boot").join(format!("config-{version}"))).unwrap_or_default();
+    if !config.lines().any(|l| l == "CONFIG_PVH=y") {
+        bail!("the kernel has no PVH entry point (CONFIG_PVH)");
+    }
+    let bz_image = fs::read(vmlinuz)?;
+    const XZ_MAGIC: &[u8] = b"\xfd7zXZ\x00";
+    let at = bz_image
+        .windows(XZ_MAGIC.len())
+        .position(|w| w == XZ_MAGIC)
+        .context("no xz stream in the bzImage")?;
+    let payload = bz_image.get(at..).context("xz offset past the end")?;
+    let mut xz = Command::new("xz")
+        .args(["--decompress", "--stdout", "--single-stream"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .context("could not start xz")?;
+    let mut stdin = xz.stdin.take().context("xz has no stdin")?;
+    let payload = payload.to_vec();
+    // Feed from a thread: xz's output pipe would otherwise fill and deadlock us.
+    let feeder = std::thread::spawn(move || stdin.write_all(&payload));
+    let out = xz.wait_with_output()?;
+    let _ = feeder.join();
+    if !out.status.success() || !out.stdout.starts_with(b"\x7fELF") {
+        bail!(
+            "xz could not unpack the kernel ({})",
+            util::describe_status(out.status)
+        );
+    }
+    let partial = root.join(format!("vmlinux.partial-{}", std::process::id()));
+    fs::write(&partial, &out.stdout)?;
+    fs::rename(&partial, &vmlinux)?;
+    Ok(vmlinux)
 }
 
 type ModulePaths = HashMap<String, String>;
@@ -261,7 +335,7 @@ mod tests {
         let (paths, deps) = parse_modules_dep(dep);
         let kernel = Kernel {
             version: "test".into(),
-            vmlinuz: PathBuf::new(),
+            image: PathBuf::new(),
             modules_dir: PathBuf::from("/m"),
             paths,
             deps,

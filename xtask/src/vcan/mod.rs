@@ -297,12 +297,12 @@ fn run_in_vm(cmd: &[String], cwd: &Path, timeout: Duration) -> Result<i32> {
         initramfs::build(&initrd, &busybox, &modules)?;
         fs::write(&script, guest_script(cmd, cwd))?;
         let append = format!(
-            "console=ttyS0 quiet panic=-1 xtask.script={} xtask.tmpfs={}",
+            "console=ttyS0 quiet edd=off panic=-1 xtask.script={} xtask.tmpfs={}",
             path_str(&script)?,
             guest_tmpfs(&[cwd, &util::workspace_root(), &util::target_dir()]).join(",")
         );
         let start = Instant::now();
-        let code = qemu::boot(&kernel.vmlinuz, &initrd, &append, timeout)?;
+        let code = qemu::boot(&kernel.image, &initrd, &append, timeout)?;
         eprintln!(
             "vcan-run: guest (kernel {}) exited with status {code} after {}",
             kernel.version,
@@ -319,7 +319,35 @@ fn run_in_vm(cmd: &[String], cwd: &Path, timeout: Duration) -> Result<i32> {
 fn work_dir() -> Result<PathBuf> {
     let dir = util::target_dir().join("vcan-vm");
     fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    remove_stale_scratch(&dir);
     Ok(dir)
+}
+
+/// Removes scratch files (`name-PID.ext`) left by runs that were killed before
+/// they could clean up. Files of runs still alive are kept.
+fn remove_stale_scratch(dir: &Path) {
+    let Ok(entries) = fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.filter_map(Result::ok) {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if let Some(pid) = scratch_owner(&name) {
+            if !Path::new("/proc").join(pid.to_string()).exists() {
+                let _ = fs::remove_file(entry.path());
+            }
+        }
+    }
+}
+
+/// The pid in `cmd-123.sh`, `initrd-123.cpio` or `vcan-test-123.sh`.
+fn scratch_owner(name: &str) -> Option<u32> {
+    let stem = name
+        .strip_suffix(".sh")
+        .or_else(|| name.strip_suffix(".cpio"))?;
+    let (kind, pid) = stem.rsplit_once('-')?;
+    ["cmd", "initrd", "vcan-test"]
+        .contains(&kind)
+        .then(|| pid.parse().ok())?
 }
 
 /// The script the guest runs: environment, working directory, then the command.
@@ -459,6 +487,16 @@ mod tests {
         ];
         assert_eq!(guest_tmpfs(&shared), ["/run"]);
         assert_eq!(guest_tmpfs(&[Path::new("/work/main")]), ["/tmp", "/run"]);
+    }
+
+    #[test]
+    fn only_per_run_scratch_files_are_claimed() {
+        assert_eq!(scratch_owner("cmd-123.sh"), Some(123));
+        assert_eq!(scratch_owner("initrd-9.cpio"), Some(9));
+        assert_eq!(scratch_owner("vcan-test-77.sh"), Some(77));
+        assert_eq!(scratch_owner("kernel"), None);
+        assert_eq!(scratch_owner("smoke-1.sh"), None);
+        assert_eq!(scratch_owner("cmd-x.sh"), None);
     }
 
     #[test]

@@ -22,7 +22,7 @@ struct Verdict {
 }
 
 /// Boots the VM and returns the guest script's exit code.
-pub fn boot(vmlinuz: &Path, initrd: &Path, append: &str, timeout: Duration) -> Result<i32> {
+pub fn boot(kernel: &Path, initrd: &Path, append: &str, timeout: Duration) -> Result<i32> {
     let mut cmd = Command::new("qemu-system-x86_64");
     cmd.args(["-accel", "tcg"])
         // All features TCG can emulate, so host-built binaries find the instructions they probe for.
@@ -32,7 +32,7 @@ pub fn boot(vmlinuz: &Path, initrd: &Path, append: &str, timeout: Duration) -> R
         .args(["-display", "none", "-monitor", "none", "-serial", "stdio"])
         .args(["-no-reboot", "-nic", "none"])
         .arg("-kernel")
-        .arg(vmlinuz)
+        .arg(kernel)
         .arg("-initrd")
         .arg(initrd)
         .args(["-append", append])
@@ -48,8 +48,16 @@ pub fn boot(vmlinuz: &Path, initrd: &Path, append: &str, timeout: Duration) -> R
         .with_context(|| format!("could not start `{}`", util::render(&cmd)))?;
     let stdout = child.stdout.take().context("qemu has no stdout pipe")?;
 
-    let reader =
-        thread::spawn(move || stream_console(BufReader::new(stdout), &mut std::io::stdout()));
+    let started = Instant::now();
+    let stamps = std::env::var_os("XTASK_VCAN_TIMESTAMPS").is_some();
+    let reader = thread::spawn(move || {
+        let mut out = Stamped {
+            inner: std::io::stdout(),
+            started: stamps.then_some(started),
+            at_line_start: true,
+        };
+        stream_console(BufReader::new(stdout), &mut out)
+    });
 
     let deadline = Instant::now() + timeout;
     let status = loop {
@@ -79,6 +87,33 @@ pub fn boot(vmlinuz: &Path, initrd: &Path, append: &str, timeout: Duration) -> R
             "the vcan VM stopped ({}) without reporting the command's exit status",
             util::describe_status(status)
         ),
+    }
+}
+
+/// Stdout, optionally prefixing each line with the host's seconds since boot
+/// (`XTASK_VCAN_TIMESTAMPS=1`), to see where a slow guest spends its time.
+struct Stamped {
+    inner: std::io::Stdout,
+    started: Option<Instant>,
+    at_line_start: bool,
+}
+
+impl Write for Stamped {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if let (Some(started), true) = (self.started, self.at_line_start) {
+            write!(
+                self.inner,
+                "[host {:7.3}] ",
+                started.elapsed().as_secs_f64()
+            )?;
+        }
+        self.at_line_start = buf.ends_with(b"\n");
+        self.inner.write_all(buf)?;
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
     }
 }
 
