@@ -10,7 +10,8 @@ use crc::{CRC_8_SAE_J1850, Crc};
 use crate::error::{E2eConfigError, E2eError};
 use crate::signal::{BitLayout, Signal};
 
-const CRC8: Crc<u8> = Crc::<u8>::new(&CRC_8_SAE_J1850);
+// A static, not a const: a const would copy the 256-byte table on every use.
+static CRC8: Crc<u8> = Crc::<u8>::new(&CRC_8_SAE_J1850);
 
 /// Where a message keeps its alive counter and checksum.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -95,13 +96,19 @@ impl E2e {
     /// The checksum `data` should carry on CAN id `id` (its low 16 bits are used).
     pub fn compute_checksum(&self, id: u32, data: &[u8]) -> Result<u8, E2eError> {
         self.check_len(data)?;
+        Ok(self.crc(id, data))
+    }
+
+    /// CRC over id and data; `data` is already known to be long enough.
+    #[inline]
+    fn crc(&self, id: u32, data: &[u8]) -> u8 {
         let id_bytes = [(id & 0xFF) as u8, ((id >> 8) & 0xFF) as u8];
         let mut digest = CRC8.digest();
         digest.update(&id_bytes);
         let (before, after) = data.split_at(self.checksum_byte.min(data.len()));
         digest.update(before);
         digest.update(after.get(1..).unwrap_or_default());
-        Ok(digest.finalize())
+        digest.finalize()
     }
 
     /// Writes `counter` (taken modulo the counter's width) and then the checksum.
@@ -112,7 +119,7 @@ impl E2e {
             found: data.len(),
         };
         self.counter.insert(u64::from(counter), data).ok_or(short)?;
-        let crc = self.compute_checksum(id, data)?;
+        let crc = self.crc(id, data);
         self.checksum.insert(u64::from(crc), data).ok_or(short)
     }
 

@@ -40,6 +40,10 @@ pub struct BitLayout {
     last_byte: u8,
     /// Right shift applied to the gathered bytes to bring the field's LSB to bit 0.
     shift: u8,
+    /// Right shift within the frame's first 8 bytes read as one little-endian (Intel) or
+    /// big-endian (Motorola) `u64`; used when the field lies in those bytes (the common,
+    /// fast case).
+    word_shift: u8,
 }
 
 /// Why a [`BitLayout`] cannot be built.
@@ -77,13 +81,13 @@ impl BitLayout {
         if start_bit >= frame_bits {
             return Err(outside);
         }
-        let (first, last, shift) = match order {
+        let (first, last, shift, word_shift) = match order {
             ByteOrder::Intel => {
                 let msb = start_bit + len - 1;
                 if msb >= frame_bits {
                     return Err(outside);
                 }
-                (start_bit / 8, msb / 8, start_bit % 8)
+                (start_bit / 8, msb / 8, start_bit % 8, start_bit % 64)
             }
             ByteOrder::Motorola => {
                 // Linear big-endian position: byte-major, MSB of each byte first.
@@ -92,7 +96,12 @@ impl BitLayout {
                 if lsb_lin >= frame_bits {
                     return Err(outside);
                 }
-                (msb_lin / 8, lsb_lin / 8, 7 - lsb_lin % 8)
+                (
+                    msb_lin / 8,
+                    lsb_lin / 8,
+                    7 - lsb_lin % 8,
+                    63 - lsb_lin.min(63),
+                )
             }
         };
         // frame_len is at most 64 for anything we accept, so these fit (checked anyway).
@@ -105,6 +114,7 @@ impl BitLayout {
             first_byte: to_u8(first)?,
             last_byte: to_u8(last)?,
             shift: to_u8(shift)?,
+            word_shift: to_u8(word_shift)?,
         })
     }
 
@@ -150,8 +160,23 @@ impl BitLayout {
         data.get(self.first_byte as usize..=self.last_byte as usize)
     }
 
+    /// Whether the field lies in the first 8 bytes, so the one-word fast path applies.
+    const fn in_first_word(&self) -> bool {
+        self.last_byte < 8
+    }
+
     /// Extracts the raw bits (unsigned, not sign-extended).
+    #[inline]
     pub fn extract(&self, data: &[u8]) -> Option<u64> {
+        if self.in_first_word() {
+            if let Some(word) = data.first_chunk::<8>() {
+                let word = match self.order {
+                    ByteOrder::Intel => u64::from_le_bytes(*word),
+                    ByteOrder::Motorola => u64::from_be_bytes(*word),
+                };
+                return Some((word >> self.word_shift) & self.mask());
+            }
+        }
         let bytes = self.span(data)?;
         let gathered = match self.order {
             ByteOrder::Intel => bytes
@@ -168,7 +193,24 @@ impl BitLayout {
 
     /// Writes `raw` (already within [`Self::mask`]) into the field, leaving other bits alone.
     /// Returns `None` when `data` is too short.
+    #[inline]
     pub fn insert(&self, raw: u64, data: &mut [u8]) -> Option<()> {
+        if self.in_first_word() {
+            if let Some(bytes) = data.first_chunk_mut::<8>() {
+                let mask = self.mask() << self.word_shift;
+                let value = (raw << self.word_shift) & mask;
+                let word = match self.order {
+                    ByteOrder::Intel => u64::from_le_bytes(*bytes),
+                    ByteOrder::Motorola => u64::from_be_bytes(*bytes),
+                };
+                let word = (word & !mask) | value;
+                *bytes = match self.order {
+                    ByteOrder::Intel => word.to_le_bytes(),
+                    ByteOrder::Motorola => word.to_be_bytes(),
+                };
+                return Some(());
+            }
+        }
         let first = self.first_byte as usize;
         let last = self.last_byte as usize;
         let bytes = data.get_mut(first..=last)?;

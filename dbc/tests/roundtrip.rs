@@ -98,25 +98,27 @@ proptest! {
         }
     }
 
+    /// Both code paths (one 64-bit word for fields in bytes 0..8 of a long enough buffer, a
+    /// byte span otherwise) against the reference, in a 16-byte (CAN FD sized) frame.
     #[test]
     fn layout_matches_a_naive_bit_reference(
-        start in 0u64..64,
+        start in 0u64..128,
         len in 1u64..=64,
         motorola in any::<bool>(),
         raw in any::<u64>(),
-        background in any::<[u8; 8]>(),
+        background in any::<[u8; 16]>(),
     ) {
         let order = if motorola { ByteOrder::Motorola } else { ByteOrder::Intel };
-        let Ok(layout) = BitLayout::new(start, len, order, 8) else {
+        let positions = naive_positions(start, len, motorola);
+        let Ok(layout) = BitLayout::new(start, len, order, 16) else {
             // Only layouts that really leave the frame are refused.
-            prop_assert!(naive_positions(start, len, motorola).iter().any(|&p| p >= 64));
+            prop_assert!(positions.iter().any(|&p| p >= 128));
             return Ok(());
         };
-        let positions = naive_positions(start, len, motorola);
-        prop_assert!(positions.iter().all(|&p| p < 64));
+        prop_assert!(positions.iter().all(|&p| p < 128));
+        let needed = layout.bytes_needed();
+        prop_assert_eq!(needed as u64, positions.iter().max().unwrap() / 8 + 1);
         let raw = raw & layout.mask();
-        let mut data = background;
-        layout.insert(raw, &mut data).unwrap();
         // Reference: bit i of the value (LSB = 0) sits at frame bit positions[i], where
         // frame bit b is bit b % 8 of byte b / 8.
         let mut expected = background;
@@ -125,8 +127,14 @@ proptest! {
             let (byte, b) = ((p / 8) as usize, p % 8);
             expected[byte] = (expected[byte] & !(1 << b)) | ((bit as u8) << b);
         }
-        prop_assert_eq!(data, expected);
-        prop_assert_eq!(layout.extract(&data), Some(raw));
+        for buf_len in [16, needed] {
+            let mut data = background;
+            let buf = &mut data[..buf_len];
+            layout.insert(raw, buf).unwrap();
+            prop_assert_eq!(&buf[..], &expected[..buf_len]);
+            prop_assert_eq!(layout.extract(buf), Some(raw));
+            prop_assert_eq!(layout.extract(&buf[..needed - 1]), None);
+        }
     }
 }
 
