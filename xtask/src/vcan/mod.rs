@@ -226,7 +226,15 @@ fn is_vcan(iface: &str) -> bool {
     Command::new("ip")
         .args(["-details", "link", "show", "dev", iface])
         .output()
-        .is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).contains("vcan"))
+        .is_ok_and(|o| o.status.success() && shows_vcan_kind(&String::from_utf8_lossy(&o.stdout)))
+}
+
+/// `ip -details link show` prints the link kind as the first word of a line
+/// (`    vcan numtxqueues 1 ...`); the interface name alone proves nothing.
+fn shows_vcan_kind(details: &str) -> bool {
+    details
+        .lines()
+        .any(|l| l.split_whitespace().next() == Some("vcan"))
 }
 
 fn run_native(cmd: &[String], cwd: &Path, timeout: Duration) -> Result<i32> {
@@ -250,11 +258,11 @@ fn run_native(cmd: &[String], cwd: &Path, timeout: Duration) -> Result<i32> {
     wait_with_timeout(child, timeout)
 }
 
-/// Waits for `cmd`, killing its whole process group after `timeout`.
+/// Waits for `cmd`; after `timeout`, kills it and every process it started.
+///
+/// The child stays in our process group so that Ctrl-C in a terminal reaches it.
 fn wait_with_timeout(mut cmd: Command, timeout: Duration) -> Result<i32> {
-    use std::os::unix::process::CommandExt;
     let mut child = cmd
-        .process_group(0)
         .spawn()
         .with_context(|| format!("could not start `{}`", util::render(&cmd)))?;
     let deadline = Instant::now() + timeout;
@@ -263,9 +271,11 @@ fn wait_with_timeout(mut cmd: Command, timeout: Duration) -> Result<i32> {
             return Ok(util::exit_code(status));
         }
         if Instant::now() >= deadline {
-            // The group id is the child's pid (process_group(0) above): only what we started.
+            let mut doomed = descendants(child.id());
+            doomed.push(child.id());
             let _ = Command::new("kill")
-                .args(["-KILL", "--", &format!("-{}", child.id())])
+                .arg("-KILL")
+                .args(doomed.iter().map(u32::to_string))
                 .status();
             let _ = child.wait();
             bail!(
@@ -276,6 +286,39 @@ fn wait_with_timeout(mut cmd: Command, timeout: Duration) -> Result<i32> {
         }
         std::thread::sleep(Duration::from_millis(50));
     }
+}
+
+/// Every live process below `root`, from the parent pids in /proc/*/stat.
+fn descendants(root: u32) -> Vec<u32> {
+    let parents: Vec<(u32, u32)> = fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .filter_map(Result::ok)
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter_map(|pid| {
+            let stat = fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+            Some((pid, parent_pid(&stat)?))
+        })
+        .collect();
+    let mut found = vec![root];
+    let mut i = 0;
+    while let Some(&parent) = found.get(i) {
+        found.extend(
+            parents
+                .iter()
+                .filter(|(_, pp)| *pp == parent)
+                .map(|(pid, _)| *pid),
+        );
+        i += 1;
+    }
+    found.retain(|pid| *pid != root);
+    found
+}
+
+/// The 4th field of /proc/PID/stat; the 2nd, `(comm)`, may itself hold spaces or parentheses.
+fn parent_pid(stat: &str) -> Option<u32> {
+    let (_, after_comm) = stat.rsplit_once(')')?;
+    after_comm.split_whitespace().nth(1)?.parse().ok()
 }
 
 // --- VM -------------------------------------------------------------------
@@ -487,6 +530,37 @@ mod tests {
         ];
         assert_eq!(guest_tmpfs(&shared), ["/run"]);
         assert_eq!(guest_tmpfs(&[Path::new("/work/main")]), ["/tmp", "/run"]);
+    }
+
+    #[test]
+    fn the_link_kind_decides_not_the_name() {
+        let vcan = "2: vcan0: <NOARP,UP,LOWER_UP> mtu 72\n    link/can  promiscuity 0\n    vcan numtxqueues 1\n";
+        let dummy = "3: vcan0: <BROADCAST,NOARP> mtu 1500\n    link/ether 1a:2b\n    dummy addrgenmode eui64\n";
+        assert!(shows_vcan_kind(vcan));
+        assert!(!shows_vcan_kind(dummy));
+    }
+
+    #[test]
+    fn parent_pid_survives_odd_process_names() {
+        assert_eq!(parent_pid("42 (a) b (c)) S 7 42 42 0"), Some(7));
+        assert_eq!(parent_pid("garbage"), None);
+    }
+
+    #[test]
+    fn a_timeout_kills_the_command_and_its_children() {
+        let mut cmd = Command::new("sh");
+        cmd.args(["-c", "sleep 300 & sleep 300; echo never"]);
+        let start = Instant::now();
+        let err = wait_with_timeout(cmd, Duration::from_millis(300)).unwrap_err();
+        assert!(err.to_string().contains("did not finish"), "{err}");
+        assert!(start.elapsed() < Duration::from_secs(10));
+    }
+
+    #[test]
+    fn native_exit_codes_pass_through() {
+        let mut cmd = Command::new("sh");
+        cmd.args(["-c", "exit 42"]);
+        assert_eq!(wait_with_timeout(cmd, Duration::from_secs(30)).unwrap(), 42);
     }
 
     #[test]
