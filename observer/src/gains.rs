@@ -70,6 +70,10 @@ pub struct Certificate {
     /// Largest eigenvalue of each pole-region LMI (< 0), if one was imposed.
     #[serde(default)]
     pub pole_region_max_eigenvalues: Vec<f64>,
+    /// The Young multiplier ε1 of LMI (24) (premise-mismatch term), needed to recheck it.
+    pub eps1: f64,
+    /// The Young multiplier ε2 of LMI (24) (ΔB1 = H F E), needed to recheck it.
+    pub eps2: f64,
 }
 
 /// A designed observer: γ, the Lyapunov matrix and the four gains.

@@ -1,0 +1,1286 @@
+//! The H∞ observer design of Section III (LMIs (24), optimisation (25)) on clarabel's PSD cone.
+//!
+//! # The problem
+//!
+//! For the error `e = x − x̂` of the fuzzy observer (16), find `X = Xᵀ > 0`, `Y_i` (2×1),
+//! `ε1, ε2 > 0` and `ρ = γ²` minimising ρ subject to, for each rule i = 1..4,
+//!
+//! ```text
+//! [ Θ_i  X B1  −Y_i   X     X B2   X      X H  ]   e    (2)
+//! [  *   Λ      0     0     0      0      0    ]   w    (1)  friction uncertainty Δμ
+//! [  *   *     −ρ     0     0      0      0    ]   n    (1)  wheel-speed noise
+//! [  *   *      *    −ρI    0      0      0    ] < 0   w̄ (2)  ΔA_i x, through the identity
+//! [  *   *      *     *    −ρ      0      0    ]   ñ    (1)  brake-torque noise
+//! [  *   *      *     *     *     −ε1 I   0    ]   Young (premise mismatch d)
+//! [  *   *      *     *     *      *     −ε2   ]   Young (ΔB1 = H F E)
+//!
+//! Θ_i = A_iᵀX + X A_i − Cᵀ Y_iᵀ − Y_i C + ε1 U + C_zᵀ C_z,   Λ = −ρ + ε2 EᵀE,
+//! ```
+//!
+//! a 10×10 symmetric matrix in the scalar sizes of this model (e 2, w 1, n 1, w̄ 2, ñ 1, then
+//! 2 + 1 for the two Schur blocks). The gains are `L_i = X⁻¹ Y_i`.
+//!
+//! **The paper's `L_i = Y_i X⁻¹` is a typo.** It defines `Y_i = X L_i`, so `L_i = X⁻¹ Y_i`
+//! (`Y_i X⁻¹` is not even defined: Y_i is 2×1 and X is 2×2).
+//!
+//! # Check (a): the ε terms
+//!
+//! The two Young inequalities behind (20) are
+//! `eᵀX d + dᵀX e ≤ ε1⁻¹ eᵀXXe + ε1 dᵀd ≤ eᵀ(ε1⁻¹ XX + ε1 U)e` (using `dᵀd ≤ eᵀUe`) and
+//! `2 eᵀX H F E w ≤ ε2⁻¹ eᵀXHHᵀXe + ε2 wᵀEᵀEw` (using `FᵀF ≤ I`). Both are instances of
+//! `2aᵀb ≤ ε⁻¹aᵀa + ε bᵀb` for ε > 0, so Φ_i of (23) is right. Taking the Schur complement of
+//! the two ε⁻¹ terms, `ε1⁻¹XX = X(ε1 I)⁻¹X` becomes the column `X` against `−ε1 I` and
+//! `ε2⁻¹XHHᵀX` the column `XH` against `−ε2`, while `ε1 U` stays in Θ_i and `ε2 EᵀE` in Λ. Every
+//! entry of (24) is then affine in (X, Y_i, ε1, ε2, ρ): with `Y_i = X L_i`,
+//! `Ā_iᵀX + XĀ_i = A_iᵀX + XA_i − CᵀY_iᵀ − Y_iC`. So the printed LMI is consistent with the
+//! inequalities it came from and is a genuine LMI. Test `schur_complement_matches_eq_23`
+//! checks the equivalence numerically against Ψ_i of (23).
+//!
+//! # Defaults and what they neglect
+//!
+//! * `C_z = I`: the performance output is the whole error (v and ω).
+//! * `ΔB1 = H F E` with `H = h_scale · B1` (0.1) and `E = e` (1): the friction-input gain is
+//!   known to ±10 %.
+//! * `U = u I` with **u = 0 by default. That neglects the premise-mismatch term
+//!   `d = Σ (μ_i(ξ) − μ_i(ξ̂)) A_i x` completely.** The certificate then covers the error
+//!   dynamics with the premises taken as known, not the observer that runs on estimated
+//!   premises. An honest U (see [`honest_u`]) makes the LMI infeasible for this model: a pure
+//!   v error is invisible to `C = [0 1]`, and the (1,1) entry of (24) after the Schur complement
+//!   of the ε1 block needs `2 A_i[0,0] x11 + 1 + ε1 u + x11²/ε1 < 0`. The best ε1 gives
+//!   `−2 g f_v,min x11 + 2 √u x11 + 1 < 0`, so feasibility needs the Lipschitz constant √u below
+//!   `g f_v,min` (about 0.13 1/s on dry asphalt, against a sampled √u in the hundreds).
+//! * With u = 0, ε1 only ever helps (the `−ε1 I` block costs nothing), so the infimum is at
+//!   ε1 → ∞ and is not attained. ε1 is therefore capped at [`DesignOptions::eps1_max`]; at the
+//!   cap the neglected remainder `XX/ε1` is tiny against `C_zᵀC_z = I`.
+//!
+//! # Pole region (D-stability)
+//!
+//! Minimising γ alone leaves the gains free: equally optimal L_i range from moderate to
+//! thousands of 1/s, too fast for a 100 Hz–1 kHz loop. So every rule also satisfies the disk
+//! LMI with the same X (centre `c = −q`, radius r):
+//!
+//! ```text
+//! [ −r X            q X + X A_i − Y_i C ]
+//! [ q X + A_iᵀX − CᵀY_iᵀ       −r X     ]  < 0.
+//! ```
+//!
+//! Derivation: the eigenvalues of `Ā = A_i − L_i C` lie in the open disk iff those of
+//! `M = (Ā + qI)/r` lie in the open unit disk iff there is `X > 0` with `MᵀXM − X < 0` (the
+//! discrete Lyapunov inequality for `V = eᵀXe`). Its Schur complement is
+//! `[[−X, MᵀX], [XM, −X]] < 0`; multiplying by r and swapping the two block rows and columns
+//! (a congruence) gives the matrix above, with `XĀ = X A_i − Y_i C` affine in the variables.
+//!
+//! The default disk has centre −50 1/s and radius 50 1/s: every error pole has
+//! `|λ| < 100 1/s` and real part < 0. Under forward Euler at 100 Hz that disk maps to the disk
+//! of centre 0.5 and radius 0.5 in the z-plane, well inside the unit circle (at 1 kHz it is a
+//! small disk near z = 1), so the gains can run at any rate in that band. The disk cannot make
+//! the v error faster: `A_i − L_i C` is upper triangular with the fixed eigenvalue
+//! `A_i[0,0] = −g f_v` (v is only detectable, not observable, through C = [0 1]).
+//!
+//! # Numerics
+//!
+//! Strict inequalities become `≤ −δ I` (and `X ≥ δ I`) with δ = [`DesignOptions::margin`];
+//! δ is measured against `C_zᵀC_z = I`, which fixes the scale of X. clarabel equilibrates the
+//! rows itself, which copes with the O(10–50) entries of A_i and B1. Only
+//! [`SolverStatus::Solved`] is accepted. The certificate of every returned design is recomputed
+//! here with nalgebra from the stored X, L_i (so `Y_i = X L_i`), ε1, ε2 and `ρ = γ²`, not read
+//! from the solver.
+
+// Links the system OpenBLAS/LAPACK that clarabel's SDP cone calls.
+use openblas_src as _;
+
+use std::fmt;
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use nalgebra::{DMatrix, Matrix2, SymmetricEigen, Vector2};
+
+use crate::ModelError;
+use crate::fuzzy::{TsModel, premise_at};
+use crate::gains::{Certificate, DesignSettings, Gains};
+use crate::tyre::Tyre;
+
+/// How the design problem is posed. Validated by [`DesignOptions::validate`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DesignOptions {
+    /// `U = u I`, the bound `dᵀd ≤ eᵀUe` on the premise-mismatch term d. The default 0
+    /// neglects d (see the module docs); [`honest_u`] gives the value the model really needs.
+    pub u: f64,
+    /// `H = h_scale · B1` in `ΔB1 = H F E`.
+    pub h_scale: f64,
+    /// `E` in `ΔB1 = H F E`.
+    pub e: f64,
+    /// Radius r of the pole-region disk, 1/s.
+    pub pole_radius: f64,
+    /// Centre of the pole-region disk on the real axis, 1/s (negative).
+    pub pole_center: f64,
+    /// Margin δ that turns the strict inequalities into `≤ −δ I` and `X ≥ δ I`.
+    pub margin: f64,
+    /// Upper bound on ε1, imposed for u ≤ 1 (with u = 0 the optimum is at ε1 → ∞; for
+    /// u > 1 the ε1 u term bounds ε1 by itself).
+    pub eps1_max: f64,
+    /// Interior-point iteration limit.
+    pub max_iter: u32,
+}
+
+impl Default for DesignOptions {
+    fn default() -> Self {
+        Self {
+            u: 0.0,
+            h_scale: 0.1,
+            e: 1.0,
+            pole_radius: 50.0,
+            pole_center: -50.0,
+            margin: 1e-3,
+            eps1_max: 1e6,
+            max_iter: 200,
+        }
+    }
+}
+
+impl DesignOptions {
+    /// Checks that every number is finite, `u, h_scale, e ≥ 0`, `margin, pole_radius > 0`,
+    /// `eps1_max > margin`, and that the disk lies in the closed left half-plane
+    /// (`pole_center ≤ −pole_radius`).
+    pub fn validate(&self) -> Result<(), DesignError> {
+        let bad = |name: &'static str, value: f64, reason: &'static str| {
+            Err(DesignError::InvalidOptions {
+                name,
+                value,
+                reason,
+            })
+        };
+        for (name, value) in [
+            ("u", self.u),
+            ("h_scale", self.h_scale),
+            ("e", self.e),
+            ("pole_radius", self.pole_radius),
+            ("pole_center", self.pole_center),
+            ("margin", self.margin),
+            ("eps1_max", self.eps1_max),
+        ] {
+            if !value.is_finite() {
+                return bad(name, value, "must be finite");
+            }
+        }
+        for (name, value) in [("u", self.u), ("h_scale", self.h_scale), ("e", self.e)] {
+            if value < 0.0 {
+                return bad(name, value, "must be >= 0");
+            }
+        }
+        if self.margin <= 0.0 {
+            return bad("margin", self.margin, "must be > 0");
+        }
+        if self.pole_radius <= 0.0 {
+            return bad("pole_radius", self.pole_radius, "must be > 0");
+        }
+        if self.pole_center > -self.pole_radius {
+            return bad(
+                "pole_center",
+                self.pole_center,
+                "must be <= -pole_radius (disk in the left half-plane)",
+            );
+        }
+        if self.eps1_max <= self.margin {
+            return bad("eps1_max", self.eps1_max, "must be > margin");
+        }
+        if self.max_iter == 0 {
+            return bad("max_iter", 0.0, "must be > 0");
+        }
+        Ok(())
+    }
+
+    /// The options a gains file was designed with (margin, cap and iteration limit at their
+    /// defaults: they do not enter the matrices of the certificate).
+    pub fn from_settings(settings: &DesignSettings) -> Self {
+        Self {
+            u: settings.u,
+            h_scale: settings.h_scale,
+            e: settings.e,
+            pole_radius: settings.pole_radius,
+            pole_center: settings.pole_center,
+            ..Self::default()
+        }
+    }
+
+    /// The part of the options recorded in a gains file.
+    pub fn settings(&self) -> DesignSettings {
+        DesignSettings {
+            u: self.u,
+            h_scale: self.h_scale,
+            e: self.e,
+            pole_radius: self.pole_radius,
+            pole_center: self.pole_center,
+        }
+    }
+}
+
+/// Which matrix of the certificate failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Check {
+    /// X > 0.
+    LyapunovPositive,
+    /// LMI (24) of a rule (0-based index).
+    Hinf {
+        /// Rule index, 0..4.
+        rule: usize,
+    },
+    /// The pole-region LMI of a rule (0-based index).
+    PoleRegion {
+        /// Rule index, 0..4.
+        rule: usize,
+    },
+}
+
+impl fmt::Display for Check {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Check::LyapunovPositive => write!(f, "X > 0"),
+            Check::Hinf { rule } => write!(f, "LMI (24) of rule {}", rule + 1),
+            Check::PoleRegion { rule } => write!(f, "pole-region LMI of rule {}", rule + 1),
+        }
+    }
+}
+
+/// Why a design produced no gains.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DesignError {
+    /// An option is out of range.
+    #[error("invalid design option {name} = {value}: {reason}")]
+    InvalidOptions {
+        /// The option.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The rule it breaks.
+        reason: &'static str,
+    },
+    /// The model, tyre or envelope is unusable.
+    #[error("design model: {0}")]
+    Model(#[from] ModelError),
+    /// The solver proved the LMIs infeasible (possibly at reduced accuracy).
+    #[error("the LMIs are infeasible (solver status {status:?})")]
+    Infeasible {
+        /// clarabel's status: `PrimalInfeasible` or `AlmostPrimalInfeasible`.
+        status: SolverStatus,
+    },
+    /// The solver stopped near a solution but not within tolerance; no gains are returned.
+    #[error("the solve was inaccurate (status {status:?}, objective rho {rho})")]
+    Inaccurate {
+        /// clarabel's status (`AlmostSolved`).
+        status: SolverStatus,
+        /// The objective it reached.
+        rho: f64,
+    },
+    /// The solver failed (iteration/time limit, numerical error, lack of progress, unbounded).
+    #[error("the solver failed with status {status:?}")]
+    SolverFailed {
+        /// clarabel's status.
+        status: SolverStatus,
+    },
+    /// clarabel rejected the problem data.
+    #[error("solver setup: {0}")]
+    Setup(String),
+    /// The solver reported success but the recomputed certificate does not hold.
+    #[error("certificate failed: {which} has eigenvalue {eigenvalue}")]
+    CertificateFailed {
+        /// The matrix that failed.
+        which: Check,
+        /// Its offending eigenvalue (max for the LMIs, min for X).
+        eigenvalue: f64,
+    },
+}
+
+/// A design with the solver-side details that the gains file does not need.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Design {
+    /// The gains, with their recomputed certificate.
+    pub gains: Gains,
+    /// `Y_i = X L_i` as the solver returned them.
+    pub y: [Vector2<f64>; 4],
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Wall time of set-up and solve, seconds.
+    pub solve_time_s: f64,
+}
+
+/// Designs the observer: solves (25) subject to (24) and the pole-region LMIs.
+///
+/// Never returns gains from a solve whose status is not [`SolverStatus::Solved`], and never
+/// returns gains whose recomputed certificate fails. The `tyre` is recorded in the gains
+/// file; the premise bounds are taken from `model` as given.
+pub fn design(model: &TsModel, tyre: &Tyre, options: &DesignOptions) -> Result<Gains, DesignError> {
+    design_detailed(model, tyre, options).map(|d| d.gains)
+}
+
+/// [`design`] with the solver's Y_i, iteration count and time.
+pub fn design_detailed(
+    model: &TsModel,
+    tyre: &Tyre,
+    options: &DesignOptions,
+) -> Result<Design, DesignError> {
+    options.validate()?;
+    validate_model(model)?;
+    tyre.validate()?;
+    let started = Instant::now();
+
+    let problem = Problem::build(model, options);
+    let settings = DefaultSettingsBuilder::<f64>::default()
+        .verbose(std::env::var_os("DESIGN_VERBOSE").is_some())
+        .max_iter(options.max_iter)
+        // The cones are small and dense; splitting them into cliques only adds variables
+        // (and it hid the infeasibility certificate of the zero-slip envelope).
+        .chordal_decomposition_enable(false)
+        .build()
+        .map_err(|e| DesignError::Setup(e.to_string()))?;
+    let p = CscMatrix::<f64>::zeros((VARS, VARS));
+    let mut solver = DefaultSolver::new(
+        &p,
+        &problem.objective,
+        &problem.a,
+        &problem.b,
+        &problem.cones,
+        settings,
+    )
+    .map_err(|e| DesignError::Setup(e.to_string()))?;
+    solver.solve();
+    let status = solver.solution.status;
+    match status {
+        SolverStatus::Solved => {}
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            return Err(DesignError::Infeasible { status });
+        }
+        SolverStatus::AlmostSolved => {
+            return Err(DesignError::Inaccurate {
+                status,
+                rho: solver.solution.obj_val,
+            });
+        }
+        _ => return Err(DesignError::SolverFailed { status }),
+    }
+    let mut vars = Vars::from_slice(&solver.solution.x);
+    vars.eps1 *= problem.eps1_unit;
+    let iterations = solver.solution.iterations;
+
+    let x_inv = vars.x.try_inverse().ok_or(DesignError::CertificateFailed {
+        which: Check::LyapunovPositive,
+        eigenvalue: min_eigenvalue_2(&vars.x),
+    })?;
+    let l = vars.y.map(|y| x_inv * y);
+    let gamma = vars.rho.max(0.0).sqrt();
+    let mut gains = Gains {
+        gamma,
+        x: [
+            [vars.x[(0, 0)], vars.x[(0, 1)]],
+            [vars.x[(1, 0)], vars.x[(1, 1)]],
+        ],
+        l: l.map(|l| [l[0], l[1]]),
+        envelope: model.envelope,
+        bounds: model.bounds,
+        vehicle: model.vehicle,
+        tyre: *tyre,
+        settings: options.settings(),
+        certificate: Certificate {
+            x_min_eigenvalue: f64::NAN,
+            lmi_max_eigenvalues: [f64::NAN; 4],
+            pole_region_max_eigenvalues: Vec::new(),
+            eps1: vars.eps1,
+            eps2: vars.eps2,
+        },
+    };
+    gains.certificate = certify_parts(model, &gains, options)?;
+    Ok(Design {
+        gains,
+        y: vars.y,
+        iterations,
+        solve_time_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// Recomputes the certificate of a gains file from its own numbers (X, L_i, ε1, ε2, γ and
+/// settings): X > 0, each LMI (24) < 0 and each pole-region LMI < 0, with nalgebra.
+pub fn certify(gains: &Gains) -> Result<Certificate, DesignError> {
+    let options = DesignOptions::from_settings(&gains.settings);
+    options.validate()?;
+    let model = gains.model();
+    validate_model(&model)?;
+    certify_parts(&model, gains, &options)
+}
+
+fn certify_parts(
+    model: &TsModel,
+    gains: &Gains,
+    options: &DesignOptions,
+) -> Result<Certificate, DesignError> {
+    let x = Matrix2::new(gains.x[0][0], gains.x[0][1], gains.x[1][0], gains.x[1][1]);
+    let y = gains.l.map(|l| x * Vector2::new(l[0], l[1]));
+    let rho = gains.gamma * gains.gamma;
+    let eps1 = gains.certificate.eps1;
+    let eps2 = gains.certificate.eps2;
+
+    let x_min = min_eigenvalue_2(&x);
+    if x_min.is_nan() || x_min <= 0.0 || x[(0, 1)] != x[(1, 0)] {
+        return Err(DesignError::CertificateFailed {
+            which: Check::LyapunovPositive,
+            eigenvalue: x_min,
+        });
+    }
+    let mut lmi_max = [0.0; 4];
+    for (rule, m) in lmi_matrices(model, &x, &y, eps1, eps2, rho, options)
+        .iter()
+        .enumerate()
+    {
+        let max = max_eigenvalue(m);
+        if max.is_nan() || max >= 0.0 {
+            return Err(DesignError::CertificateFailed {
+                which: Check::Hinf { rule },
+                eigenvalue: max,
+            });
+        }
+        lmi_max[rule] = max;
+    }
+    let mut pole_max = Vec::with_capacity(4);
+    for (rule, m) in pole_region_matrices(model, &x, &y, options)
+        .iter()
+        .enumerate()
+    {
+        let max = max_eigenvalue(m);
+        if max.is_nan() || max >= 0.0 {
+            return Err(DesignError::CertificateFailed {
+                which: Check::PoleRegion { rule },
+                eigenvalue: max,
+            });
+        }
+        pole_max.push(max);
+    }
+    Ok(Certificate {
+        x_min_eigenvalue: x_min,
+        lmi_max_eigenvalues: lmi_max,
+        pole_region_max_eigenvalues: pole_max,
+        eps1,
+        eps2,
+    })
+}
+
+/// The four 10×10 matrices of LMI (24) at given values of the decision variables (`rho` = γ²).
+///
+/// Row/column order: e (2), w (1), n (1), w̄ (2), ñ (1), the ε1 block (2), the ε2 block (1).
+/// A design is certified when every one of them is negative definite.
+pub fn lmi_matrices(
+    model: &TsModel,
+    x: &Matrix2<f64>,
+    y: &[Vector2<f64>; 4],
+    eps1: f64,
+    eps2: f64,
+    rho: f64,
+    options: &DesignOptions,
+) -> [DMatrix<f64>; 4] {
+    std::array::from_fn(|i| lmi_matrix(model, i, x, &y[i], eps1, eps2, rho, options))
+}
+
+/// Index of each block's first row in the matrix of (24).
+const E: usize = 0;
+const W: usize = 2;
+const N: usize = 3;
+const WBAR: usize = 4;
+const NTILDE: usize = 6;
+const EPS1: usize = 7;
+const EPS2: usize = 9;
+/// Size of the matrix of (24).
+pub const LMI_SIZE: usize = 10;
+
+#[allow(clippy::too_many_arguments)]
+fn lmi_matrix(
+    model: &TsModel,
+    rule: usize,
+    x: &Matrix2<f64>,
+    y: &Vector2<f64>,
+    eps1: f64,
+    eps2: f64,
+    rho: f64,
+    options: &DesignOptions,
+) -> DMatrix<f64> {
+    let a = model.a[rule];
+    let c = model.c;
+    let cz_t_cz = Matrix2::identity();
+    let h = model.b1 * options.h_scale;
+    let theta = a.transpose() * x + x * a - c.transpose() * y.transpose() - y * c
+        + Matrix2::identity() * (eps1 * options.u)
+        + cz_t_cz;
+
+    let mut m = DMatrix::zeros(LMI_SIZE, LMI_SIZE);
+    let mut put = |row: usize, col: usize, value: f64| {
+        m[(row, col)] = value;
+        m[(col, row)] = value;
+    };
+    let xb1 = x * model.b1;
+    let xb2 = x * model.b2;
+    let xh = x * h;
+    for r in 0..2 {
+        for c in 0..2 {
+            put(E + r, E + c, theta[(r, c)]);
+            put(E + r, WBAR + c, x[(r, c)]);
+            put(E + r, EPS1 + c, x[(r, c)]);
+        }
+        put(E + r, W, xb1[r]);
+        put(E + r, N, -y[r]);
+        put(E + r, NTILDE, xb2[r]);
+        put(E + r, EPS2, xh[r]);
+    }
+    put(W, W, -rho + eps2 * options.e * options.e);
+    put(N, N, -rho);
+    put(WBAR, WBAR, -rho);
+    put(WBAR + 1, WBAR + 1, -rho);
+    put(NTILDE, NTILDE, -rho);
+    put(EPS1, EPS1, -eps1);
+    put(EPS1 + 1, EPS1 + 1, -eps1);
+    put(EPS2, EPS2, -eps2);
+    m
+}
+
+/// The four 4×4 pole-region LMIs `[[−rX, qX + XA_i − Y_iC], [*, −rX]]` (centre −q, radius r).
+pub fn pole_region_matrices(
+    model: &TsModel,
+    x: &Matrix2<f64>,
+    y: &[Vector2<f64>; 4],
+    options: &DesignOptions,
+) -> [DMatrix<f64>; 4] {
+    let r = options.pole_radius;
+    let q = -options.pole_center;
+    std::array::from_fn(|i| {
+        let off = x * q + x * model.a[i] - y[i] * model.c;
+        let mut m = DMatrix::zeros(4, 4);
+        for row in 0..2 {
+            for col in 0..2 {
+                m[(row, col)] = -r * x[(row, col)];
+                m[(2 + row, 2 + col)] = -r * x[(row, col)];
+                m[(row, 2 + col)] = off[(row, col)];
+                m[(2 + col, row)] = off[(row, col)];
+            }
+        }
+        m
+    })
+}
+
+/// Samples the smallest u with `dᵀd ≤ u eᵀe` for the premise-mismatch term
+/// `d = Σ (μ_i(ξ) − μ_i(ξ̂)) A_i x` over the envelope: the square of a Lipschitz constant.
+///
+/// Both the true state x and the estimate x̂ range over a grid of the envelope (slip × speed,
+/// ω = v(1 − λ)/R); the premises of x̂ are clamped into the envelope as the observer does. All
+/// ordered grid pairs are tried, and at every grid point small steps in 16 directions catch
+/// the local (Jacobian) limit. A sample gives a lower bound on the true supremum, which is
+/// enough to show the LMI infeasible.
+pub fn honest_u(model: &TsModel, tyre: &Tyre) -> f64 {
+    const N_SLIP: usize = 24;
+    const N_SPEED: usize = 24;
+    const DIRECTIONS: usize = 16;
+    let env = &model.envelope;
+    let veh = &model.vehicle;
+    let radius = veh.wheel_radius_m;
+    let blended_at = |v: f64, omega: f64| {
+        let slip = if v > 0.0 {
+            1.0 - omega * radius / v
+        } else {
+            0.0
+        };
+        let premise = premise_at(tyre, veh, env, slip, v);
+        model.blended(&model.memberships(premise))
+    };
+    let mut states = Vec::with_capacity(N_SLIP * N_SPEED);
+    for i in 0..N_SLIP {
+        let slip = env.slip_min + (env.slip_max - env.slip_min) * i as f64 / (N_SLIP - 1) as f64;
+        for j in 0..N_SPEED {
+            let v = env.speed_min_mps
+                + (env.speed_max_mps - env.speed_min_mps) * j as f64 / (N_SPEED - 1) as f64;
+            let x = Vector2::new(v, v * (1.0 - slip) / radius);
+            states.push((x, blended_at(x[0], x[1])));
+        }
+    }
+    let ratio = |x: &Vector2<f64>, a: &Matrix2<f64>, x_hat: &Vector2<f64>, a_hat: &Matrix2<f64>| {
+        let e2 = (x - x_hat).norm_squared();
+        if e2 > 0.0 {
+            ((a - a_hat) * x).norm_squared() / e2
+        } else {
+            0.0
+        }
+    };
+    let mut u: f64 = 0.0;
+    for (x, a) in &states {
+        for (x_hat, a_hat) in &states {
+            u = u.max(ratio(x, a, x_hat, a_hat));
+        }
+        // Local limit: x̂ = x + h·(cos θ, sin θ), a step well above rounding, well below the grid.
+        let h = 1e-5 * x.norm();
+        for k in 0..DIRECTIONS {
+            let theta = std::f64::consts::TAU * k as f64 / DIRECTIONS as f64;
+            let x_hat = x + Vector2::new(theta.cos(), theta.sin()) * h;
+            let a_hat = blended_at(x_hat[0], x_hat[1]);
+            u = u.max(ratio(x, a, &x_hat, &a_hat));
+        }
+    }
+    u
+}
+
+/// Checks that the model's numbers are usable: vehicle, envelope, finite bounds with width.
+fn validate_model(model: &TsModel) -> Result<(), ModelError> {
+    model.vehicle.validate()?;
+    model.envelope.validate()?;
+    let b = model.bounds;
+    let finite = [b.fv_min, b.fv_max, b.fw_min, b.fw_max]
+        .iter()
+        .all(|v| v.is_finite());
+    if !finite || b.fv_max < b.fv_min || b.fw_max < b.fw_min {
+        return Err(ModelError::DegenerateBounds(b));
+    }
+    let all_finite = model.a.iter().all(|a| a.iter().all(|v| v.is_finite()))
+        && model
+            .b1
+            .iter()
+            .chain(model.b2.iter())
+            .all(|v| v.is_finite());
+    if !all_finite {
+        return Err(ModelError::DegenerateBounds(b));
+    }
+    Ok(())
+}
+
+fn max_eigenvalue(m: &DMatrix<f64>) -> f64 {
+    SymmetricEigen::new(m.clone())
+        .eigenvalues
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+fn min_eigenvalue_2(x: &Matrix2<f64>) -> f64 {
+    SymmetricEigen::new(*x)
+        .eigenvalues
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Number of decision variables: X (3), Y_1..Y_4 (8), ε1, ε2, ρ.
+const VARS: usize = 14;
+const IDX_EPS1: usize = 11;
+const IDX_EPS2: usize = 12;
+const IDX_RHO: usize = 13;
+
+/// Decision variables, unpacked.
+#[derive(Debug, Clone, Copy)]
+struct Vars {
+    x: Matrix2<f64>,
+    y: [Vector2<f64>; 4],
+    eps1: f64,
+    eps2: f64,
+    rho: f64,
+}
+
+impl Vars {
+    /// Layout: x11, x12, x22, y_1 (2), .., y_4 (2), ε1, ε2, ρ.
+    fn from_slice(z: &[f64]) -> Self {
+        let at = |k: usize| z.get(k).copied().unwrap_or(f64::NAN);
+        Self {
+            x: Matrix2::new(at(0), at(1), at(1), at(2)),
+            y: std::array::from_fn(|i| Vector2::new(at(3 + 2 * i), at(4 + 2 * i))),
+            eps1: at(IDX_EPS1),
+            eps2: at(IDX_EPS2),
+            rho: at(IDX_RHO),
+        }
+    }
+
+    fn unit(k: Option<usize>) -> Self {
+        let mut z = [0.0; VARS];
+        if let Some(k) = k {
+            z[k] = 1.0;
+        }
+        Self::from_slice(&z)
+    }
+}
+
+/// The conic program `min qᵀz  s.t.  b − A z ∈ K` in clarabel's form.
+struct Problem {
+    objective: Vec<f64>,
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    /// ε1 = eps1_unit · z[IDX_EPS1].
+    eps1_unit: f64,
+}
+
+/// One affine matrix constraint `G(z) = G0 + Σ z_k G_k ⪰ 0`.
+struct Affine {
+    g0: DMatrix<f64>,
+    gk: Vec<DMatrix<f64>>,
+}
+
+impl Problem {
+    fn build(model: &TsModel, options: &DesignOptions) -> Self {
+        let delta = options.margin;
+        // A large u makes the ε1 pair badly scaled (ε1 u in Θ against −ε1 I, with the best
+        // ε1 ≈ ‖X‖/√u). For u > 1 the solver therefore works with ε̂1 = u ε1 and the ε1 block
+        // rows and columns multiplied by t = √u, a congruence that leaves definiteness alone:
+        // all three entries become O(√u ‖X‖).
+        let (eps1_unit, t) = if options.u > 1.0 {
+            (1.0 / options.u, options.u.sqrt())
+        } else {
+            (1.0, 1.0)
+        };
+        // Every constraint is evaluated through the same functions as the certificate: the
+        // affine maps are read off at z = 0 and at the unit vectors.
+        let eval = |vars: &Vars| -> Vec<DMatrix<f64>> {
+            let mut out = Vec::with_capacity(9);
+            // X − δI ⪰ 0
+            out.push(DMatrix::from_fn(2, 2, |r, c| vars.x[(r, c)]));
+            // −F − δI ⪰ 0 for (24) and for the disks.
+            let eps1 = vars.eps1 * eps1_unit;
+            for mut m in lmi_matrices(model, &vars.x, &vars.y, eps1, vars.eps2, vars.rho, options) {
+                for k in EPS1..EPS1 + 2 {
+                    m.row_mut(k).scale_mut(t);
+                    m.column_mut(k).scale_mut(t);
+                }
+                out.push(-m);
+            }
+            for m in pole_region_matrices(model, &vars.x, &vars.y, options) {
+                out.push(-m);
+            }
+            out
+        };
+        let at_zero = eval(&Vars::unit(None));
+        let mut affine: Vec<Affine> = at_zero
+            .into_iter()
+            .map(|g0| {
+                let n = g0.nrows();
+                Affine {
+                    g0: g0 - DMatrix::identity(n, n) * delta,
+                    gk: Vec::with_capacity(VARS),
+                }
+            })
+            .collect();
+        for k in 0..VARS {
+            for (c, m) in affine.iter_mut().zip(eval(&Vars::unit(Some(k)))) {
+                // The maps are affine, so G_k = G(e_k) − G(0) (the δI shift cancels).
+                let n = m.nrows();
+                let gk = m - (&c.g0 + DMatrix::identity(n, n) * delta);
+                c.gk.push(gk);
+            }
+        }
+
+        let mut rows_i = Vec::new();
+        let mut cols_j = Vec::new();
+        let mut vals = Vec::new();
+        let mut b = Vec::new();
+        let mut cones = Vec::new();
+        for c in &affine {
+            let row0 = b.len();
+            b.extend(svec(&c.g0));
+            for (k, gk) in c.gk.iter().enumerate() {
+                for (offset, v) in svec(gk).into_iter().enumerate() {
+                    if v != 0.0 {
+                        rows_i.push(row0 + offset);
+                        cols_j.push(k);
+                        // s = b − A z = svec(G0) + Σ z_k svec(G_k)  ⇒  A_k = −svec(G_k).
+                        vals.push(-v);
+                    }
+                }
+            }
+            cones.push(SupportedConeT::PSDTriangleConeT(c.g0.nrows()));
+        }
+        // ε1 ≤ eps1_max: with u = 0 the optimum is otherwise at infinity. For u > 1 the ε1 u
+        // term in Θ bounds ε1 near ‖X‖/√u by itself, and the cap (eps1_max·u in scaled units)
+        // would only spoil the scaling, so it is left out.
+        if options.u <= 1.0 {
+            rows_i.push(b.len());
+            cols_j.push(IDX_EPS1);
+            vals.push(1.0);
+            b.push(options.eps1_max);
+            cones.push(SupportedConeT::NonnegativeConeT(1));
+        }
+        // ε1, ε2 ≥ δ are implied by the −ε diagonal entries of (24).
+
+        let mut objective = vec![0.0; VARS];
+        objective[IDX_RHO] = 1.0;
+        let a = CscMatrix::new_from_triplets(b.len(), VARS, rows_i, cols_j, vals);
+        Self {
+            objective,
+            a,
+            b,
+            cones,
+            eps1_unit,
+        }
+    }
+}
+
+/// clarabel's vectorisation of a symmetric matrix for `PSDTriangleConeT`: the upper triangle
+/// column by column, `(0,0), (0,1), (1,1), (0,2), …`, with each off-diagonal entry scaled by √2
+/// so that `⟨svec(A), svec(B)⟩ = tr(AB)` (see `mat_to_svec` in clarabel's
+/// `algebra/dense/matrix_math.rs`).
+fn svec(m: &DMatrix<f64>) -> Vec<f64> {
+    let n = m.nrows();
+    let mut out = Vec::with_capacity(n * (n + 1) / 2);
+    for col in 0..n {
+        for row in 0..=col {
+            if row == col {
+                out.push(m[(row, col)]);
+            } else {
+                out.push((m[(row, col)] + m[(col, row)]) * std::f64::consts::FRAC_1_SQRT_2);
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fuzzy::Envelope;
+    use crate::tyre::Surface;
+    use crate::vehicle::{GRAVITY_MPS2, QuarterVehicle};
+    use nalgebra::{Complex, SMatrix};
+
+    fn setup(surface: Surface) -> (Tyre, TsModel) {
+        let tyre = Tyre::from(surface);
+        let m = TsModel::new(&tyre, QuarterVehicle::default(), Envelope::default()).unwrap();
+        (tyre, m)
+    }
+
+    fn solve(
+        a: &CscMatrix<f64>,
+        b: &[f64],
+        q: &[f64],
+        cones: &[SupportedConeT<f64>],
+    ) -> (SolverStatus, Vec<f64>) {
+        let settings = DefaultSettingsBuilder::<f64>::default()
+            .verbose(false)
+            .build()
+            .unwrap();
+        let p = CscMatrix::<f64>::zeros((q.len(), q.len()));
+        let mut solver = DefaultSolver::new(&p, q, a, b, cones, settings).unwrap();
+        solver.solve();
+        (solver.solution.status, solver.solution.x.clone())
+    }
+
+    /// Dense A (rows = svec entries) to CSC.
+    fn csc(rows: &[Vec<f64>], ncols: usize) -> CscMatrix<f64> {
+        let (mut i, mut j, mut v) = (vec![], vec![], vec![]);
+        for (r, row) in rows.iter().enumerate() {
+            for (c, x) in row.iter().enumerate() {
+                if *x != 0.0 {
+                    i.push(r);
+                    j.push(c);
+                    v.push(*x);
+                }
+            }
+        }
+        CscMatrix::new_from_triplets(rows.len(), ncols, i, j, v)
+    }
+
+    /// Proves the triangle convention: two tiny SDPs whose answers depend on the √2 scaling
+    /// of the off-diagonal entries and on their order.
+    #[test]
+    fn svec_convention_solves_tiny_sdps_with_known_answers() {
+        // (1) min t  s.t.  t I − M ⪰ 0  ⇒  t = λ_max(M). M has distinct off-diagonals so a
+        //     wrong order or scale changes the answer.
+        let m = DMatrix::from_row_slice(3, 3, &[2.0, 1.0, -0.5, 1.0, 0.5, 0.3, -0.5, 0.3, -1.0]);
+        let lambda_max = max_eigenvalue(&m);
+        // s = b − A t = svec(−M) + t svec(I)  ⇒  b = svec(−M), A = −svec(I).
+        let b = svec(&(-&m));
+        let a_rows: Vec<Vec<f64>> = svec(&DMatrix::identity(3, 3))
+            .into_iter()
+            .map(|v| vec![-v])
+            .collect();
+        let (status, t) = solve(
+            &csc(&a_rows, 1),
+            &b,
+            &[1.0],
+            &[SupportedConeT::PSDTriangleConeT(3)],
+        );
+        assert_eq!(status, SolverStatus::Solved);
+        assert!((t[0] - lambda_max).abs() < 1e-6, "{} vs {lambda_max}", t[0]);
+
+        // (2) min x11 + x22  s.t.  [[x11, 1], [1, x22]] ⪰ 0  ⇒  x11 x22 ≥ 1, optimum 2 at (1, 1).
+        //     Without the √2 the constraint would read x11 x22 ≥ 2 or ≥ 1/2.
+        let g0 = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 1.0, 0.0]);
+        let g1 = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]);
+        let g2 = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 1.0]);
+        let (s1, s2) = (svec(&g1), svec(&g2));
+        let a_rows: Vec<Vec<f64>> = (0..3).map(|k| vec![-s1[k], -s2[k]]).collect();
+        let (status, x) = solve(
+            &csc(&a_rows, 2),
+            &svec(&g0),
+            &[1.0, 1.0],
+            &[SupportedConeT::PSDTriangleConeT(2)],
+        );
+        assert_eq!(status, SolverStatus::Solved);
+        assert!(
+            (x[0] - 1.0).abs() < 1e-6 && (x[1] - 1.0).abs() < 1e-6,
+            "{x:?}"
+        );
+    }
+
+    #[test]
+    fn svec_is_the_upper_triangle_by_columns_with_sqrt2() {
+        let m = DMatrix::from_row_slice(3, 3, &[1.0, 2.0, 4.0, 2.0, 3.0, 5.0, 4.0, 5.0, 6.0]);
+        let r2 = std::f64::consts::SQRT_2;
+        let expected = [1.0, 2.0 * r2, 3.0, 4.0 * r2, 5.0 * r2, 6.0];
+        for (a, b) in svec(&m).iter().zip(expected) {
+            assert!((a - b).abs() < 1e-12);
+        }
+        // ⟨svec A, svec B⟩ = tr(AB)
+        let n = DMatrix::from_row_slice(3, 3, &[0.5, -1.0, 0.2, -1.0, 2.0, 0.7, 0.2, 0.7, -3.0]);
+        let dot: f64 = svec(&m).iter().zip(svec(&n)).map(|(a, b)| a * b).sum();
+        assert!((dot - (&m * &n).trace()).abs() < 1e-12);
+    }
+
+    /// Ψ_i of eq. (23), the 7×7 matrix before the Schur complement, built independently of
+    /// [`lmi_matrices`] from L_i (not Y_i).
+    #[allow(clippy::too_many_arguments)]
+    fn psi_23(
+        model: &TsModel,
+        rule: usize,
+        x: &Matrix2<f64>,
+        l: &Vector2<f64>,
+        eps1: f64,
+        eps2: f64,
+        rho: f64,
+        u: f64,
+        h_scale: f64,
+        e: f64,
+    ) -> SMatrix<f64, 7, 7> {
+        let a_bar = model.a[rule] - l * model.c;
+        let h = model.b1 * h_scale;
+        let phi = a_bar.transpose() * x
+            + x * a_bar
+            + x * x / eps1
+            + Matrix2::identity() * (eps1 * u)
+            + x * h * h.transpose() * x / eps2
+            + Matrix2::identity();
+        let mut psi = SMatrix::<f64, 7, 7>::zeros();
+        psi.fixed_view_mut::<2, 2>(0, 0).copy_from(&phi);
+        psi.fixed_view_mut::<2, 1>(0, 2).copy_from(&(x * model.b1));
+        psi.fixed_view_mut::<2, 1>(0, 3).copy_from(&(-(x * l)));
+        psi.fixed_view_mut::<2, 2>(0, 4).copy_from(x);
+        psi.fixed_view_mut::<2, 1>(0, 6).copy_from(&(x * model.b2));
+        let upper = psi;
+        psi += upper.transpose();
+        psi.fixed_view_mut::<2, 2>(0, 0).copy_from(&phi);
+        psi[(2, 2)] = -rho + eps2 * e * e;
+        for k in 3..7 {
+            psi[(k, k)] = -rho;
+        }
+        psi
+    }
+
+    fn max_eig_7(m: &SMatrix<f64, 7, 7>) -> f64 {
+        SymmetricEigen::new(*m).eigenvalues.max()
+    }
+
+    fn eigenvalues_2(m: &Matrix2<f64>) -> [Complex<f64>; 2] {
+        let ev = m.complex_eigenvalues();
+        [ev[0], ev[1]]
+    }
+
+    fn gains_parts(g: &Gains) -> (Matrix2<f64>, [Vector2<f64>; 4]) {
+        let x = Matrix2::new(g.x[0][0], g.x[0][1], g.x[1][0], g.x[1][1]);
+        (x, g.l.map(|l| Vector2::new(l[0], l[1])))
+    }
+
+    #[test]
+    fn dry_asphalt_design_is_feasible_and_its_certificate_holds_independently() {
+        let (tyre, model) = setup(Surface::DryAsphalt);
+        let options = DesignOptions::default();
+        let d = design_detailed(&model, &tyre, &options).expect("dry asphalt must be feasible");
+        let g = &d.gains;
+        assert!(g.gamma.is_finite() && g.gamma > 0.0);
+        g.validate("test").unwrap();
+        let (x, l) = gains_parts(g);
+        let rho = g.gamma * g.gamma;
+        let (eps1, eps2) = (g.certificate.eps1, g.certificate.eps2);
+        assert!(eps1 > 0.0 && eps2 > 0.0 && eps1 <= options.eps1_max * (1.0 + 1e-9));
+
+        // Y_i = X L_i, i.e. L_i = X⁻¹ Y_i (not the paper's Y_i X⁻¹).
+        for (y, l) in d.y.iter().zip(&l) {
+            assert!((x * l - y).norm() < 1e-9 * (1.0 + y.norm()));
+        }
+
+        // X > 0.
+        let x_eigs = SymmetricEigen::new(x).eigenvalues;
+        assert!(x_eigs.min() > 0.0);
+        assert_eq!(x[(0, 1)], x[(1, 0)]);
+
+        for (rule, l_rule) in l.iter().enumerate() {
+            // Eq. (23) before the Schur complement: Ψ_i < 0 (with ε > 0 this is (24) < 0).
+            let psi = psi_23(&model, rule, &x, l_rule, eps1, eps2, rho, 0.0, 0.1, 1.0);
+            let psi_max = max_eig_7(&psi);
+            assert!(psi_max < 0.0, "rule {rule}: Ψ max eigenvalue {psi_max}");
+
+            // The error poles lie in the disk and in the open left half-plane.
+            let a_bar = model.a[rule] - l_rule * model.c;
+            for lambda in eigenvalues_2(&a_bar) {
+                let dist = (lambda - Complex::new(options.pole_center, 0.0)).norm();
+                assert!(
+                    dist < options.pole_radius,
+                    "rule {rule}: pole {lambda} outside disk"
+                );
+                assert!(lambda.re < 0.0);
+            }
+            // Common Lyapunov function: Ā_iᵀX + XĀ_i < 0 for every rule ...
+            let lyap = a_bar.transpose() * x + x * a_bar;
+            assert!(SymmetricEigen::new(lyap).eigenvalues.max() < 0.0);
+        }
+        // ... so every blend Σ μ_i Ā_i is stable too (spot-check a few).
+        for grades in [
+            [0.25; 4],
+            [0.7, 0.1, 0.1, 0.1],
+            [0.0, 0.5, 0.5, 0.0],
+            [0.1, 0.0, 0.0, 0.9],
+        ] {
+            let blend = (0..4).fold(Matrix2::zeros(), |acc, i| {
+                acc + (model.a[i] - l[i] * model.c) * grades[i]
+            });
+            for lambda in eigenvalues_2(&blend) {
+                assert!(lambda.re < 0.0);
+            }
+        }
+
+        // The stored certificate is what a recomputation from the file's numbers gives.
+        let again = certify(g).unwrap();
+        assert_eq!(&again, &g.certificate);
+        for m in lmi_matrices(&model, &x, &l.map(|l| x * l), eps1, eps2, rho, &options) {
+            assert!(max_eigenvalue(&m) < 0.0);
+        }
+    }
+
+    /// lmi_matrices (24) and Ψ (23) agree on definiteness on both sides of the optimum.
+    #[test]
+    fn schur_complement_matches_eq_23() {
+        let (tyre, model) = setup(Surface::WetAsphalt);
+        let options = DesignOptions {
+            u: 1e-3,
+            ..DesignOptions::default()
+        };
+        let g = design(&model, &tyre, &options).unwrap();
+        let (x, l) = gains_parts(&g);
+        let y = l.map(|l| x * l);
+        let (eps1, eps2) = (g.certificate.eps1, g.certificate.eps2);
+        let mut saw = [false; 2];
+        for scale in [1e-3, 0.01, 0.1, 0.5, 0.9, 1.0, 1.1, 2.0, 10.0] {
+            let rho = g.gamma * g.gamma * scale;
+            let big = lmi_matrices(&model, &x, &y, eps1, eps2, rho, &options);
+            for (rule, m24) in big.iter().enumerate() {
+                let psi = psi_23(
+                    &model, rule, &x, &l[rule], eps1, eps2, rho, options.u, 0.1, 1.0,
+                );
+                let neg_24 = max_eigenvalue(m24) < 0.0;
+                let neg_23 = max_eig_7(&psi) < 0.0;
+                assert_eq!(neg_24, neg_23, "rule {rule}, rho scale {scale}");
+                saw[usize::from(neg_24)] = true;
+            }
+        }
+        assert!(
+            saw[0] && saw[1],
+            "the sweep must cross the feasibility boundary"
+        );
+    }
+
+    #[test]
+    fn zero_slip_envelope_is_infeasible() {
+        let tyre = Tyre::from(Surface::DryAsphalt);
+        let env = Envelope {
+            slip_min: 0.0,
+            ..Envelope::default()
+        };
+        let model = TsModel::new(&tyre, QuarterVehicle::default(), env).unwrap();
+        assert_eq!(model.bounds.fv_min, 0.0);
+        match design(&model, &tyre, &DesignOptions::default()) {
+            Err(DesignError::Infeasible { .. }) => {}
+            other => panic!("expected Infeasible, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn honest_u_makes_the_design_infeasible() {
+        for surface in [Surface::DryAsphalt, Surface::WetCobblestone] {
+            let (tyre, model) = setup(surface);
+            let u = honest_u(&model, &tyre);
+            assert!(u.is_finite());
+            // The analytic reason: the Lipschitz constant exceeds g·f_v,min by far.
+            let limit = GRAVITY_MPS2 * model.bounds.fv_min;
+            assert!(
+                u.sqrt() > 10.0 * limit,
+                "{surface:?}: √u {} vs {limit}",
+                u.sqrt()
+            );
+            let options = DesignOptions {
+                u,
+                ..DesignOptions::default()
+            };
+            match design(&model, &tyre, &options) {
+                Err(DesignError::Infeasible { .. }) => {}
+                other => panic!("{surface:?}: expected Infeasible, got {other:?}"),
+            }
+        }
+    }
+
+    /// The feasibility limit √u < g f_v,min is sharp: just below it the LMI is feasible,
+    /// just above it it is not (nothing else in (24) couples to a pure v error that strongly).
+    #[test]
+    fn u_feasibility_limit_is_g_fv_min() {
+        let (tyre, model) = setup(Surface::DryAsphalt);
+        let limit = GRAVITY_MPS2 * model.bounds.fv_min;
+        let with_u = |u: f64| DesignOptions {
+            u,
+            ..DesignOptions::default()
+        };
+        assert!(matches!(
+            design(&model, &tyre, &with_u((1.2 * limit).powi(2))),
+            Err(DesignError::Infeasible { .. })
+        ));
+        assert!(design(&model, &tyre, &with_u((0.5 * limit).powi(2))).is_ok());
+    }
+
+    #[test]
+    fn honest_u_sees_the_local_slope_of_the_premises() {
+        // A pure v error at low speed and small slip moves λ and hence μ/v steeply; u must be at
+        // least the squared finite-difference slope of d there.
+        let (tyre, model) = setup(Surface::DryAsphalt);
+        let veh = model.vehicle;
+        let v: f64 = 5.0;
+        let x = Vector2::new(v, v * 0.9 / veh.wheel_radius_m);
+        let a_of = |s: &Vector2<f64>| {
+            let slip = 1.0 - s[1] * veh.wheel_radius_m / s[0];
+            model.blended(&model.memberships(premise_at(&tyre, &veh, &model.envelope, slip, s[0])))
+        };
+        let x_hat = x + Vector2::new(0.01, 0.0);
+        let d = (a_of(&x) - a_of(&x_hat)) * x;
+        let local = d.norm_squared() / 0.01f64.powi(2);
+        assert!(local > 0.0);
+        assert!(honest_u(&model, &tyre) >= 0.9 * local);
+    }
+
+    #[test]
+    fn gains_round_trip_through_toml() {
+        let (tyre, model) = setup(Surface::WetCobblestone);
+        let g = design(&model, &tyre, &DesignOptions::default()).unwrap();
+        let text = g.to_toml_string().unwrap();
+        let back = Gains::from_toml_str(&text, "round-trip").unwrap();
+        assert_eq!(back, g);
+        assert_eq!(certify(&back).unwrap(), g.certificate);
+    }
+
+    #[test]
+    fn tampered_gains_fail_the_certificate() {
+        let (tyre, model) = setup(Surface::DryAsphalt);
+        let g = design(&model, &tyre, &DesignOptions::default()).unwrap();
+
+        let mut smaller_gamma = g.clone();
+        smaller_gamma.gamma *= 0.5;
+        assert!(matches!(
+            certify(&smaller_gamma),
+            Err(DesignError::CertificateFailed {
+                which: Check::Hinf { .. },
+                ..
+            })
+        ));
+
+        let mut fast = g.clone();
+        fast.l[0] = [fast.l[0][0] * 10.0, fast.l[0][1] * 10.0];
+        assert!(matches!(
+            certify(&fast),
+            Err(DesignError::CertificateFailed { .. })
+        ));
+
+        let mut not_pd = g.clone();
+        not_pd.x[0][0] = -1.0;
+        assert!(matches!(
+            certify(&not_pd),
+            Err(DesignError::CertificateFailed {
+                which: Check::LyapunovPositive,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn invalid_options_are_rejected_before_solving() {
+        let (tyre, model) = setup(Surface::DryAsphalt);
+        let base = DesignOptions::default();
+        base.validate().unwrap();
+        for bad in [
+            DesignOptions { u: -1.0, ..base },
+            DesignOptions {
+                u: f64::NAN,
+                ..base
+            },
+            DesignOptions {
+                h_scale: f64::INFINITY,
+                ..base
+            },
+            DesignOptions { e: -0.1, ..base },
+            DesignOptions {
+                margin: 0.0,
+                ..base
+            },
+            DesignOptions {
+                pole_radius: 0.0,
+                ..base
+            },
+            DesignOptions {
+                pole_center: 10.0,
+                ..base
+            },
+            DesignOptions {
+                pole_center: -20.0,
+                ..base
+            },
+            DesignOptions {
+                eps1_max: 0.0,
+                ..base
+            },
+            DesignOptions {
+                max_iter: 0,
+                ..base
+            },
+        ] {
+            assert!(
+                matches!(
+                    design(&model, &tyre, &bad),
+                    Err(DesignError::InvalidOptions { .. })
+                ),
+                "{bad:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn broken_models_are_model_errors() {
+        let (tyre, mut model) = setup(Surface::DryAsphalt);
+        model.bounds.fv_max = f64::NAN;
+        assert!(matches!(
+            design(&model, &tyre, &DesignOptions::default()),
+            Err(DesignError::Model(_))
+        ));
+        let (tyre, mut model) = setup(Surface::DryAsphalt);
+        model.vehicle.mass_kg = -1.0;
+        assert!(matches!(
+            design(&model, &tyre, &DesignOptions::default()),
+            Err(DesignError::Model(_))
+        ));
+    }
+
+    /// With the disk, the gains stay within what a 100 Hz loop can integrate.
+    #[test]
+    fn pole_region_bounds_the_gains() {
+        let (tyre, model) = setup(Surface::DryAsphalt);
+        let options = DesignOptions::default();
+        let g = design(&model, &tyre, &options).unwrap();
+        for (i, l) in g.l.iter().enumerate() {
+            // a22 − l2 is a pole, so l2 < a22 + 2r.
+            assert!(l[1] < model.a[i][(1, 1)] + 2.0 * options.pole_radius);
+            assert!(l[1] > model.a[i][(1, 1)]);
+        }
+    }
+}
