@@ -1,0 +1,955 @@
+//! The config file: TOML as written by people, validated in one place into a typed [`Config`].
+//!
+//! [`Config::load`] reads the file and checks everything that can be checked without the DBC
+//! and the gains file (units, names, numbers, bus specs); [`crate::Setup::load`] then resolves
+//! the signal names against the DBC and checks the gains against the vehicle.
+//! `systemd/estimatord.toml` documents every key.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::time::Duration;
+
+use canbus::BusSpec;
+use observer::estimators::EstimatorKind;
+use observer::{Envelope, QuarterVehicle, Surface, Tyre};
+use serde::Deserialize;
+
+/// Default bus when neither the config nor the command line names one.
+pub const DEFAULT_BUS: &str = "can:vcan0";
+/// Default period of the one-line counters summary.
+pub const DEFAULT_SUMMARY_INTERVAL_S: f64 = 10.0;
+/// A message is timed out after this many of its periods without a valid frame.
+pub const DEFAULT_TIMEOUT_PERIODS: u64 = 5;
+/// Period assumed for a message whose DBC declares no `GenMsgCycleTime`.
+pub const DEFAULT_PERIOD_MS: u64 = 10;
+
+/// A config that could not be loaded. Each names the file and, where it can, the key.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("config {path}: {source}")]
+    Io {
+        /// The config file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed, has an unknown key or a value of the wrong type.
+    #[error("config {path}: {source}")]
+    Parse {
+        /// The config file.
+        path: PathBuf,
+        /// toml's message (it names the line, column and key).
+        source: Box<toml::de::Error>,
+    },
+    /// A key holds a value that parses but cannot be used.
+    #[error("config {path}: {key}: {reason}")]
+    Invalid {
+        /// The config file.
+        path: PathBuf,
+        /// The key, e.g. `wheel[2].brake_gain_nm_per_bar`.
+        key: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+}
+
+/// One corner of the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Deserialize)]
+pub enum WheelName {
+    /// Front left.
+    FL,
+    /// Front right.
+    FR,
+    /// Rear left.
+    RL,
+    /// Rear right.
+    RR,
+}
+
+impl WheelName {
+    /// All four, in the order the status bits use.
+    pub const ALL: [WheelName; 4] = [WheelName::FL, WheelName::FR, WheelName::RL, WheelName::RR];
+
+    /// `FL`, `FR`, `RL` or `RR`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            WheelName::FL => "FL",
+            WheelName::FR => "FR",
+            WheelName::RL => "RL",
+            WheelName::RR => "RR",
+        }
+    }
+}
+
+impl fmt::Display for WheelName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Unit of a wheel speed signal in the DBC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+pub enum SpeedUnit {
+    /// Angular speed, rad/s (the built-in DBC).
+    #[default]
+    #[serde(rename = "rad/s")]
+    RadPerS,
+    /// Angular speed, revolutions per minute.
+    #[serde(rename = "rpm")]
+    Rpm,
+    /// The wheel's linear (circumferential) speed in km/h; converted with `wheel_radius_m`.
+    #[serde(rename = "km/h")]
+    KmPerH,
+}
+
+impl SpeedUnit {
+    /// Factor from the signal's unit to rad/s for a wheel of radius `radius_m`.
+    pub fn to_radps_factor(self, radius_m: f64) -> f64 {
+        match self {
+            SpeedUnit::RadPerS => 1.0,
+            SpeedUnit::Rpm => std::f64::consts::TAU / 60.0,
+            SpeedUnit::KmPerH => 1.0 / (3.6 * radius_m),
+        }
+    }
+
+    /// As written in the config.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            SpeedUnit::RadPerS => "rad/s",
+            SpeedUnit::Rpm => "rpm",
+            SpeedUnit::KmPerH => "km/h",
+        }
+    }
+}
+
+/// Unit of a brake pressure signal in the DBC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+pub enum PressureUnit {
+    /// bar (the built-in DBC).
+    #[default]
+    #[serde(rename = "bar")]
+    Bar,
+    /// kilopascal.
+    #[serde(rename = "kPa")]
+    KPa,
+    /// megapascal.
+    #[serde(rename = "MPa")]
+    MPa,
+}
+
+impl PressureUnit {
+    /// Factor from the signal's unit to bar.
+    pub const fn to_bar_factor(self) -> f64 {
+        match self {
+            PressureUnit::Bar => 1.0,
+            PressureUnit::KPa => 0.01,
+            PressureUnit::MPa => 10.0,
+        }
+    }
+
+    /// As written in the config.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            PressureUnit::Bar => "bar",
+            PressureUnit::KPa => "kPa",
+            PressureUnit::MPa => "MPa",
+        }
+    }
+}
+
+/// Unit of the longitudinal acceleration signal in the DBC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+pub enum AccelUnit {
+    /// m/s² (the built-in DBC).
+    #[default]
+    #[serde(rename = "m/s2", alias = "m/s^2")]
+    MetrePerS2,
+    /// Multiples of standard gravity (9.80665 m/s²).
+    #[serde(rename = "g")]
+    G,
+}
+
+impl AccelUnit {
+    /// Factor from the signal's unit to m/s².
+    pub const fn to_mps2_factor(self) -> f64 {
+        match self {
+            AccelUnit::MetrePerS2 => 1.0,
+            AccelUnit::G => 9.806_65,
+        }
+    }
+
+    /// As written in the config.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            AccelUnit::MetrePerS2 => "m/s2",
+            AccelUnit::G => "g",
+        }
+    }
+}
+
+/// How the valid wheels' speeds combine into `VehicleSpeed`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Fusion {
+    /// The median of the valid wheels (the mean of the middle two for an even count, so
+    /// the mean for two wheels). One wheel that goes wrong cannot drag it when 3 or 4 are
+    /// valid.
+    #[default]
+    Median,
+    /// The arithmetic mean of the valid wheels.
+    Mean,
+}
+
+impl Fusion {
+    /// As written in the config.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Fusion::Median => "median",
+            Fusion::Mean => "mean",
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The file as written.
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawConfig {
+    gains: PathBuf,
+    dbc: Option<PathBuf>,
+    bus: Option<String>,
+    output_bus: Option<String>,
+    summary_interval_s: Option<f64>,
+    vehicle: QuarterVehicle,
+    #[serde(default)]
+    design: RawDesign,
+    #[serde(default)]
+    estimator: RawEstimator,
+    #[serde(default, rename = "wheel")]
+    wheels: Vec<RawWheel>,
+    accel: Option<RawAccel>,
+    #[serde(default)]
+    outputs: RawOutputs,
+    #[serde(default)]
+    e2e: BTreeMap<String, RawE2e>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDesign {
+    road: Option<String>,
+    tyre: Option<Tyre>,
+    envelope: Option<Envelope>,
+    u: Option<f64>,
+    h_scale: Option<f64>,
+    e: Option<f64>,
+    pole_radius: Option<f64>,
+    pole_center: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEstimator {
+    primary: Option<EstimatorKind>,
+    wheel_timeout_ms: Option<f64>,
+    input_timeout_ms: Option<f64>,
+    fusion: Option<Fusion>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawWheel {
+    name: WheelName,
+    speed_signal: Option<String>,
+    #[serde(default)]
+    speed_unit: SpeedUnit,
+    pressure_signal: Option<String>,
+    #[serde(default)]
+    pressure_unit: PressureUnit,
+    brake_gain_nm_per_bar: f64,
+    corner_speed_signal: Option<String>,
+    slip_signal: Option<String>,
+    valid_signal: Option<String>,
+    speed_timeout_signal: Option<String>,
+    pressure_timeout_signal: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAccel {
+    signal: Option<String>,
+    #[serde(default)]
+    unit: AccelUnit,
+    timeout_signal: Option<String>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOutputs {
+    comparison: Option<bool>,
+    vehicle_speed_signal: Option<String>,
+    vehicle_speed_valid_signal: Option<String>,
+    mode_signal: Option<String>,
+    rejected_frames_signal: Option<String>,
+    linear_speed_signal: Option<String>,
+    nonlinear_speed_signal: Option<String>,
+    ekf_speed_signal: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawE2e {
+    #[serde(default = "yes")]
+    enabled: bool,
+    counter: Option<String>,
+    checksum: Option<String>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+// ---------------------------------------------------------------------------------------------
+// The validated config.
+
+/// A validated config. Paths are absolute or relative to the working directory (already
+/// resolved against the config file's directory).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    /// The config file it came from (for messages).
+    pub path: PathBuf,
+    /// The gains file.
+    pub gains_path: PathBuf,
+    /// The DBC file; `None` for the built-in `vehicle.dbc`.
+    pub dbc_path: Option<PathBuf>,
+    /// Input bus for `run`.
+    pub bus: BusSpec,
+    /// Output bus for `run`; `None` sends on the input bus.
+    pub output_bus: Option<BusSpec>,
+    /// Period of the counters summary in the log; `None` turns it off.
+    pub summary_interval: Option<Duration>,
+    /// The per-wheel quarter vehicle.
+    pub vehicle: QuarterVehicle,
+    /// Inputs of `estimatord design`.
+    pub design: DesignConfig,
+    /// Estimator choice and timing.
+    pub estimator: EstimatorConfig,
+    /// The wheels that exist, in config order (at most one per corner).
+    pub wheels: Vec<WheelConfig>,
+    /// The acceleration input, if the vehicle has one.
+    pub accel: Option<AccelConfig>,
+    /// Output names and switches.
+    pub outputs: OutputsConfig,
+    /// E2E overrides by message name.
+    pub e2e: BTreeMap<String, E2eOverride>,
+}
+
+/// Inputs of the LMI design (`estimatord design`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DesignConfig {
+    /// The tyre/road the design is for.
+    pub tyre: Tyre,
+    /// The operating envelope.
+    pub envelope: Envelope,
+    /// Overrides of the design settings (`None` keeps the core's default).
+    pub u: Option<f64>,
+    /// ΔB1 scale.
+    pub h_scale: Option<f64>,
+    /// E in ΔB1 = H F E.
+    pub e: Option<f64>,
+    /// Pole-region disk radius, 1/s.
+    pub pole_radius: Option<f64>,
+    /// Pole-region disk centre, 1/s.
+    pub pole_center: Option<f64>,
+}
+
+/// Which estimator drives the outputs, and its timing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorConfig {
+    /// The estimator behind `VehicleSpeed`, `CornerSpeed_*` and `Slip_*`.
+    pub primary: EstimatorKind,
+    /// Wheel speed timeout; `None`: 5 periods of the wheel's speed message.
+    pub wheel_timeout: Option<Duration>,
+    /// Brake pressure and acceleration timeout; `None`: 5 periods of their message.
+    pub input_timeout: Option<Duration>,
+    /// How wheels combine into `VehicleSpeed`.
+    pub fusion: Fusion,
+}
+
+/// One wheel that exists on the vehicle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WheelConfig {
+    /// Its corner.
+    pub name: WheelName,
+    /// Wheel speed input signal.
+    pub speed_signal: String,
+    /// Its unit.
+    pub speed_unit: SpeedUnit,
+    /// Brake pressure input signal.
+    pub pressure_signal: String,
+    /// Its unit.
+    pub pressure_unit: PressureUnit,
+    /// K_b in T_b = K_b·P_b, N·m per bar.
+    pub brake_gain_nm_per_bar: f64,
+    /// Output: this wheel observer's velocity.
+    pub corner_speed_signal: String,
+    /// Output: this wheel's slip.
+    pub slip_signal: String,
+    /// Output: validity bit.
+    pub valid_signal: String,
+    /// Output: wheel speed timeout bit.
+    pub speed_timeout_signal: String,
+    /// Output: brake pressure timeout bit.
+    pub pressure_timeout_signal: String,
+}
+
+/// The longitudinal acceleration input.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AccelConfig {
+    /// Input signal.
+    pub signal: String,
+    /// Its unit.
+    pub unit: AccelUnit,
+    /// Output: timeout bit.
+    pub timeout_signal: String,
+}
+
+/// Output signal names and the comparison switch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputsConfig {
+    /// Send the comparison estimators' fused speeds too.
+    pub comparison: bool,
+    /// Fused speed.
+    pub vehicle_speed_signal: String,
+    /// Its validity bit.
+    pub vehicle_speed_valid_signal: String,
+    /// Estimator mode.
+    pub mode_signal: String,
+    /// Rejected input frame count.
+    pub rejected_frames_signal: String,
+    /// Linear observer fused speed (comparison).
+    pub linear_speed_signal: String,
+    /// Nonlinear observer fused speed (comparison).
+    pub nonlinear_speed_signal: String,
+    /// EKF fused speed (comparison).
+    pub ekf_speed_signal: String,
+}
+
+/// E2E of one message, overriding the naming convention.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum E2eOverride {
+    /// The message carries no alive counter or checksum.
+    Disabled,
+    /// Counter and checksum signal names.
+    Signals {
+        /// Alive counter signal.
+        counter: String,
+        /// Checksum signal.
+        checksum: String,
+    },
+}
+
+impl Config {
+    /// Reads and validates a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// Parses and validates config text; `path` locates relative paths and names errors.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let raw: RawConfig = toml::from_str(text).map_err(|source| ConfigError::Parse {
+            path: path.to_path_buf(),
+            source: Box::new(source),
+        })?;
+        validate(raw, path)
+    }
+
+    /// The config file's directory, against which relative paths resolve.
+    pub fn base_dir(&self) -> &Path {
+        base_dir_of(&self.path)
+    }
+
+    /// The wheel at `corner`, if it exists.
+    pub fn wheel(&self, corner: WheelName) -> Option<&WheelConfig> {
+        self.wheels.iter().find(|w| w.name == corner)
+    }
+}
+
+fn base_dir_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
+fn resolve(base: &Path, p: &Path) -> PathBuf {
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base.join(p)
+    }
+}
+
+fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
+    let invalid = |key: &str, reason: String| ConfigError::Invalid {
+        path: path.to_path_buf(),
+        key: key.to_owned(),
+        reason,
+    };
+    let base = base_dir_of(path);
+
+    if raw.gains.as_os_str().is_empty() {
+        return Err(invalid("gains", "must name the gains file".into()));
+    }
+    let gains_path = resolve(base, &raw.gains);
+    let dbc_path = match raw.dbc {
+        Some(p) if p.as_os_str().is_empty() => {
+            return Err(invalid(
+                "dbc",
+                "empty path (leave the key out for the built-in DBC)".into(),
+            ));
+        }
+        Some(p) => Some(resolve(base, &p)),
+        None => None,
+    };
+    let parse_bus =
+        |key: &str, spec: &str| BusSpec::from_str(spec).map_err(|e| invalid(key, e.to_string()));
+    let bus = parse_bus("bus", raw.bus.as_deref().unwrap_or(DEFAULT_BUS))?;
+    let output_bus = match raw.output_bus.as_deref() {
+        Some(spec) => Some(parse_bus("output_bus", spec)?),
+        None => None,
+    };
+    let summary_interval = match raw.summary_interval_s {
+        None => Some(Duration::from_secs_f64(DEFAULT_SUMMARY_INTERVAL_S)),
+        Some(s) if s == 0.0 => None,
+        Some(s) if s.is_finite() && s > 0.0 && s <= 86_400.0 => Some(Duration::from_secs_f64(s)),
+        Some(s) => {
+            return Err(invalid(
+                "summary_interval_s",
+                format!("{s} is not a number of seconds in (0, 86400] (0 turns the summary off)"),
+            ));
+        }
+    };
+
+    raw.vehicle
+        .validate()
+        .map_err(|e| invalid("vehicle", e.to_string()))?;
+    let vehicle = raw.vehicle;
+
+    let design = validate_design(raw.design, &invalid)?;
+    let estimator = validate_estimator(raw.estimator, &invalid)?;
+
+    if raw.wheels.is_empty() {
+        return Err(invalid(
+            "wheel",
+            "no [[wheel]] tables: list each wheel that exists (FL, FR, RL, RR)".into(),
+        ));
+    }
+    let mut wheels: Vec<WheelConfig> = Vec::with_capacity(raw.wheels.len());
+    for (i, w) in raw.wheels.into_iter().enumerate() {
+        let key = |k: &str| format!("wheel[{i}].{k}");
+        if wheels.iter().any(|other| other.name == w.name) {
+            return Err(invalid(
+                &key("name"),
+                format!("wheel {} is listed twice", w.name),
+            ));
+        }
+        let gain = w.brake_gain_nm_per_bar;
+        if !(gain.is_finite() && gain > 0.0) {
+            return Err(invalid(
+                &key("brake_gain_nm_per_bar"),
+                format!("{gain} must be positive and finite (N·m per bar)"),
+            ));
+        }
+        let n = w.name;
+        wheels.push(WheelConfig {
+            name: n,
+            speed_signal: name_or(w.speed_signal, &key("speed_signal"), &invalid, || {
+                format!("WheelSpeed_{n}")
+            })?,
+            speed_unit: w.speed_unit,
+            pressure_signal: name_or(w.pressure_signal, &key("pressure_signal"), &invalid, || {
+                format!("BrakePressure_{n}")
+            })?,
+            pressure_unit: w.pressure_unit,
+            brake_gain_nm_per_bar: gain,
+            corner_speed_signal: name_or(
+                w.corner_speed_signal,
+                &key("corner_speed_signal"),
+                &invalid,
+                || format!("CornerSpeed_{n}"),
+            )?,
+            slip_signal: name_or(w.slip_signal, &key("slip_signal"), &invalid, || {
+                format!("Slip_{n}")
+            })?,
+            valid_signal: name_or(w.valid_signal, &key("valid_signal"), &invalid, || {
+                format!("WheelValid_{n}")
+            })?,
+            speed_timeout_signal: name_or(
+                w.speed_timeout_signal,
+                &key("speed_timeout_signal"),
+                &invalid,
+                || format!("WheelSpeedTimeout_{n}"),
+            )?,
+            pressure_timeout_signal: name_or(
+                w.pressure_timeout_signal,
+                &key("pressure_timeout_signal"),
+                &invalid,
+                || format!("BrakePressureTimeout_{n}"),
+            )?,
+        });
+    }
+
+    let accel = match raw.accel {
+        None => None,
+        Some(a) => Some(AccelConfig {
+            signal: name_or(a.signal, "accel.signal", &invalid, || "LongAccel".into())?,
+            unit: a.unit,
+            timeout_signal: name_or(a.timeout_signal, "accel.timeout_signal", &invalid, || {
+                "LongAccelTimeout".into()
+            })?,
+        }),
+    };
+
+    let o = raw.outputs;
+    let outputs = OutputsConfig {
+        comparison: o.comparison.unwrap_or(false),
+        vehicle_speed_signal: name_or(
+            o.vehicle_speed_signal,
+            "outputs.vehicle_speed_signal",
+            &invalid,
+            || "VehicleSpeed".into(),
+        )?,
+        vehicle_speed_valid_signal: name_or(
+            o.vehicle_speed_valid_signal,
+            "outputs.vehicle_speed_valid_signal",
+            &invalid,
+            || "VehicleSpeedValid".into(),
+        )?,
+        mode_signal: name_or(o.mode_signal, "outputs.mode_signal", &invalid, || {
+            "EstimatorMode".into()
+        })?,
+        rejected_frames_signal: name_or(
+            o.rejected_frames_signal,
+            "outputs.rejected_frames_signal",
+            &invalid,
+            || "RejectedFrames".into(),
+        )?,
+        linear_speed_signal: name_or(
+            o.linear_speed_signal,
+            "outputs.linear_speed_signal",
+            &invalid,
+            || "LinearObserverSpeed".into(),
+        )?,
+        nonlinear_speed_signal: name_or(
+            o.nonlinear_speed_signal,
+            "outputs.nonlinear_speed_signal",
+            &invalid,
+            || "NonlinearObserverSpeed".into(),
+        )?,
+        ekf_speed_signal: name_or(
+            o.ekf_speed_signal,
+            "outputs.ekf_speed_signal",
+            &invalid,
+            || "EkfSpeed".into(),
+        )?,
+    };
+
+    let mut e2e = BTreeMap::new();
+    for (message, r) in raw.e2e {
+        let key = format!("e2e.{message}");
+        let value = match (r.enabled, r.counter, r.checksum) {
+            (false, None, None) => E2eOverride::Disabled,
+            (false, _, _) => {
+                return Err(invalid(
+                    &key,
+                    "enabled = false takes no counter or checksum".into(),
+                ));
+            }
+            (true, Some(counter), Some(checksum))
+                if !counter.is_empty() && !checksum.is_empty() =>
+            {
+                E2eOverride::Signals { counter, checksum }
+            }
+            (true, _, _) => {
+                return Err(invalid(
+                    &key,
+                    "name both `counter` and `checksum`, or set `enabled = false`".into(),
+                ));
+            }
+        };
+        e2e.insert(message, value);
+    }
+
+    Ok(Config {
+        path: path.to_path_buf(),
+        gains_path,
+        dbc_path,
+        bus,
+        output_bus,
+        summary_interval,
+        vehicle,
+        design,
+        estimator,
+        wheels,
+        accel,
+        outputs,
+        e2e,
+    })
+}
+
+fn name_or(
+    given: Option<String>,
+    key: &str,
+    invalid: &impl Fn(&str, String) -> ConfigError,
+    default: impl FnOnce() -> String,
+) -> Result<String, ConfigError> {
+    match given {
+        None => Ok(default()),
+        Some(name) if name.trim().is_empty() || name.trim() != name => {
+            Err(invalid(key, format!("{name:?} is not a signal name")))
+        }
+        Some(name) => Ok(name),
+    }
+}
+
+fn validate_design(
+    d: RawDesign,
+    invalid: &impl Fn(&str, String) -> ConfigError,
+) -> Result<DesignConfig, ConfigError> {
+    let tyre = match (d.road, d.tyre) {
+        (Some(_), Some(_)) => {
+            return Err(invalid(
+                "design",
+                "give either `road` (a preset) or a `[design.tyre]` table, not both".into(),
+            ));
+        }
+        (Some(road), None) => Tyre::from(
+            road.parse::<Surface>()
+                .map_err(|e| invalid("design.road", e.to_string()))?,
+        ),
+        (None, Some(tyre)) => tyre,
+        (None, None) => Tyre::from(Surface::DryAsphalt),
+    };
+    tyre.validate()
+        .map_err(|e| invalid("design.tyre", e.to_string()))?;
+    let envelope = d.envelope.unwrap_or_default();
+    envelope
+        .validate()
+        .map_err(|e| invalid("design.envelope", e.to_string()))?;
+    for (key, value) in [
+        ("design.u", d.u),
+        ("design.h_scale", d.h_scale),
+        ("design.e", d.e),
+        ("design.pole_radius", d.pole_radius),
+        ("design.pole_center", d.pole_center),
+    ] {
+        if let Some(v) = value {
+            if !v.is_finite() {
+                return Err(invalid(key, format!("{v} is not finite")));
+            }
+        }
+    }
+    if let Some(u) = d.u.filter(|u| *u < 0.0) {
+        return Err(invalid("design.u", format!("{u} must be >= 0")));
+    }
+    if let Some(r) = d.pole_radius.filter(|r| *r <= 0.0) {
+        return Err(invalid("design.pole_radius", format!("{r} must be > 0")));
+    }
+    if let Some(c) = d.pole_center.filter(|c| *c > 0.0) {
+        return Err(invalid("design.pole_center", format!("{c} must be <= 0")));
+    }
+    Ok(DesignConfig {
+        tyre,
+        envelope,
+        u: d.u,
+        h_scale: d.h_scale,
+        e: d.e,
+        pole_radius: d.pole_radius,
+        pole_center: d.pole_center,
+    })
+}
+
+fn validate_estimator(
+    e: RawEstimator,
+    invalid: &impl Fn(&str, String) -> ConfigError,
+) -> Result<EstimatorConfig, ConfigError> {
+    let timeout = |key: &str, ms: Option<f64>| match ms {
+        None => Ok(None),
+        Some(ms) if ms.is_finite() && ms >= 1.0 && ms <= 60_000.0 => {
+            Ok(Some(Duration::from_secs_f64(ms / 1000.0)))
+        }
+        Some(ms) => Err(invalid(key, format!("{ms} must be in [1, 60000] ms"))),
+    };
+    Ok(EstimatorConfig {
+        primary: e.primary.unwrap_or(EstimatorKind::Fuzzy),
+        wheel_timeout: timeout("estimator.wheel_timeout_ms", e.wheel_timeout_ms)?,
+        input_timeout: timeout("estimator.input_timeout_ms", e.input_timeout_ms)?,
+        fusion: e.fusion.unwrap_or_default(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) const MINIMAL: &str = r#"
+gains = "gains.toml"
+[vehicle]
+mass_kg = 275.0
+wheel_inertia_kgm2 = 12.891
+wheel_radius_m = 0.25
+[[wheel]]
+name = "FL"
+brake_gain_nm_per_bar = 12.0
+"#;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        Config::from_toml_str(text, Path::new("/etc/estimatord/estimatord.toml"))
+    }
+
+    #[test]
+    fn minimal_config_takes_the_documented_defaults() {
+        let c = parse(MINIMAL).unwrap();
+        assert_eq!(c.gains_path, Path::new("/etc/estimatord/gains.toml"));
+        assert_eq!(c.dbc_path, None);
+        assert_eq!(c.bus, BusSpec::Can("vcan0".into()));
+        assert_eq!(c.output_bus, None);
+        assert_eq!(c.summary_interval, Some(Duration::from_secs(10)));
+        assert_eq!(c.estimator.primary, EstimatorKind::Fuzzy);
+        assert_eq!(c.estimator.fusion, Fusion::Median);
+        assert_eq!(c.estimator.wheel_timeout, None);
+        let w = &c.wheels[0];
+        assert_eq!(w.speed_signal, "WheelSpeed_FL");
+        assert_eq!(w.pressure_signal, "BrakePressure_FL");
+        assert_eq!(w.corner_speed_signal, "CornerSpeed_FL");
+        assert_eq!(w.slip_signal, "Slip_FL");
+        assert_eq!(w.valid_signal, "WheelValid_FL");
+        assert_eq!(w.speed_unit, SpeedUnit::RadPerS);
+        assert_eq!(w.pressure_unit, PressureUnit::Bar);
+        assert!(c.accel.is_none());
+        assert!(!c.outputs.comparison);
+        assert_eq!(c.outputs.vehicle_speed_signal, "VehicleSpeed");
+        assert_eq!(c.design.envelope, Envelope::default());
+    }
+
+    #[test]
+    fn relative_paths_resolve_against_the_config_directory() {
+        let c = Config::from_toml_str(MINIMAL, Path::new("conf/estimatord.toml")).unwrap();
+        assert_eq!(c.gains_path, Path::new("conf/gains.toml"));
+        let c = Config::from_toml_str(MINIMAL, Path::new("estimatord.toml")).unwrap();
+        assert_eq!(c.gains_path, Path::new("./gains.toml"));
+        let text = MINIMAL.replace("\"gains.toml\"", "\"/var/lib/g.toml\"\ndbc = \"my.dbc\"");
+        let c = Config::from_toml_str(&text, Path::new("conf/estimatord.toml")).unwrap();
+        assert_eq!(c.gains_path, Path::new("/var/lib/g.toml"));
+        assert_eq!(c.dbc_path.as_deref(), Some(Path::new("conf/my.dbc")));
+    }
+
+    #[test]
+    fn unknown_keys_are_errors_naming_the_key() {
+        let text = format!("{MINIMAL}\n[estimator]\nprimery = \"ekf\"\n");
+        let e = parse(&text).unwrap_err().to_string();
+        assert!(e.contains("primery"), "{e}");
+        let text = MINIMAL.replace("mass_kg", "mass");
+        assert!(parse(&text).unwrap_err().to_string().contains("mass"));
+    }
+
+    #[test]
+    fn bad_values_name_their_key() {
+        let cases = [
+            (
+                MINIMAL.replace("12.0", "-1.0"),
+                "wheel[0].brake_gain_nm_per_bar",
+            ),
+            (MINIMAL.replace("12.891", "0.0"), "vehicle"),
+            (format!("bus = \"udp:1\"\n{MINIMAL}"), "bus"),
+            (
+                format!("summary_interval_s = -3\n{MINIMAL}"),
+                "summary_interval_s",
+            ),
+            (
+                format!("{MINIMAL}[[wheel]]\nname = \"FL\"\nbrake_gain_nm_per_bar = 1.0\n"),
+                "wheel[1].name",
+            ),
+            (
+                format!("{MINIMAL}[estimator]\nwheel_timeout_ms = 0.1\n"),
+                "estimator.wheel_timeout_ms",
+            ),
+            (
+                format!("{MINIMAL}[design]\nroad = \"lava\"\n"),
+                "design.road",
+            ),
+            (
+                format!(
+                    "{MINIMAL}[design.envelope]\nslip_min = 0.5\nslip_max = 0.1\nspeed_min_mps = 1\nspeed_max_mps = 30\n"
+                ),
+                "design.envelope",
+            ),
+            (
+                format!("{MINIMAL}[e2e.WheelSpeedsFront]\ncounter = \"X\"\n"),
+                "e2e.WheelSpeedsFront",
+            ),
+            (
+                MINIMAL.replace("name = \"FL\"", "name = \"FL\"\nspeed_signal = \" \""),
+                "wheel[0].speed_signal",
+            ),
+        ];
+        for (text, key) in cases {
+            match parse(&text) {
+                Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key, "{text}"),
+                other => panic!("{key}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn wrong_types_and_units_are_parse_errors() {
+        for text in [
+            MINIMAL.replace("name = \"FL\"", "name = \"XX\""),
+            MINIMAL.replace("name = \"FL\"", "name = \"FL\"\nspeed_unit = \"mph\""),
+            MINIMAL.replace("name = \"FL\"", "name = \"FL\"\npressure_unit = \"psi\""),
+            format!("{MINIMAL}[estimator]\nprimary = \"magic\"\n"),
+            MINIMAL.replace("gains = \"gains.toml\"", ""),
+        ] {
+            assert!(
+                matches!(parse(&text), Err(ConfigError::Parse { .. })),
+                "{text}"
+            );
+        }
+    }
+
+    #[test]
+    fn units_convert() {
+        assert_eq!(SpeedUnit::RadPerS.to_radps_factor(0.3), 1.0);
+        assert!((SpeedUnit::Rpm.to_radps_factor(0.3) * 60.0 - std::f64::consts::TAU).abs() < 1e-12);
+        // 36 km/h = 10 m/s on a 0.25 m wheel = 40 rad/s.
+        assert!((36.0 * SpeedUnit::KmPerH.to_radps_factor(0.25) - 40.0).abs() < 1e-12);
+        assert!((250.0 * PressureUnit::KPa.to_bar_factor() - 2.5).abs() < 1e-12);
+        assert!((1.5 * PressureUnit::MPa.to_bar_factor() - 15.0).abs() < 1e-12);
+        assert!((AccelUnit::G.to_mps2_factor() - 9.80665).abs() < 1e-12);
+    }
+
+    #[test]
+    fn e2e_overrides() {
+        let text = format!(
+            "{MINIMAL}[e2e.WheelSpeedsFront]\ncounter = \"A\"\nchecksum = \"B\"\n[e2e.VehicleAccel]\nenabled = false\n"
+        );
+        let c = parse(&text).unwrap();
+        assert_eq!(
+            c.e2e.get("WheelSpeedsFront"),
+            Some(&E2eOverride::Signals {
+                counter: "A".into(),
+                checksum: "B".into()
+            })
+        );
+        assert_eq!(c.e2e.get("VehicleAccel"), Some(&E2eOverride::Disabled));
+    }
+}

@@ -1,0 +1,581 @@
+//! Config roles resolved against the DBC: which frames carry which inputs, which frames the
+//! daemon sends, with what protection and timeouts. Built once at start; `estimatord check`
+//! prints it, and the [`crate::Pipeline`] runs on it.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::time::Duration;
+
+use dbc::{Database, E2e, LookupError, Message, Signal};
+use observer::QuarterVehicle;
+
+use crate::config::{Config, DEFAULT_PERIOD_MS, DEFAULT_TIMEOUT_PERIODS, E2eOverride, WheelName};
+
+/// Most bytes of an output frame (classic CAN).
+pub const MAX_FRAME_LEN: usize = 8;
+
+/// Why the config does not fit the DBC (or the gains).
+#[derive(Debug, thiserror::Error)]
+pub enum MappingError {
+    /// A configured signal name is missing or ambiguous in the DBC.
+    #[error("{key} = {name:?}: {source}")]
+    Signal {
+        /// The config key.
+        key: String,
+        /// The name it holds.
+        name: String,
+        /// Why it does not resolve.
+        source: LookupError,
+    },
+    /// Two roles name the same signal.
+    #[error("{second} and {first} both name signal {name:?}")]
+    SignalReused {
+        /// The signal.
+        name: String,
+        /// The first key naming it.
+        first: String,
+        /// The second.
+        second: String,
+    },
+    /// A message would be both read and sent.
+    #[error("message {message} carries both inputs and outputs ({input_key}, {output_key})")]
+    InputOutputOverlap {
+        /// The message.
+        message: String,
+        /// An input role in it.
+        input_key: String,
+        /// An output role in it.
+        output_key: String,
+    },
+    /// An output message longer than a classic CAN frame.
+    #[error("output message {message} is {size} bytes; classic CAN carries at most 8")]
+    MessageTooLong {
+        /// The message.
+        message: String,
+        /// Its DBC size.
+        size: usize,
+    },
+    /// An input signal that is multiplexed (not supported for roles).
+    #[error("{key} = {name:?} is a multiplexed signal; roles must map to plain signals")]
+    Multiplexed {
+        /// The config key.
+        key: String,
+        /// The signal.
+        name: String,
+    },
+    /// An `[e2e.NAME]` table for a message the DBC does not have.
+    #[error("e2e.{message}: no message of that name in the DBC")]
+    E2eUnknownMessage {
+        /// The name.
+        message: String,
+    },
+    /// An `[e2e.NAME]` table naming unusable counter/checksum signals.
+    #[error("e2e.{message}: {source}")]
+    E2e {
+        /// The message.
+        message: String,
+        /// Why.
+        source: dbc::E2eConfigError,
+    },
+}
+
+/// What an input signal feeds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputRole {
+    /// Wheel speed of wheel `0..wheels.len()` (config order).
+    WheelSpeed(usize),
+    /// Brake pressure of a wheel.
+    BrakePressure(usize),
+    /// Longitudinal acceleration.
+    LongAccel,
+}
+
+/// One mapped input signal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputField {
+    /// Its decoder.
+    pub signal: Signal,
+    /// What it feeds.
+    pub role: InputRole,
+    /// Factor from the signal's unit to the pipeline's (rad/s, bar, m/s²).
+    pub to_si: f64,
+}
+
+/// One input message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputPlan {
+    /// The DBC message (id with the extended flag as in [`Message::id`]).
+    pub message: Message,
+    /// Its E2E protection, if any.
+    pub e2e: Option<E2e>,
+    /// No accepted frame for this long: its inputs are stale and its counter resyncs.
+    pub timeout: Duration,
+    /// The mapped signals.
+    pub fields: Vec<InputField>,
+    /// Output messages (indices into [`Mapping::outputs`], ascending id) sent on each
+    /// frame of this message; empty unless it carries a wheel speed.
+    pub triggers: Vec<usize>,
+}
+
+/// What an output signal carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputRole {
+    /// Fused speed, m/s.
+    VehicleSpeed,
+    /// 1 when at least one wheel is valid.
+    VehicleSpeedValid,
+    /// Estimator mode (0 Init, 1 Tracking, 2 LowSpeed, 3 Degraded, 4 NoWheels).
+    Mode,
+    /// Wrapping count of rejected input frames.
+    RejectedFrames,
+    /// Wheel observer's speed, m/s.
+    CornerSpeed(usize),
+    /// Wheel slip (negative when braking, as the DBC defines it).
+    Slip(usize),
+    /// Wheel validity bit.
+    WheelValid(usize),
+    /// Wheel speed timeout bit.
+    SpeedTimeout(usize),
+    /// Brake pressure timeout bit.
+    PressureTimeout(usize),
+    /// Acceleration timeout bit.
+    AccelTimeout,
+    /// Fused speed of a comparison estimator: 0 linear, 1 nonlinear, 2 EKF.
+    Comparison(usize),
+}
+
+impl OutputRole {
+    fn is_status(self) -> bool {
+        matches!(
+            self,
+            OutputRole::Mode
+                | OutputRole::RejectedFrames
+                | OutputRole::WheelValid(_)
+                | OutputRole::SpeedTimeout(_)
+                | OutputRole::PressureTimeout(_)
+                | OutputRole::AccelTimeout
+        )
+    }
+}
+
+/// One mapped output signal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputField {
+    /// Its encoder.
+    pub signal: Signal,
+    /// What it carries.
+    pub role: OutputRole,
+}
+
+/// One output message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputPlan {
+    /// The DBC message.
+    pub message: Message,
+    /// Its E2E protection, if any.
+    pub e2e: Option<E2e>,
+    /// The payload before the mapped fields are written: zeros, with the SNA value in each
+    /// signal that has one but no role (e.g. the corners of a wheel the vehicle lacks).
+    pub template: [u8; MAX_FRAME_LEN],
+    /// The mapped signals.
+    pub fields: Vec<OutputField>,
+}
+
+/// One configured wheel, resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WheelPlan {
+    /// Its corner.
+    pub name: WheelName,
+    /// K_b, N·m per bar.
+    pub brake_gain_nm_per_bar: f64,
+    /// Id of the message carrying its speed.
+    pub speed_message: u32,
+    /// Id of the message carrying its brake pressure.
+    pub pressure_message: u32,
+    /// Wheel speed timeout.
+    pub speed_timeout: Duration,
+    /// Brake pressure timeout.
+    pub pressure_timeout: Duration,
+}
+
+/// The resolved configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mapping {
+    /// Input messages, ascending id.
+    pub inputs: Vec<InputPlan>,
+    /// Output messages, ascending id.
+    pub outputs: Vec<OutputPlan>,
+    /// Wheels, config order.
+    pub wheels: Vec<WheelPlan>,
+    /// Acceleration message id and timeout, if mapped.
+    pub accel: Option<(u32, Duration)>,
+    /// Output messages sent when a wheel times out (fused speed and status).
+    pub timeout_triggers: Vec<usize>,
+    /// The vehicle the estimators run on.
+    pub vehicle: QuarterVehicle,
+}
+
+impl Mapping {
+    /// Resolves every role of `config` in `db`.
+    pub fn new(config: &Config, db: &Database) -> Result<Self, MappingError> {
+        let mut used: BTreeMap<String, String> = BTreeMap::new();
+        // message id -> (fields, first key), for inputs and outputs separately.
+        let mut inputs: BTreeMap<u32, (Vec<InputField>, String)> = BTreeMap::new();
+        let mut outputs: BTreeMap<u32, (Vec<OutputField>, String)> = BTreeMap::new();
+
+        let mut resolve = |key: String, name: &str| -> Result<(u32, Signal), MappingError> {
+            let r = db
+                .lookup_signal(name)
+                .map_err(|source| MappingError::Signal {
+                    key: key.clone(),
+                    name: name.to_owned(),
+                    source,
+                })?;
+            if let Some(first) = used.get(name) {
+                return Err(MappingError::SignalReused {
+                    name: name.to_owned(),
+                    first: first.clone(),
+                    second: key,
+                });
+            }
+            used.insert(name.to_owned(), key.clone());
+            let signal = db.signal(r).cloned().ok_or_else(|| MappingError::Signal {
+                key: key.clone(),
+                name: name.to_owned(),
+                source: LookupError::NotFound(name.to_owned()),
+            })?;
+            if !matches!(signal.multiplex(), dbc::Multiplex::Plain) {
+                return Err(MappingError::Multiplexed {
+                    key,
+                    name: name.to_owned(),
+                });
+            }
+            Ok((r.message_id, signal))
+        };
+
+        let radius = config.vehicle.wheel_radius_m;
+        let mut wheel_msgs = Vec::with_capacity(config.wheels.len());
+        for (i, w) in config.wheels.iter().enumerate() {
+            let key = |k: &str| format!("wheel[{}].{k}", w.name);
+            let (speed_id, signal) = resolve(key("speed_signal"), &w.speed_signal)?;
+            push_input(
+                &mut inputs,
+                speed_id,
+                key("speed_signal"),
+                InputField {
+                    signal,
+                    role: InputRole::WheelSpeed(i),
+                    to_si: w.speed_unit.to_radps_factor(radius),
+                },
+            );
+            let (pressure_id, signal) = resolve(key("pressure_signal"), &w.pressure_signal)?;
+            push_input(
+                &mut inputs,
+                pressure_id,
+                key("pressure_signal"),
+                InputField {
+                    signal,
+                    role: InputRole::BrakePressure(i),
+                    to_si: w.pressure_unit.to_bar_factor(),
+                },
+            );
+            wheel_msgs.push((speed_id, pressure_id));
+            for (k, name, role) in [
+                (
+                    "corner_speed_signal",
+                    &w.corner_speed_signal,
+                    OutputRole::CornerSpeed(i),
+                ),
+                ("slip_signal", &w.slip_signal, OutputRole::Slip(i)),
+                ("valid_signal", &w.valid_signal, OutputRole::WheelValid(i)),
+                (
+                    "speed_timeout_signal",
+                    &w.speed_timeout_signal,
+                    OutputRole::SpeedTimeout(i),
+                ),
+                (
+                    "pressure_timeout_signal",
+                    &w.pressure_timeout_signal,
+                    OutputRole::PressureTimeout(i),
+                ),
+            ] {
+                let (id, signal) = resolve(key(k), name)?;
+                push_output(&mut outputs, id, key(k), OutputField { signal, role });
+            }
+        }
+        let mut accel_id = None;
+        if let Some(a) = &config.accel {
+            let (id, signal) = resolve("accel.signal".into(), &a.signal)?;
+            push_input(
+                &mut inputs,
+                id,
+                "accel.signal".into(),
+                InputField {
+                    signal,
+                    role: InputRole::LongAccel,
+                    to_si: a.unit.to_mps2_factor(),
+                },
+            );
+            accel_id = Some(id);
+            let (id, signal) = resolve("accel.timeout_signal".into(), &a.timeout_signal)?;
+            push_output(
+                &mut outputs,
+                id,
+                "accel.timeout_signal".into(),
+                OutputField {
+                    signal,
+                    role: OutputRole::AccelTimeout,
+                },
+            );
+        }
+        let o = &config.outputs;
+        let mut global = vec![
+            (
+                "outputs.vehicle_speed_signal",
+                &o.vehicle_speed_signal,
+                OutputRole::VehicleSpeed,
+            ),
+            (
+                "outputs.vehicle_speed_valid_signal",
+                &o.vehicle_speed_valid_signal,
+                OutputRole::VehicleSpeedValid,
+            ),
+            ("outputs.mode_signal", &o.mode_signal, OutputRole::Mode),
+            (
+                "outputs.rejected_frames_signal",
+                &o.rejected_frames_signal,
+                OutputRole::RejectedFrames,
+            ),
+        ];
+        if o.comparison {
+            global.extend([
+                (
+                    "outputs.linear_speed_signal",
+                    &o.linear_speed_signal,
+                    OutputRole::Comparison(0),
+                ),
+                (
+                    "outputs.nonlinear_speed_signal",
+                    &o.nonlinear_speed_signal,
+                    OutputRole::Comparison(1),
+                ),
+                (
+                    "outputs.ekf_speed_signal",
+                    &o.ekf_speed_signal,
+                    OutputRole::Comparison(2),
+                ),
+            ]);
+        }
+        for (key, name, role) in global {
+            let (id, signal) = resolve(key.into(), name)?;
+            push_output(&mut outputs, id, key.into(), OutputField { signal, role });
+        }
+
+        for (id, (_, input_key)) in &inputs {
+            if let Some((_, output_key)) = outputs.get(id) {
+                return Err(MappingError::InputOutputOverlap {
+                    message: message_name(db, *id),
+                    input_key: input_key.clone(),
+                    output_key: output_key.clone(),
+                });
+            }
+        }
+        for message in config.e2e.keys() {
+            if db.message_by_name(message).is_none() {
+                return Err(MappingError::E2eUnknownMessage {
+                    message: message.clone(),
+                });
+            }
+        }
+
+        let mut output_plans = Vec::with_capacity(outputs.len());
+        for (id, (fields, _)) in outputs {
+            let Some(message) = db.message(id) else {
+                continue;
+            };
+            if message.size() > MAX_FRAME_LEN {
+                return Err(MappingError::MessageTooLong {
+                    message: message.name().to_owned(),
+                    size: message.size(),
+                });
+            }
+            let e2e = e2e_of(config, message)?;
+            let mut template = [0u8; MAX_FRAME_LEN];
+            let payload = template.get_mut(..message.size()).unwrap_or_default();
+            for s in message.signals() {
+                let mapped = fields.iter().any(|f| f.signal.name() == s.name());
+                if !mapped && s.not_available_raw().is_some() {
+                    // Fits by construction (the DBC layout was checked against the size).
+                    let _ = s.encode_not_available(payload);
+                }
+            }
+            output_plans.push(OutputPlan {
+                message: message.clone(),
+                e2e,
+                template,
+                fields,
+            });
+        }
+
+        let timeout_of = |message: &Message, given: Option<Duration>| {
+            given.unwrap_or_else(|| {
+                let period_ms = message
+                    .cycle_time_ms()
+                    .filter(|p| *p > 0)
+                    .unwrap_or(DEFAULT_PERIOD_MS);
+                Duration::from_millis(period_ms.saturating_mul(DEFAULT_TIMEOUT_PERIODS))
+            })
+        };
+        let outputs_where = |pred: &dyn Fn(OutputRole) -> bool| -> Vec<usize> {
+            output_plans
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| p.fields.iter().any(|f| pred(f.role)))
+                .map(|(i, _)| i)
+                .collect()
+        };
+        let timeout_triggers = outputs_where(&|r| {
+            matches!(r, OutputRole::VehicleSpeed | OutputRole::VehicleSpeedValid) || r.is_status()
+        });
+
+        let mut input_plans = Vec::with_capacity(inputs.len());
+        for (id, (fields, _)) in inputs {
+            let Some(message) = db.message(id) else {
+                continue;
+            };
+            let e2e = e2e_of(config, message)?;
+            let is_speed = fields
+                .iter()
+                .any(|f| matches!(f.role, InputRole::WheelSpeed(_)));
+            let given = if is_speed {
+                config.estimator.wheel_timeout
+            } else {
+                config.estimator.input_timeout
+            };
+            let wheels_here: Vec<usize> = fields
+                .iter()
+                .filter_map(|f| match f.role {
+                    InputRole::WheelSpeed(w) => Some(w),
+                    _ => None,
+                })
+                .collect();
+            let triggers = if is_speed {
+                outputs_where(&|r| match r {
+                    OutputRole::CornerSpeed(w) | OutputRole::Slip(w) => wheels_here.contains(&w),
+                    OutputRole::VehicleSpeed
+                    | OutputRole::VehicleSpeedValid
+                    | OutputRole::Comparison(_) => true,
+                    other => other.is_status(),
+                })
+            } else {
+                Vec::new()
+            };
+            input_plans.push(InputPlan {
+                timeout: timeout_of(message, given),
+                message: message.clone(),
+                e2e,
+                fields,
+                triggers,
+            });
+        }
+
+        let timeout_for = |id: u32| {
+            input_plans.iter().find(|p| p.message.id() == id).map_or(
+                Duration::from_millis(DEFAULT_PERIOD_MS * DEFAULT_TIMEOUT_PERIODS),
+                |p| p.timeout,
+            )
+        };
+        let wheels = config
+            .wheels
+            .iter()
+            .zip(wheel_msgs)
+            .map(|(w, (speed_message, pressure_message))| WheelPlan {
+                name: w.name,
+                brake_gain_nm_per_bar: w.brake_gain_nm_per_bar,
+                speed_message,
+                pressure_message,
+                speed_timeout: timeout_for(speed_message),
+                pressure_timeout: timeout_for(pressure_message),
+            })
+            .collect();
+        let accel = accel_id.map(|id| (id, timeout_for(id)));
+
+        Ok(Self {
+            inputs: input_plans,
+            outputs: output_plans,
+            wheels,
+            accel,
+            timeout_triggers,
+            vehicle: config.vehicle,
+        })
+    }
+
+    /// The ids the kernel filter lets through: the input messages, nothing else.
+    pub fn input_ids(&self) -> impl Iterator<Item = canbus::CanId> + '_ {
+        self.inputs.iter().filter_map(|p| {
+            let m = &p.message;
+            if m.is_extended() {
+                canbus::CanId::extended(m.arbitration_id())
+            } else {
+                u16::try_from(m.arbitration_id())
+                    .ok()
+                    .and_then(canbus::CanId::standard)
+            }
+        })
+    }
+}
+
+fn push_input(
+    inputs: &mut BTreeMap<u32, (Vec<InputField>, String)>,
+    id: u32,
+    key: String,
+    field: InputField,
+) {
+    inputs
+        .entry(id)
+        .or_insert_with(|| (Vec::new(), key))
+        .0
+        .push(field);
+}
+
+fn push_output(
+    outputs: &mut BTreeMap<u32, (Vec<OutputField>, String)>,
+    id: u32,
+    key: String,
+    field: OutputField,
+) {
+    outputs
+        .entry(id)
+        .or_insert_with(|| (Vec::new(), key))
+        .0
+        .push(field);
+}
+
+fn message_name(db: &Database, id: u32) -> String {
+    db.message(id)
+        .map_or_else(|| format!("{id:#x}"), |m| m.name().to_owned())
+}
+
+fn e2e_of(config: &Config, message: &Message) -> Result<Option<E2e>, MappingError> {
+    match config.e2e.get(message.name()) {
+        None => Ok(message.e2e().copied()),
+        Some(E2eOverride::Disabled) => Ok(None),
+        Some(E2eOverride::Signals { counter, checksum }) => message
+            .e2e_with(counter, checksum)
+            .map(Some)
+            .map_err(|source| MappingError::E2e {
+                message: message.name().to_owned(),
+                source,
+            }),
+    }
+}
+
+impl fmt::Display for InputRole {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            InputRole::WheelSpeed(w) => write!(f, "wheel speed #{w}"),
+            InputRole::BrakePressure(w) => write!(f, "brake pressure #{w}"),
+            InputRole::LongAccel => f.write_str("longitudinal acceleration"),
+        }
+    }
+}

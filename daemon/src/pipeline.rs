@@ -1,0 +1,890 @@
+//! The sans-IO heart of the daemon: frames in, frames out, no clock, no sockets.
+//!
+//! [`Pipeline::on_frame`] takes a received frame with its timestamp and hands every output
+//! frame to a callback; [`Pipeline::on_tick`] advances time without a frame (timeouts). All
+//! time comes from the caller, so replaying a log is deterministic and tests drive time
+//! directly. Nothing on the per-frame path allocates or formats a string (rejections are
+//! logged at most once per second per reason, and only then formatted).
+//!
+//! Per frame:
+//! 1. Unknown ids and remote frames are ignored; error frames are counted.
+//! 2. An input frame is checked: DLC, checksum, alive counter (repeated or skipped is a
+//!    rejection; the counter resyncs after the message has been silent for its timeout),
+//!    then every mapped signal must decode (not SNA, inside the DBC range). A frame failing
+//!    any check is rejected as a whole and counted by reason; nothing of it reaches an
+//!    estimator.
+//! 3. An accepted pressure or acceleration frame updates the held input. An accepted wheel
+//!    speed frame steps that wheel's estimators with dt from the frame timestamps, the
+//!    latest brake pressure (T_b = K_b·P_b) and the latest acceleration while fresh.
+//! 4. Every wheel speed frame, accepted or not, produces one output set stamped with its
+//!    timestamp: the fused speed, the corner speeds of the wheels it carries, the slips,
+//!    the status and (if enabled) the comparison speeds.
+//!
+//! Fusion: `VehicleSpeed` is the median of the valid wheels' estimates (the mean of the
+//! middle two for an even count, hence the mean for two wheels), or their mean with
+//! `fusion = "mean"`. A wheel is valid while its speed frames keep arriving within the
+//! timeout; a timed-out wheel is left out, and re-initialised (v̂ = R·ω) from its first
+//! frame after it resumes. With no valid wheel, `VehicleSpeedValid` = 0 and the speed is SNA.
+//! A wheel going stale also sends the fused speed and status at once, so the bus learns of
+//! it even when every wheel stops.
+//!
+//! Low speed: speeds are magnitudes (a negative wheel speed from a signed DBC signal, i.e.
+//! rolling backwards, is taken as |ω|). Below the gains envelope's `speed_min_mps` the
+//! estimators follow R·ω (their low-speed mode) and slip is sent as 0. An estimate that is
+//! not finite resets the wheel's estimators; values outside a signal's range are clamped and
+//! counted, so no NaN or ∞ ever reaches the encoder.
+
+use canbus::{CanId, Frame, Timestamp};
+use dbc::{CounterStatus, DecodeError, E2e, E2eError, Signal};
+use observer::Gains;
+use observer::estimators::{AnyEstimator, Estimate, Estimator, EstimatorKind, Measurement, Mode};
+
+use crate::config::{Config, Fusion, WheelName};
+use crate::mapping::{InputRole, Mapping, MappingError, OutputRole};
+
+/// The comparison estimators, in `ComparisonSpeeds` order.
+pub const COMPARISON_KINDS: [EstimatorKind; 3] = [
+    EstimatorKind::Linear,
+    EstimatorKind::Nonlinear,
+    EstimatorKind::Ekf,
+];
+
+/// Most mapped signals in one input message (4 speeds + 4 pressures + 1 acceleration fit).
+const MAX_INPUT_FIELDS: usize = 16;
+
+/// Why an input frame was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RejectReason {
+    /// Length differs from the DBC.
+    WrongDlc,
+    /// E2E checksum mismatch.
+    BadChecksum,
+    /// Same alive counter as the previous frame.
+    CounterRepeated,
+    /// Alive counter jumped (frames lost or reordered).
+    CounterSkipped,
+    /// A signal holds its "not available" value.
+    NotAvailable,
+    /// A signal is outside its DBC range (or not finite).
+    OutOfRange,
+}
+
+impl RejectReason {
+    /// Every reason, in counter order.
+    pub const ALL: [RejectReason; 6] = [
+        RejectReason::WrongDlc,
+        RejectReason::BadChecksum,
+        RejectReason::CounterRepeated,
+        RejectReason::CounterSkipped,
+        RejectReason::NotAvailable,
+        RejectReason::OutOfRange,
+    ];
+
+    /// Short name used in logs and summaries.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            RejectReason::WrongDlc => "dlc",
+            RejectReason::BadChecksum => "checksum",
+            RejectReason::CounterRepeated => "counter_repeated",
+            RejectReason::CounterSkipped => "counter_skipped",
+            RejectReason::NotAvailable => "sna",
+            RejectReason::OutOfRange => "range",
+        }
+    }
+
+    const fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// What the pipeline has seen and done since it was built.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Every frame handed to [`Pipeline::on_frame`].
+    pub frames_in: u64,
+    /// Frames produced.
+    pub frames_out: u64,
+    /// Input frames that passed every check.
+    pub accepted: u64,
+    /// Frames with ids the config does not use, and remote frames.
+    pub ignored: u64,
+    /// SocketCAN error frames.
+    pub error_frames: u64,
+    /// Error frames reporting bus-off.
+    pub bus_off: u64,
+    /// Rejected input frames by reason ([`RejectReason::ALL`] order).
+    pub rejected: [u64; 6],
+    /// Wheels that went stale (speed frames stopped).
+    pub wheel_timeouts: u64,
+    /// Brake pressure inputs that went stale.
+    pub pressure_timeouts: u64,
+    /// Acceleration input going stale.
+    pub accel_timeouts: u64,
+    /// Wheels re-initialised after a timeout.
+    pub wheel_resumes: u64,
+    /// Estimators reset because an estimate was not finite.
+    pub estimator_resets: u64,
+    /// Output values clamped into their signal's range (or sent as SNA).
+    pub clamped_outputs: u64,
+}
+
+impl Counters {
+    /// Rejected frames, all reasons.
+    pub fn rejected_total(&self) -> u64 {
+        self.rejected.iter().sum()
+    }
+
+    /// Rejected frames for one reason.
+    pub fn rejected_for(&self, reason: RejectReason) -> u64 {
+        self.rejected.get(reason.index()).copied().unwrap_or(0)
+    }
+}
+
+/// `EstimatorMode` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum StatusMode {
+    /// No wheel has produced an estimate yet.
+    Init = 0,
+    /// Every configured wheel valid and inside the model.
+    Tracking = 1,
+    /// Every wheel valid, at least one below the minimum speed.
+    LowSpeed = 2,
+    /// Some wheels invalid, at least one valid.
+    Degraded = 3,
+    /// No valid wheel.
+    NoWheels = 4,
+}
+
+/// The latest estimate of one wheel, as sent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WheelEstimate {
+    /// v̂ of the primary estimator, m/s, finite and ≥ 0.
+    pub speed_mps: f64,
+    /// λ = (v − ωR)/v of the primary estimator (positive when braking), 0 at low speed.
+    pub slip: f64,
+    /// Below the minimum speed.
+    pub low_speed: bool,
+    /// v̂ of each comparison estimator ([`COMPARISON_KINDS`] order).
+    pub comparison_mps: [f64; 3],
+}
+
+#[derive(Debug, Clone)]
+struct Wheel {
+    name: WheelName,
+    brake_gain_nm_per_bar: f64,
+    speed_timeout_us: u64,
+    pressure_timeout_us: u64,
+    primary: AnyEstimator,
+    comparison: Option<Box<[AnyEstimator; 3]>>,
+    /// Timestamp of the last accepted speed frame.
+    last_speed_us: Option<u64>,
+    /// Fresh: an accepted speed frame within the timeout.
+    valid: bool,
+    speed_timed_out: bool,
+    pressure_bar: f64,
+    last_pressure_us: Option<u64>,
+    pressure_timed_out: bool,
+    estimate: Option<WheelEstimate>,
+}
+
+#[derive(Debug, Clone)]
+struct Input {
+    id: u32,
+    name: String,
+    size: usize,
+    e2e: Option<E2e>,
+    tracker: Option<dbc::CounterTracker>,
+    timeout_us: u64,
+    /// Last frame with this id that passed the DLC check (accepted or not).
+    last_seen_us: Option<u64>,
+    fields: Vec<(Signal, InputRole, f64)>,
+    triggers: Vec<usize>,
+}
+
+#[derive(Debug, Clone)]
+struct Output {
+    can_id: CanId,
+    size: usize,
+    e2e: Option<E2e>,
+    counter: u8,
+    template: [u8; 8],
+    fields: Vec<(Signal, OutputRole)>,
+}
+
+/// Logs at most once per interval per reason, counting what it held back.
+#[derive(Debug, Clone, Default)]
+struct RateLimiter {
+    last_us: [Option<u64>; 6],
+    suppressed: [u64; 6],
+}
+
+/// Interval between two log lines for the same rejection reason.
+const LOG_INTERVAL_US: u64 = 1_000_000;
+
+impl RateLimiter {
+    /// `Some(suppressed since the last line)` when a line may be logged now.
+    fn allow(&mut self, reason: RejectReason, now_us: u64) -> Option<u64> {
+        let i = reason.index();
+        let last = self.last_us.get_mut(i)?;
+        let suppressed = self.suppressed.get_mut(i)?;
+        let due = match *last {
+            None => true,
+            Some(t) => now_us < t || now_us - t >= LOG_INTERVAL_US,
+        };
+        if due {
+            *last = Some(now_us);
+            Some(std::mem::take(suppressed))
+        } else {
+            *suppressed += 1;
+            None
+        }
+    }
+}
+
+/// Why a frame was rejected, with the detail for the log line.
+#[derive(Debug, Clone, Copy)]
+enum Rejection {
+    Dlc { expected: usize, found: usize },
+    Checksum(E2eError),
+    Counter(CounterStatus),
+    Signal(DecodeError, usize),
+}
+
+impl Rejection {
+    fn reason(&self) -> RejectReason {
+        match self {
+            Rejection::Dlc { .. } => RejectReason::WrongDlc,
+            Rejection::Checksum(_) => RejectReason::BadChecksum,
+            Rejection::Counter(CounterStatus::Repeated) => RejectReason::CounterRepeated,
+            Rejection::Counter(_) => RejectReason::CounterSkipped,
+            Rejection::Signal(DecodeError::NotAvailable, _) => RejectReason::NotAvailable,
+            Rejection::Signal(..) => RejectReason::OutOfRange,
+        }
+    }
+}
+
+/// The estimator pipeline. See the module docs.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    inputs: Vec<Input>,
+    outputs: Vec<Output>,
+    timeout_triggers: Vec<usize>,
+    wheels: Vec<Wheel>,
+    accel_timeout_us: Option<u64>,
+    accel_mps2: Option<f64>,
+    last_accel_us: Option<u64>,
+    accel_timed_out: bool,
+    fusion: Fusion,
+    primary: EstimatorKind,
+    counters: Counters,
+    limiter: RateLimiter,
+    /// Time of the first frame: inputs never seen count as timed out from then on.
+    start_us: Option<u64>,
+}
+
+fn micros(d: std::time::Duration) -> u64 {
+    u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
+}
+
+impl Pipeline {
+    /// Builds the pipeline for a config on a DBC, with designed gains.
+    pub fn new(config: &Config, db: &dbc::Database, gains: &Gains) -> Result<Self, MappingError> {
+        let mapping = Mapping::new(config, db)?;
+        Ok(Self::from_mapping(&mapping, config, gains))
+    }
+
+    /// Builds the pipeline from an already resolved mapping.
+    pub fn from_mapping(mapping: &Mapping, config: &Config, gains: &Gains) -> Self {
+        let comparison = config.outputs.comparison;
+        let wheels = mapping
+            .wheels
+            .iter()
+            .map(|w| Wheel {
+                name: w.name,
+                brake_gain_nm_per_bar: w.brake_gain_nm_per_bar,
+                speed_timeout_us: micros(w.speed_timeout),
+                pressure_timeout_us: micros(w.pressure_timeout),
+                primary: AnyEstimator::from_gains(config.estimator.primary, gains),
+                comparison: comparison.then(|| {
+                    Box::new(COMPARISON_KINDS.map(|k| AnyEstimator::from_gains(k, gains)))
+                }),
+                last_speed_us: None,
+                valid: false,
+                speed_timed_out: false,
+                pressure_bar: 0.0,
+                last_pressure_us: None,
+                pressure_timed_out: false,
+                estimate: None,
+            })
+            .collect();
+        let inputs = mapping
+            .inputs
+            .iter()
+            .map(|p| Input {
+                id: p.message.id(),
+                name: p.message.name().to_owned(),
+                size: p.message.size(),
+                e2e: p.e2e,
+                tracker: p.e2e.map(|e| e.counter_tracker()),
+                timeout_us: micros(p.timeout),
+                last_seen_us: None,
+                fields: p
+                    .fields
+                    .iter()
+                    .take(MAX_INPUT_FIELDS)
+                    .map(|f| (f.signal.clone(), f.role, f.to_si))
+                    .collect(),
+                triggers: p.triggers.clone(),
+            })
+            .collect();
+        let outputs = mapping
+            .outputs
+            .iter()
+            .filter_map(|p| {
+                let m = &p.message;
+                let can_id = if m.is_extended() {
+                    CanId::extended(m.arbitration_id())
+                } else {
+                    u16::try_from(m.arbitration_id())
+                        .ok()
+                        .and_then(CanId::standard)
+                }?;
+                Some(Output {
+                    can_id,
+                    size: m.size().min(8),
+                    e2e: p.e2e,
+                    counter: 0,
+                    template: p.template,
+                    fields: p
+                        .fields
+                        .iter()
+                        .map(|f| (f.signal.clone(), f.role))
+                        .collect(),
+                })
+            })
+            .collect();
+        Self {
+            inputs,
+            outputs,
+            timeout_triggers: mapping.timeout_triggers.clone(),
+            wheels,
+            accel_timeout_us: mapping.accel.map(|(_, t)| micros(t)),
+            accel_mps2: None,
+            last_accel_us: None,
+            accel_timed_out: false,
+            fusion: config.estimator.fusion,
+            primary: config.estimator.primary,
+            counters: Counters::default(),
+            limiter: RateLimiter::default(),
+            start_us: None,
+        }
+    }
+
+    /// What happened so far.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// The primary estimator.
+    pub fn primary(&self) -> EstimatorKind {
+        self.primary
+    }
+
+    /// The latest estimate of wheel `corner`, `None` while it is invalid or absent.
+    pub fn wheel_estimate(&self, corner: WheelName) -> Option<WheelEstimate> {
+        self.wheels
+            .iter()
+            .find(|w| w.name == corner && w.valid)
+            .and_then(|w| w.estimate)
+    }
+
+    /// The fused speed over the valid wheels (primary estimator), `None` with no valid wheel.
+    pub fn vehicle_speed_mps(&self) -> Option<f64> {
+        self.fused(|e| e.speed_mps)
+    }
+
+    /// The status mode as it would be sent now.
+    pub fn mode(&self) -> StatusMode {
+        if self.wheels.iter().all(|w| w.estimate.is_none()) {
+            return StatusMode::Init;
+        }
+        let valid = self.wheels.iter().filter(|w| w.valid).count();
+        if valid == 0 {
+            StatusMode::NoWheels
+        } else if valid < self.wheels.len() {
+            StatusMode::Degraded
+        } else if self
+            .wheels
+            .iter()
+            .any(|w| w.estimate.is_some_and(|e| e.low_speed))
+        {
+            StatusMode::LowSpeed
+        } else {
+            StatusMode::Tracking
+        }
+    }
+
+    /// Handles one received frame at `timestamp`, handing each output frame to `out`.
+    /// Outputs carry the input's timestamp (the caller stamps them).
+    pub fn on_frame(&mut self, timestamp: Timestamp, frame: &Frame, out: &mut impl FnMut(Frame)) {
+        let now_us = timestamp.as_micros();
+        self.counters.frames_in += 1;
+        self.start_us.get_or_insert(now_us);
+        let stale = self.check_timeouts(now_us);
+
+        if frame.is_error() {
+            self.counters.error_frames += 1;
+            if frame.error_class().is_some_and(|c| c.is_bus_off()) {
+                self.counters.bus_off += 1;
+                tracing::warn!("CAN controller reports bus-off");
+            }
+            self.emit_timeout_set(stale, out);
+            return;
+        }
+        let dbc_id = if frame.is_extended() {
+            frame.id() | 0x8000_0000
+        } else {
+            frame.id()
+        };
+        let index = match self.inputs.binary_search_by_key(&dbc_id, |i| i.id) {
+            Ok(i) if frame.is_data() => i,
+            _ => {
+                self.counters.ignored += 1;
+                self.emit_timeout_set(stale, out);
+                return;
+            }
+        };
+        let mut values = [0.0f64; MAX_INPUT_FIELDS];
+        match self.check_input(index, now_us, frame.data(), &mut values) {
+            Ok(()) => {
+                self.counters.accepted += 1;
+                self.apply_input(index, now_us, &values);
+            }
+            Err(rejection) => self.reject(index, now_us, rejection),
+        }
+        let triggers = self.inputs.get(index).map_or(0, |i| i.triggers.len());
+        if triggers > 0 {
+            for t in 0..triggers {
+                let Some(&o) = self.inputs.get(index).and_then(|i| i.triggers.get(t)) else {
+                    break;
+                };
+                self.emit(o, out);
+            }
+        } else {
+            self.emit_timeout_set(stale, out);
+        }
+    }
+
+    /// Advances time to `now` without a frame: marks stale inputs, and if a wheel went
+    /// stale sends the fused speed and status at once (stamped `now` by the caller).
+    pub fn on_tick(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
+        let now_us = now.as_micros();
+        if self.start_us.is_none() {
+            return;
+        }
+        let stale = self.check_timeouts(now_us);
+        self.emit_timeout_set(stale, out);
+    }
+
+    fn emit_timeout_set(&mut self, stale: bool, out: &mut impl FnMut(Frame)) {
+        if stale {
+            for t in 0..self.timeout_triggers.len() {
+                if let Some(&o) = self.timeout_triggers.get(t) {
+                    self.emit(o, out);
+                }
+            }
+        }
+    }
+
+    /// Marks inputs stale; true if a wheel became invalid.
+    fn check_timeouts(&mut self, now_us: u64) -> bool {
+        let start = self.start_us.unwrap_or(now_us);
+        let older_than = |last: Option<u64>, timeout_us: u64| {
+            now_us.saturating_sub(last.unwrap_or(start)) > timeout_us
+        };
+        let mut wheel_lost = false;
+        for w in &mut self.wheels {
+            if !w.speed_timed_out && older_than(w.last_speed_us, w.speed_timeout_us) {
+                w.speed_timed_out = true;
+                if w.valid || w.last_speed_us.is_none() {
+                    self.counters.wheel_timeouts += 1;
+                    tracing::warn!(
+                        wheel = w.name.as_str(),
+                        "wheel speed timed out; wheel invalid"
+                    );
+                }
+                wheel_lost |= w.valid;
+                w.valid = false;
+            }
+            if !w.pressure_timed_out && older_than(w.last_pressure_us, w.pressure_timeout_us) {
+                w.pressure_timed_out = true;
+                self.counters.pressure_timeouts += 1;
+                tracing::warn!(
+                    wheel = w.name.as_str(),
+                    "brake pressure timed out; holding last value"
+                );
+            }
+        }
+        if let Some(timeout_us) = self.accel_timeout_us {
+            if !self.accel_timed_out && older_than(self.last_accel_us, timeout_us) {
+                self.accel_timed_out = true;
+                self.accel_mps2 = None;
+                self.counters.accel_timeouts += 1;
+                tracing::warn!("longitudinal acceleration timed out");
+            }
+        }
+        wheel_lost
+    }
+
+    fn check_input(
+        &mut self,
+        index: usize,
+        now_us: u64,
+        data: &[u8],
+        values: &mut [f64; MAX_INPUT_FIELDS],
+    ) -> Result<(), Rejection> {
+        let Some(input) = self.inputs.get_mut(index) else {
+            return Ok(());
+        };
+        if data.len() != input.size {
+            return Err(Rejection::Dlc {
+                expected: input.size,
+                found: data.len(),
+            });
+        }
+        // A message silent for longer than its timeout starts a fresh counter sequence.
+        let silent = input
+            .last_seen_us
+            .is_some_and(|t| now_us.saturating_sub(t) > input.timeout_us);
+        input.last_seen_us = Some(now_us);
+        if let (Some(e2e), Some(tracker)) = (&input.e2e, &mut input.tracker) {
+            let counter = e2e.check(input.id, data).map_err(Rejection::Checksum)?;
+            if silent {
+                tracker.reset();
+            }
+            match tracker.observe(counter) {
+                CounterStatus::Ok | CounterStatus::Resync => {}
+                status => return Err(Rejection::Counter(status)),
+            }
+        }
+        for (i, (signal, _, to_si)) in input.fields.iter().enumerate() {
+            let raw = signal.decode(data).map_err(|e| Rejection::Signal(e, i))?;
+            let value = raw * to_si;
+            if !value.is_finite() {
+                return Err(Rejection::Signal(DecodeError::NotFinite, i));
+            }
+            if let Some(slot) = values.get_mut(i) {
+                *slot = value;
+            }
+        }
+        Ok(())
+    }
+
+    fn reject(&mut self, index: usize, now_us: u64, rejection: Rejection) {
+        let reason = rejection.reason();
+        if let Some(c) = self.counters.rejected.get_mut(reason.index()) {
+            *c += 1;
+        }
+        if let Some(suppressed) = self.limiter.allow(reason, now_us) {
+            let Some(input) = self.inputs.get(index) else {
+                return;
+            };
+            let detail = match rejection {
+                Rejection::Dlc { expected, found } => {
+                    format!("wrong DLC: expected {expected} bytes, found {found}")
+                }
+                Rejection::Checksum(e) => e.to_string(),
+                Rejection::Counter(CounterStatus::Repeated) => "alive counter repeated".into(),
+                Rejection::Counter(CounterStatus::Skipped { expected, found }) => {
+                    format!("alive counter skipped: expected {expected}, found {found}")
+                }
+                Rejection::Counter(s) => format!("alive counter {s:?}"),
+                Rejection::Signal(e, i) => {
+                    let name = input.fields.get(i).map_or("?", |(s, _, _)| s.name());
+                    format!("{name}: {e}")
+                }
+            };
+            tracing::warn!(
+                message = %input.name,
+                id = %format_args!("{:#05x}", input.id & 0x1FFF_FFFF),
+                reason = reason.as_str(),
+                suppressed,
+                "rejected input frame: {detail}"
+            );
+        }
+    }
+
+    fn apply_input(&mut self, index: usize, now_us: u64, values: &[f64; MAX_INPUT_FIELDS]) {
+        let Some(input) = self.inputs.get(index) else {
+            return;
+        };
+        // Pressures and acceleration first, so a frame that carries both a wheel speed and
+        // its pressure steps the estimator with the new pressure.
+        let mut speeds = [None::<(usize, f64)>; 4];
+        let mut n_speeds = 0;
+        for ((_, role, _), value) in input.fields.iter().zip(values.iter()) {
+            match *role {
+                InputRole::BrakePressure(w) => {
+                    if let Some(wheel) = self.wheels.get_mut(w) {
+                        if wheel.pressure_timed_out && wheel.last_pressure_us.is_some() {
+                            tracing::info!(wheel = wheel.name.as_str(), "brake pressure resumed");
+                        }
+                        // A negative gauge reading brakes nothing.
+                        wheel.pressure_bar = value.max(0.0);
+                        wheel.last_pressure_us = Some(now_us);
+                        wheel.pressure_timed_out = false;
+                    }
+                }
+                InputRole::LongAccel => {
+                    self.accel_mps2 = Some(*value);
+                    self.last_accel_us = Some(now_us);
+                    self.accel_timed_out = false;
+                }
+                InputRole::WheelSpeed(w) => {
+                    if let Some(slot) = speeds.get_mut(n_speeds) {
+                        *slot = Some((w, *value));
+                        n_speeds += 1;
+                    }
+                }
+            }
+        }
+        let accel = self.accel_mps2;
+        for (w, omega) in speeds.iter().flatten() {
+            if let Some(wheel) = self.wheels.get_mut(*w) {
+                step_wheel(wheel, now_us, *omega, accel, &mut self.counters);
+            }
+        }
+    }
+
+    fn fused(&self, pick: impl Fn(&WheelEstimate) -> f64) -> Option<f64> {
+        let mut speeds = [0.0f64; 4];
+        let mut n = 0;
+        for w in self.wheels.iter().filter(|w| w.valid) {
+            if let (Some(e), Some(slot)) = (w.estimate.as_ref(), speeds.get_mut(n)) {
+                *slot = pick(e);
+                n += 1;
+            }
+        }
+        fuse(self.fusion, speeds.get_mut(..n).unwrap_or_default())
+    }
+
+    fn value_of(&self, role: OutputRole) -> Option<f64> {
+        let wheel = |w: usize| self.wheels.get(w);
+        let valid_estimate = |w: usize| wheel(w).filter(|w| w.valid).and_then(|w| w.estimate);
+        let bit = |b: bool| Some(if b { 1.0 } else { 0.0 });
+        match role {
+            OutputRole::VehicleSpeed => self.vehicle_speed_mps(),
+            OutputRole::VehicleSpeedValid => bit(self.vehicle_speed_mps().is_some()),
+            OutputRole::Mode => Some(f64::from(self.mode() as u8)),
+            OutputRole::RejectedFrames => Some(self.counters.rejected_total() as f64),
+            OutputRole::CornerSpeed(w) => valid_estimate(w).map(|e| e.speed_mps),
+            // The DBC's sign convention: negative when braking.
+            OutputRole::Slip(w) => valid_estimate(w).map(|e| -e.slip),
+            OutputRole::WheelValid(w) => bit(wheel(w).is_some_and(|w| w.valid)),
+            OutputRole::SpeedTimeout(w) => bit(wheel(w).is_some_and(|w| w.speed_timed_out)),
+            OutputRole::PressureTimeout(w) => bit(wheel(w).is_some_and(|w| w.pressure_timed_out)),
+            OutputRole::AccelTimeout => bit(self.accel_timed_out),
+            OutputRole::Comparison(k) => {
+                let k = k.min(2);
+                self.fused(|e| e.comparison_mps.get(k).copied().unwrap_or(f64::NAN))
+            }
+        }
+    }
+
+    fn emit(&mut self, index: usize, out: &mut impl FnMut(Frame)) {
+        let Some(output) = self.outputs.get(index) else {
+            return;
+        };
+        let mut data = output.template;
+        let payload = data.get_mut(..output.size).unwrap_or_default();
+        let mut clamped = 0;
+        for (signal, role) in &output.fields {
+            let value = match role {
+                // Wraps at the signal's width: a count, not a saturating value.
+                OutputRole::RejectedFrames => {
+                    let modulus = signal.layout().mask().saturating_add(1);
+                    Some((self.counters.rejected_total() % modulus) as f64)
+                }
+                _ => self.value_of(*role),
+            };
+            clamped += encode_value(signal, value, payload);
+        }
+        let Some(output) = self.outputs.get_mut(index) else {
+            return;
+        };
+        if let Some(e2e) = &output.e2e {
+            if e2e
+                .protect(output.can_id.raw(), payload, output.counter)
+                .is_ok()
+            {
+                output.counter = e2e.next_counter(output.counter);
+            }
+        }
+        if let Ok(frame) = Frame::new_data(output.can_id, payload) {
+            self.counters.frames_out += 1;
+            self.counters.clamped_outputs += clamped;
+            out(frame);
+        }
+    }
+}
+
+/// Steps one wheel's estimators on an accepted speed sample.
+fn step_wheel(
+    wheel: &mut Wheel,
+    now_us: u64,
+    omega_radps: f64,
+    accel_mps2: Option<f64>,
+    counters: &mut Counters,
+) {
+    let m = Measurement {
+        // Speeds are magnitudes: rolling backwards brakes like rolling forwards.
+        wheel_speed_radps: omega_radps.abs(),
+        brake_torque_nm: wheel.brake_gain_nm_per_bar * wheel.pressure_bar,
+        long_accel_mps2: accel_mps2,
+    };
+    let fresh = !wheel.valid;
+    if fresh && wheel.last_speed_us.is_some() {
+        counters.wheel_resumes += 1;
+        tracing::info!(
+            wheel = wheel.name.as_str(),
+            "wheel speed resumed; estimators re-initialised"
+        );
+    }
+    let dt_s = match (fresh, wheel.last_speed_us) {
+        (false, Some(last)) if now_us > last => (now_us - last) as f64 * 1e-6,
+        _ => 0.0,
+    };
+    if fresh {
+        wheel.primary.reset(&m);
+        if let Some(c) = wheel.comparison.as_deref_mut() {
+            c.iter_mut().for_each(|e| e.reset(&m));
+        }
+    }
+    let primary = checked_step(&mut wheel.primary, dt_s, &m, counters);
+    let mut comparison_mps = [f64::NAN; 3];
+    if let Some(c) = wheel.comparison.as_deref_mut() {
+        for (slot, e) in comparison_mps.iter_mut().zip(c.iter_mut()) {
+            *slot = checked_step(e, dt_s, &m, counters).speed_mps;
+        }
+    }
+    let low_speed = primary.mode == Mode::LowSpeed;
+    wheel.estimate = Some(WheelEstimate {
+        speed_mps: primary.speed_mps,
+        slip: if low_speed { 0.0 } else { primary.slip },
+        low_speed,
+        comparison_mps,
+    });
+    wheel.last_speed_us = Some(now_us);
+    wheel.valid = true;
+    wheel.speed_timed_out = false;
+}
+
+/// A step whose result is finite and non-negative; a non-finite estimate resets the estimator.
+fn checked_step(
+    e: &mut AnyEstimator,
+    dt_s: f64,
+    m: &Measurement,
+    counters: &mut Counters,
+) -> Estimate {
+    let mut est = e.step(dt_s, m);
+    if !(est.speed_mps.is_finite() && est.slip.is_finite()) {
+        counters.estimator_resets += 1;
+        e.reset(m);
+        est = e.step(0.0, m);
+        if !(est.speed_mps.is_finite() && est.slip.is_finite()) {
+            est.speed_mps = 0.0;
+            est.slip = 0.0;
+            est.mode = Mode::LowSpeed;
+        }
+    }
+    est.speed_mps = est.speed_mps.max(0.0);
+    est.slip = est.slip.clamp(-1.0, 1.0);
+    est
+}
+
+/// Fuses wheel speeds; sorts `speeds` in place. `None` for an empty slice.
+pub fn fuse(fusion: Fusion, speeds: &mut [f64]) -> Option<f64> {
+    if speeds.is_empty() {
+        return None;
+    }
+    let value = match fusion {
+        Fusion::Mean => speeds.iter().sum::<f64>() / speeds.len() as f64,
+        Fusion::Median => {
+            speeds.sort_unstable_by(f64::total_cmp);
+            let n = speeds.len();
+            let hi = speeds.get(n / 2).copied().unwrap_or(0.0);
+            if n % 2 == 1 {
+                hi
+            } else {
+                let lo = speeds.get(n / 2 - 1).copied().unwrap_or(hi);
+                0.5 * (lo + hi)
+            }
+        }
+    };
+    value.is_finite().then_some(value)
+}
+
+/// Encodes `value` (`None`: not available) into `data`, clamping into the signal's range.
+/// Returns 1 when the value had to be clamped or replaced by SNA, else 0.
+fn encode_value(signal: &Signal, value: Option<f64>, data: &mut [u8]) -> u64 {
+    let sna_or_zero = |data: &mut [u8]| {
+        if signal.encode_not_available(data).is_err() {
+            let _ = signal.encode_raw(0, data);
+        }
+    };
+    let Some(value) = value else {
+        sna_or_zero(data);
+        return 0;
+    };
+    if !value.is_finite() {
+        sna_or_zero(data);
+        return 1;
+    }
+    let (lo, hi) = signal.encodable_range();
+    let clamped = value.clamp(lo, hi);
+    if signal.encode(clamped, data).is_ok() {
+        return u64::from(clamped != value);
+    }
+    // Rounding put it on the SNA raw value or past the edge: step one resolution inwards.
+    let inward = if clamped > 0.5 * (lo + hi) {
+        clamped - signal.factor().abs()
+    } else {
+        clamped + signal.factor().abs()
+    };
+    if signal.encode(inward, data).is_err() {
+        sna_or_zero(data);
+    }
+    1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_and_mean() {
+        assert_eq!(fuse(Fusion::Median, &mut []), None);
+        assert_eq!(fuse(Fusion::Median, &mut [3.0]), Some(3.0));
+        assert_eq!(fuse(Fusion::Median, &mut [3.0, 5.0]), Some(4.0));
+        assert_eq!(fuse(Fusion::Median, &mut [9.0, 3.0, 5.0]), Some(5.0));
+        assert_eq!(fuse(Fusion::Median, &mut [100.0, 3.0, 5.0, 4.0]), Some(4.5));
+        assert_eq!(fuse(Fusion::Mean, &mut [100.0, 3.0, 5.0, 4.0]), Some(28.0));
+        assert_eq!(fuse(Fusion::Mean, &mut [f64::NAN]), None);
+    }
+
+    #[test]
+    fn rate_limiter_counts_what_it_holds_back() {
+        let mut r = RateLimiter::default();
+        assert_eq!(r.allow(RejectReason::BadChecksum, 0), Some(0));
+        for t in 1..10 {
+            assert_eq!(r.allow(RejectReason::BadChecksum, t * 1000), None);
+        }
+        // Other reasons are limited separately.
+        assert_eq!(r.allow(RejectReason::WrongDlc, 5000), Some(0));
+        assert_eq!(r.allow(RejectReason::BadChecksum, 1_000_000), Some(9));
+        assert_eq!(r.allow(RejectReason::BadChecksum, 1_000_001), None);
+        // Time going backwards (a spliced log) does not silence it for good.
+        assert_eq!(r.allow(RejectReason::BadChecksum, 10), Some(1));
+    }
+}
