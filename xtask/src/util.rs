@@ -38,9 +38,15 @@ pub fn cargo() -> Command {
     cmd
 }
 
-/// Renders a command for messages: `prog arg1 arg2`.
+/// Renders a command for messages: `prog arg1 arg2` (the program by its file
+/// name: `cargo`, not `/root/.rustup/toolchains/.../cargo`).
 pub fn render(cmd: &Command) -> String {
-    let mut out = cmd.get_program().to_string_lossy().into_owned();
+    let program = Path::new(cmd.get_program());
+    let mut out = program
+        .file_name()
+        .unwrap_or(program.as_os_str())
+        .to_string_lossy()
+        .into_owned();
     for arg in cmd.get_args() {
         out.push(' ');
         out.push_str(&arg.to_string_lossy());
