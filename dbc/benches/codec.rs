@@ -58,6 +58,12 @@ fn bench(c: &mut Criterion) {
     c.bench_function("encode_frame_0x300", |b| {
         b.iter(|| encode_frame(out_msg, black_box(27.78), black_box(7)));
     });
+    let Some(in_msg) = db.message(0x1A0) else {
+        panic!("WheelSpeedsFront missing");
+    };
+    c.bench_function("e2e_check_0x1A0", |b| {
+        b.iter(|| in_msg.check(black_box(&input)));
+    });
     c.bench_function("decode_plus_encode", |b| {
         b.iter(|| {
             tracker.reset();

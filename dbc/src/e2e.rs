@@ -180,7 +180,13 @@ impl CounterTracker {
 
     /// Classifies `counter` (taken modulo the tracker's modulus) against the previous one.
     pub fn observe(&mut self, counter: u8) -> CounterStatus {
-        let found = (u16::from(counter) % self.modulus) as u8;
+        let c = u16::from(counter);
+        // Counters come from a field of the right width, so the division is rarely needed.
+        let found = if c < self.modulus {
+            c
+        } else {
+            c % self.modulus
+        } as u8;
         let Some(last) = self.last else {
             self.last = Some(found);
             return CounterStatus::Resync;
@@ -188,7 +194,8 @@ impl CounterTracker {
         if found == last {
             return CounterStatus::Repeated;
         }
-        let expected = ((u16::from(last) + 1) % self.modulus) as u8;
+        let next = u16::from(last) + 1;
+        let expected = if next >= self.modulus { 0 } else { next as u8 };
         self.last = Some(found);
         if found == expected {
             CounterStatus::Ok
