@@ -130,23 +130,21 @@ pub const BUILTIN: &[(&str, &str)] = &[
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     /// The file could not be read.
-    #[error("cannot read scenario file {file}: {source}")]
+    #[error("cannot read scenario file {file}: {error}")]
     Io {
         /// The path as given.
         file: String,
-        /// The OS error.
-        #[source]
-        source: std::io::Error,
+        /// The OS error (shown in the message, so not chained as a source).
+        error: std::io::Error,
     },
     /// TOML syntax, an unknown or missing key, or a value out of range. toml's message carries
     /// the line, column and a snippet; the key is named in it.
-    #[error("scenario {file}: {source}")]
+    #[error("scenario {file}: {error}")]
     Parse {
         /// Where the text came from.
         file: String,
-        /// The error with its span.
-        #[source]
-        source: toml::de::Error,
+        /// The error with its span (shown in the message, so not chained as a source).
+        error: toml::de::Error,
     },
     /// A rule that spans several keys (duplicate wheels, a fault with two targets, ...).
     #[error("scenario {file}: {key}: {reason}")]
@@ -912,9 +910,9 @@ pub(crate) fn seconds_to_us(s: f64) -> u64 {
 impl Scenario {
     /// Parses and validates scenario text; `file` names the source in errors.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ScenarioError> {
-        let scenario: Scenario = toml::from_str(text).map_err(|source| ScenarioError::Parse {
+        let scenario: Scenario = toml::from_str(text).map_err(|error| ScenarioError::Parse {
             file: file.to_owned(),
-            source,
+            error,
         })?;
         scenario.validate(file)?;
         Ok(scenario)
@@ -923,9 +921,9 @@ impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| ScenarioError::Io {
             file: file.clone(),
-            source,
+            error,
         })?;
         Self::from_toml_str(&text, &file)
     }

@@ -31,7 +31,7 @@ pub const DEFAULT_EPOCH_US: u64 = 1_700_000_000_000_000;
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// The built-in DBC does not parse (a build defect, reported rather than panicking).
-    #[error("vehicle.dbc: {0}")]
+    #[error(transparent)]
     Dbc(#[from] dbc::DbcError),
     /// A message the simulator sends is missing from the DBC.
     #[error("vehicle.dbc has no message {0}")]
@@ -48,22 +48,21 @@ pub enum SimError {
     #[error("vehicle.dbc message {0} has no alive counter and checksum")]
     NotProtected(&'static str),
     /// The vehicle parameters are invalid.
-    #[error("vehicle: {0}")]
+    #[error(transparent)]
     Model(#[from] observer::ModelError),
     /// A signal value could not be encoded.
-    #[error("encoding {signal}: {source}")]
+    #[error("encoding {signal}: {error}")]
     Encode {
         /// The signal.
         signal: String,
-        /// Why.
-        #[source]
-        source: dbc::EncodeError,
+        /// Why (shown in the message, so not chained as a source).
+        error: dbc::EncodeError,
     },
     /// E2E protection failed.
-    #[error("E2E: {0}")]
+    #[error(transparent)]
     E2e(#[from] dbc::E2eError),
     /// The frame could not be built.
-    #[error("frame: {0}")]
+    #[error(transparent)]
     Frame(#[from] canbus::FrameError),
 }
 
@@ -524,9 +523,9 @@ fn encode_message(
             }
             None => signal.encode_not_available(data),
         };
-        result.map_err(|source| SimError::Encode {
+        result.map_err(|error| SimError::Encode {
             signal: signal.name().to_owned(),
-            source,
+            error,
         })?;
     }
 
@@ -568,4 +567,497 @@ fn encode_message(
         frames.push(frame);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::{BUILTIN, ControllerKind, Fault, FaultKind, SensorSpec};
+    use dbc::{CounterStatus, DecodeError, E2eError};
+    use observer::{Surface, TyreModel};
+
+    fn builtin(name: &str) -> Scenario {
+        Scenario::builtin(name).unwrap().unwrap()
+    }
+
+    fn run_all(scenario: &Scenario) -> (Vec<Cycle>, Simulation) {
+        let mut sim = Simulation::new(scenario).unwrap();
+        let mut cycles = Vec::new();
+        while let Some(c) = sim.next_cycle().unwrap() {
+            cycles.push(c);
+        }
+        (cycles, sim)
+    }
+
+    fn db() -> Database {
+        Database::builtin().unwrap()
+    }
+
+    /// Decodes `signal` from every frame of `id` in the run: (cycle time, value or error).
+    fn decode(
+        db: &Database,
+        cycles: &[Cycle],
+        id: u32,
+        signal: &str,
+    ) -> Vec<(f64, Result<f64, DecodeError>)> {
+        let message = db.message(id).unwrap();
+        let signal = message.signal(signal).unwrap();
+        cycles
+            .iter()
+            .flat_map(|c| {
+                c.frames
+                    .iter()
+                    .filter(|f| f.id() == id)
+                    .map(|f| (c.truth.time_s, signal.decode(f.data())))
+            })
+            .collect()
+    }
+
+    fn stats(xs: &[f64]) -> (f64, f64) {
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        (mean, var.sqrt())
+    }
+
+    #[test]
+    fn without_braking_the_speed_stays_constant() {
+        let mut s = builtin("four-wheel");
+        s.controller.kind = ControllerKind::None;
+        s.max_duration_s = 3.0;
+        let (cycles, sim) = run_all(&s);
+        assert_eq!(sim.end_reason(), Some(EndReason::TimeLimit));
+        assert_eq!(cycles.len(), 300);
+        for c in &cycles {
+            assert!((c.truth.vehicle_speed_mps - 30.0).abs() < 1e-9);
+            for w in &c.truth.wheels {
+                assert!((w.wheel_speed_radps - 120.0).abs() < 1e-9);
+                assert_eq!(w.slip, 0.0);
+                assert_eq!(w.brake_torque_nm, 0.0);
+            }
+        }
+        assert!((sim.plant().distance_m - 90.0).abs() < 1e-6);
+        // Measured wheel speeds are the true 120 rad/s plus 0.1 rad/s noise.
+        let speeds: Vec<f64> = decode(&db(), &cycles, 0x1A1, "WheelSpeed_RR")
+            .into_iter()
+            .map(|(_, v)| v.unwrap())
+            .collect();
+        let (mean, std) = stats(&speeds);
+        assert!(
+            (mean - 120.0).abs() < 0.03 && (std - 0.1).abs() < 0.02,
+            "{mean} {std}"
+        );
+    }
+
+    #[test]
+    fn a_locked_wheel_decelerates_the_body_at_mu_of_one() {
+        for surface in [Surface::DryAsphalt, Surface::WetCobblestone, Surface::Snow] {
+            let mut s = builtin("dry-asphalt");
+            s.wheels[0].road = crate::scenario::Road::preset(surface);
+            s.controller.kind = ControllerKind::Ramp;
+            s.controller.ramp_rate_nm_per_s = 1e6;
+            s.controller.ramp_max_torque_nm = 5000.0;
+            let (cycles, _) = run_all(&s);
+            let g = s.vehicle.gravity_mps2;
+            let tyre: observer::Tyre = surface.into();
+            let mut checked = 0;
+            for pair in cycles.windows(2) {
+                let (a, b) = (&pair[0].truth, &pair[1].truth);
+                if a.wheels[0].wheel_speed_radps > 0.0 {
+                    continue;
+                }
+                // Locked over the whole cycle: dv/dt = −g μ(1, v).
+                let v_mid = 0.5 * (a.vehicle_speed_mps + b.vehicle_speed_mps);
+                let measured = (b.vehicle_speed_mps - a.vehicle_speed_mps) / (b.time_s - a.time_s);
+                let expected = -g * tyre.mu(1.0, v_mid);
+                assert!(
+                    (measured - expected).abs() < 1e-3,
+                    "{surface}: {measured} vs {expected}"
+                );
+                assert_eq!(b.wheels[0].slip, 1.0);
+                assert!((b.accel_mps2 + g * b.wheels[0].mu).abs() < 1e-9);
+                checked += 1;
+            }
+            assert!(
+                checked > 50,
+                "{surface}: wheel locked for only {checked} cycles"
+            );
+        }
+    }
+
+    #[test]
+    fn abs_holds_the_slip_band_on_the_paper_scenarios() {
+        for name in ["dry-asphalt", "wet-cobblestone"] {
+            let mut s = builtin(name);
+            // Look at every plant step: a 1 kHz "sensor" makes every step a cycle.
+            s.sensors.rate_hz = 1000.0;
+            let (cycles, sim) = run_all(&s);
+            assert_eq!(sim.end_reason(), Some(EndReason::Stopped));
+            let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+            for c in cycles.iter().filter(|c| c.truth.time_s >= 0.5) {
+                lo = lo.min(c.truth.wheels[0].slip);
+                hi = hi.max(c.truth.wheels[0].slip);
+            }
+            assert!(lo > 0.18 && hi < 0.22, "{name}: slip band {lo}..{hi}");
+        }
+    }
+
+    #[test]
+    fn every_builtin_scenario_runs_to_its_stop() {
+        for (name, _) in BUILTIN {
+            let s = builtin(name);
+            let (cycles, sim) = run_all(&s);
+            assert_eq!(sim.end_reason(), Some(EndReason::Stopped), "{name}");
+            let last = cycles.last().unwrap();
+            assert!(last.truth.vehicle_speed_mps < s.stop_speed_mps, "{name}");
+            // No stop takes longer than braking at a mean friction of 0.03.
+            let bound_s = s.initial_speed_mps / (0.03 * s.vehicle.gravity_mps2);
+            assert!(last.truth.time_s < bound_s.min(s.max_duration_s), "{name}");
+            for c in &cycles {
+                assert!(c.truth.vehicle_speed_mps.is_finite(), "{name}");
+                for w in &c.truth.wheels {
+                    assert!(w.slip.is_finite() && w.mu.is_finite(), "{name}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn same_seed_same_frames_other_seed_other_noise() {
+        let s = builtin("split-mu");
+        let (a, _) = run_all(&s);
+        let (b, _) = run_all(&s);
+        assert_eq!(a, b);
+        let mut other = s.clone();
+        other.seed += 1;
+        let (c, _) = run_all(&other);
+        assert_eq!(a.len(), c.len(), "noise does not touch the plant");
+        assert!(a.iter().zip(&c).all(|(x, y)| x.truth == y.truth));
+        assert!(a.iter().zip(&c).any(|(x, y)| x.frames != y.frames));
+    }
+
+    #[test]
+    fn timestamps_start_at_the_epoch_and_step_by_the_period() {
+        let (cycles, _) = run_all(&builtin("dry-asphalt"));
+        for (k, c) in cycles.iter().enumerate() {
+            let expected = DEFAULT_EPOCH_US + 10_000 * (k as u64 + 1);
+            assert_eq!(c.timestamp.as_micros(), expected);
+            assert_eq!(c.truth.timestamp, c.timestamp);
+            assert!((c.truth.time_s - 0.01 * (k as f64 + 1.0)).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn frames_carry_valid_e2e_and_continuous_counters() {
+        let db = db();
+        let (cycles, _) = run_all(&builtin("four-wheel"));
+        for id in [0x1A0, 0x1A1, 0x1B0, 0x1B1, 0x1C0] {
+            let message = db.message(id).unwrap();
+            let mut tracker = message.e2e().unwrap().counter_tracker();
+            let mut n = 0;
+            for f in cycles
+                .iter()
+                .flat_map(|c| &c.frames)
+                .filter(|f| f.id() == id)
+            {
+                let counter = message.check(f.data()).unwrap();
+                let status = tracker.observe(counter);
+                assert!(matches!(status, CounterStatus::Ok | CounterStatus::Resync));
+                assert_eq!(f.len(), 8);
+                n += 1;
+            }
+            assert_eq!(n, cycles.len(), "{id:#x} once per cycle");
+        }
+    }
+
+    #[test]
+    fn a_missing_wheel_is_sna_and_its_messages_are_not_sent() {
+        let db = db();
+        let (cycles, _) = run_all(&builtin("dry-asphalt"));
+        assert!(cycles.iter().all(|c| c.frames.len() == 3));
+        assert!(
+            decode(&db, &cycles, 0x1A0, "WheelSpeed_FR")
+                .iter()
+                .all(|(_, v)| *v == Err(DecodeError::NotAvailable))
+        );
+        assert!(
+            decode(&db, &cycles, 0x1B0, "BrakePressure_FR")
+                .iter()
+                .all(|(_, v)| *v == Err(DecodeError::NotAvailable))
+        );
+        assert!(decode(&db, &cycles, 0x1A1, "WheelSpeed_RL").is_empty());
+    }
+
+    /// Decoded signal values of a run, per cycle: (ω_FL, p_FL, a).
+    fn decoded_fl(db: &Database, cycles: &[Cycle]) -> Vec<(f64, f64, f64)> {
+        let w = decode(db, cycles, 0x1A0, "WheelSpeed_FL");
+        let p = decode(db, cycles, 0x1B0, "BrakePressure_FL");
+        let a = decode(db, cycles, 0x1C0, "LongAccel");
+        w.into_iter()
+            .zip(p)
+            .zip(a)
+            .map(|(((_, w), (_, p)), (_, a))| (w.unwrap(), p.unwrap(), a.unwrap()))
+            .collect()
+    }
+
+    #[test]
+    fn exact_sensors_decode_to_the_truth_within_quantisation_and_window_lag() {
+        let db = db();
+        let mut s = builtin("ramp");
+        s.sensors = s.sensors.exact();
+        let (cycles, _) = run_all(&s);
+        let decoded = decoded_fl(&db, &cycles);
+        for (k, pair) in cycles.windows(2).enumerate() {
+            let (prev, now) = (&pair[0].truth, &pair[1].truth);
+            let (w, p, a) = decoded[k + 1];
+            // The window mean of a smooth signal trails its end value by about half the
+            // change over the window; the DBC factor adds half a step.
+            let near = |measured: f64, truth: f64, before: f64, step: f64| {
+                (measured - truth).abs() <= 0.6 * (truth - before).abs() + 0.5 * step + 1e-9
+            };
+            let (wt, wb) = (
+                now.wheels[0].wheel_speed_radps,
+                prev.wheels[0].wheel_speed_radps,
+            );
+            assert!(near(w, wt, wb, 0.01), "ω {w} vs {wt} at {}", now.time_s);
+            let (pt, pb) = (
+                now.wheels[0].brake_pressure_bar,
+                prev.wheels[0].brake_pressure_bar,
+            );
+            assert!(near(p, pt, pb, 0.01), "p {p} vs {pt} at {}", now.time_s);
+            assert!(
+                near(a, now.accel_mps2, prev.accel_mps2, 0.001),
+                "a {a} vs {}",
+                now.accel_mps2
+            );
+        }
+    }
+
+    #[test]
+    fn noisy_frames_differ_from_exact_ones_by_the_documented_noise_and_bias() {
+        let db = db();
+        let noisy = builtin("dry-asphalt");
+        let mut exact = noisy.clone();
+        exact.sensors = exact.sensors.exact();
+        let (noisy_cycles, _) = run_all(&noisy);
+        let (exact_cycles, _) = run_all(&exact);
+        let n = decoded_fl(&db, &noisy_cycles);
+        let e = decoded_fl(&db, &exact_cycles);
+        let diff = |f: fn(&(f64, f64, f64)) -> f64| -> Vec<f64> {
+            n.iter().zip(&e).map(|(a, b)| f(a) - f(b)).collect()
+        };
+        let (w_mean, w_std) = stats(&diff(|x| x.0));
+        let (p_mean, p_std) = stats(&diff(|x| x.1));
+        let (a_mean, a_std) = stats(&diff(|x| x.2));
+        let sensors = SensorSpec::default();
+        // 318 samples: the mean is good to ~0.06 σ, the std to ~0.04 σ (1 σ each).
+        assert!(w_mean.abs() < 0.03 && (w_std - sensors.wheel_speed_noise_radps).abs() < 0.02);
+        assert!(
+            (p_mean - sensors.pressure_bias_bar).abs() < 0.12,
+            "{p_mean}"
+        );
+        assert!((p_std - sensors.pressure_noise_bar).abs() < 0.08, "{p_std}");
+        assert!((a_mean - sensors.accel_bias_mps2).abs() < 0.03, "{a_mean}");
+        assert!((a_std - sensors.accel_noise_mps2).abs() < 0.02, "{a_std}");
+    }
+
+    #[test]
+    fn pressure_gain_error_scales_the_reading() {
+        let db = db();
+        let mut s = builtin("gain-error");
+        s.sensors = SensorSpec {
+            pressure_gain: 1.05,
+            ..s.sensors.exact()
+        };
+        let mut reference = s.clone();
+        reference.sensors.pressure_gain = 1.0;
+        let (a, _) = run_all(&s);
+        let (b, _) = run_all(&reference);
+        for (x, y) in decoded_fl(&db, &a).iter().zip(decoded_fl(&db, &b)) {
+            assert!((x.1 - 1.05 * y.1).abs() < 0.02, "{} vs {}", x.1, y.1);
+        }
+    }
+
+    #[test]
+    fn dropout_silences_the_wheels_message_and_its_counter_skips() {
+        let db = db();
+        let (cycles, _) = run_all(&builtin("dropout"));
+        let message = db.message(0x1A1).unwrap();
+        let mut tracker = message.e2e().unwrap().counter_tracker();
+        let mut skips = Vec::new();
+        for c in &cycles {
+            let rear: Vec<_> = c.frames.iter().filter(|f| f.id() == 0x1A1).collect();
+            let dropped = (1.5..2.0).contains(&(c.truth.time_s + 1e-9));
+            assert_eq!(rear.len(), usize::from(!dropped), "at {}", c.truth.time_s);
+            // The other messages keep coming.
+            assert!(c.frames.iter().any(|f| f.id() == 0x1A0));
+            assert!(c.frames.iter().any(|f| f.id() == 0x1B1));
+            for f in rear {
+                if let CounterStatus::Skipped { .. } =
+                    tracker.observe(message.check(f.data()).unwrap())
+                {
+                    skips.push(c.truth.time_s);
+                }
+            }
+        }
+        assert_eq!(skips.len(), 1);
+        assert!((skips[0] - 2.0).abs() < 1e-9, "{skips:?}");
+    }
+
+    #[test]
+    fn bus_faults_corrupt_jump_duplicate_and_blank_as_configured() {
+        let db = db();
+        let (cycles, _) = run_all(&builtin("bus-faults"));
+        let at = |c: &Cycle, t: f64| (c.truth.time_s - t).abs() < 1e-9;
+        let (mut bad, mut jumps, mut dups, mut sna) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let bpf = db.message(0x1B0).unwrap();
+        let mut bpf_tracker = bpf.e2e().unwrap().counter_tracker();
+        for c in &cycles {
+            for f in &c.frames {
+                let m = db.message(f.id()).unwrap();
+                match m.check(f.data()) {
+                    Err(E2eError::BadChecksum { .. }) => bad.push(c.truth.time_s),
+                    Ok(counter) if f.id() == 0x1B0 => {
+                        if let CounterStatus::Skipped { expected, found } =
+                            bpf_tracker.observe(counter)
+                        {
+                            assert_eq!((found + 16 - expected) % 16, 3);
+                            jumps.push(c.truth.time_s);
+                        }
+                    }
+                    Ok(_) => {}
+                    Err(e) => panic!("{e}"),
+                }
+            }
+            if c.frames.iter().filter(|f| f.id() == 0x1C0).count() == 3 {
+                dups.push(c.truth.time_s);
+            }
+            let fr = db.message(0x1A0).unwrap().signal("WheelSpeed_FR").unwrap();
+            if let Some(f) = c.frames.iter().find(|f| f.id() == 0x1A0) {
+                if fr.decode(f.data()) == Err(DecodeError::NotAvailable) {
+                    sna.push(c.truth.time_s);
+                }
+            }
+            if at(c, 1.25) {
+                let p = db
+                    .message(0x1B0)
+                    .unwrap()
+                    .signal("BrakePressure_FR")
+                    .unwrap();
+                let f = c.frames.iter().find(|f| f.id() == 0x1B0).unwrap();
+                assert_eq!(p.decode(f.data()), Err(DecodeError::NotAvailable));
+            }
+        }
+        let whole = |xs: &[f64], first: f64| {
+            xs.iter()
+                .enumerate()
+                .all(|(i, t)| (t - (first + i as f64)).abs() < 1e-9)
+        };
+        let stop_s = cycles.last().unwrap().truth.time_s;
+        let expected = (stop_s - 0.5).floor() as usize + 1;
+        assert_eq!(bad.len(), expected, "{bad:?}");
+        assert!(
+            whole(&bad, 0.5) && whole(&jumps, 0.7) && whole(&dups, 0.9),
+            "{bad:?} {jumps:?} {dups:?}"
+        );
+        assert!(!jumps.is_empty() && !dups.is_empty());
+        assert_eq!(sna.len(), 20, "{sna:?}");
+        assert!((sna[0] - 1.2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn road_change_switches_the_friction_law_at_its_distance() {
+        let (cycles, _) = run_all(&builtin("road-change"));
+        let dry: observer::Tyre = Surface::DryAsphalt.into();
+        let wet: observer::Tyre = Surface::WetAsphalt.into();
+        let mut switched = false;
+        for c in &cycles {
+            let w = &c.truth.wheels[0];
+            let law = if c.truth.distance_m < 25.0 { dry } else { wet };
+            // The change is applied at the start of the step that begins past 25 m, so the
+            // row straddling it may still be on the old road.
+            let expected = law.mu(w.slip, c.truth.vehicle_speed_mps);
+            if (w.mu - expected).abs() > 1e-12 {
+                assert!(
+                    c.truth.distance_m < 25.0 + 0.5,
+                    "at {} m",
+                    c.truth.distance_m
+                );
+            }
+            switched |= c.truth.distance_m > 26.0;
+        }
+        assert!(switched);
+    }
+
+    #[test]
+    fn road_change_by_time_on_selected_wheels() {
+        let mut s = builtin("four-wheel");
+        s.road_changes = vec![RoadChange {
+            at_time_s: Some(1.0),
+            at_distance_m: None,
+            road: crate::scenario::Road::preset(Surface::Ice),
+            wheels: Some(vec![WheelPos::FR, WheelPos::RR]),
+        }];
+        let mut sim = Simulation::new(&s).unwrap();
+        while sim.time_s() < 1.0 - 1e-9 {
+            sim.next_cycle().unwrap();
+        }
+        let ice: observer::Tyre = Surface::Ice.into();
+        assert!(sim.plant().wheels.iter().all(|w| w.tyre != ice));
+        sim.next_cycle().unwrap();
+        let on_ice: Vec<bool> = sim.plant().wheels.iter().map(|w| w.tyre == ice).collect();
+        assert_eq!(on_ice, [false, true, false, true]);
+    }
+
+    #[test]
+    fn rk4_at_one_millisecond_has_converged() {
+        // The open-loop ramp is smooth (no bang-bang switching), so the error shows the
+        // integrator: compare the state at 1.5 s against a 16 kHz reference.
+        let state = |rate_hz: f64| {
+            let mut s = builtin("ramp");
+            s.plant_rate_hz = rate_hz;
+            s.sensors = s.sensors.exact();
+            let mut sim = Simulation::new(&s).unwrap();
+            while sim.time_s() < 1.5 - 1e-9 {
+                sim.next_cycle().unwrap();
+            }
+            let p = sim.plant();
+            (p.speed_mps, p.wheels[0].wheel_speed_radps)
+        };
+        let reference = state(16_000.0);
+        let errors: Vec<f64> = [1000.0, 2000.0, 4000.0, 8000.0]
+            .iter()
+            .map(|r| {
+                let (v, w) = state(*r);
+                (v - reference.0).abs().max((w - reference.1).abs() * 0.25)
+            })
+            .collect();
+        // The ramp command is held over each step (as an ECU would), which makes the
+        // overall scheme first order in the step: halving it at least halves the error.
+        for pair in errors.windows(2) {
+            assert!(pair[1] < 0.6 * pair[0], "{errors:?}");
+        }
+        // Measured: 4 mm/s at 1 ms after 1.5 s of ramp, a tenth of the 0.05 m/s RMSE goal
+        // the estimators are held to.
+        assert!(errors[0] < 5e-3, "1 ms error {errors:?} m/s");
+    }
+
+    #[test]
+    fn sna_fault_needs_no_wheel_speed_message_of_its_own() {
+        // A fault on a message the scenario does not send is harmless.
+        let mut s = builtin("dry-asphalt");
+        s.faults.push(Fault {
+            kind: FaultKind::Dropout,
+            start_s: 0.0,
+            duration_s: 10.0,
+            repeat_every_s: None,
+            wheel: None,
+            message: Some(MessageName::WheelSpeedsRear),
+            jump: 5,
+            copies: 3,
+        });
+        let (cycles, _) = run_all(&s);
+        assert!(cycles.iter().all(|c| c.frames.len() == 3));
+    }
 }
