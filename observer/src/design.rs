@@ -77,11 +77,19 @@
 //! the v error faster: `A_i − L_i C` is upper triangular with the fixed eigenvalue
 //! `A_i[0,0] = −g f_v` (v is only detectable, not observable, through C = [0 1]).
 //!
+//! The disk bounds the gains but does not make them unique: only one rule's LMI (24) is
+//! active at the optimum, and the others keep slack, so the optimal face still holds a range of
+//! L_i. The interior-point method returns a deterministic point of it (same inputs, same
+//! gains), but that point depends on solver internals: on dry asphalt with the default disk
+//! l2 is 70–100 1/s, with a 5000 1/s disk it is about 400 1/s at the same γ (20.14).
+//!
 //! # Numerics
 //!
 //! Strict inequalities become `≤ −δ I` (and `X ≥ δ I`) with δ = [`DesignOptions::margin`];
 //! δ is measured against `C_zᵀC_z = I`, which fixes the scale of X. clarabel equilibrates the
-//! rows itself, which copes with the O(10–50) entries of A_i and B1. Only
+//! rows itself, which copes with the O(10–50) entries of A_i and B1. For u > 1 the ε1 pair is
+//! rescaled (see `Problem::build`); chordal decomposition is off, since the cones are small
+//! and dense and the decomposed problem failed to certify the zero-slip infeasibility. Only
 //! [`SolverStatus::Solved`] is accepted. The certificate of every returned design is recomputed
 //! here with nalgebra from the stored X, L_i (so `Y_i = X L_i`), ε1, ε2 and `ρ = γ²`, not read
 //! from the solver.
@@ -124,6 +132,8 @@ pub struct DesignOptions {
     pub eps1_max: f64,
     /// Interior-point iteration limit.
     pub max_iter: u32,
+    /// Let clarabel print its iteration log to stdout (for diagnosis only).
+    pub verbose: bool,
 }
 
 impl Default for DesignOptions {
@@ -137,6 +147,7 @@ impl Default for DesignOptions {
             margin: 1e-3,
             eps1_max: 1e6,
             max_iter: 200,
+            verbose: false,
         }
     }
 }
@@ -329,7 +340,7 @@ pub fn design_detailed(
 
     let problem = Problem::build(model, options);
     let settings = DefaultSettingsBuilder::<f64>::default()
-        .verbose(std::env::var_os("DESIGN_VERBOSE").is_some())
+        .verbose(options.verbose)
         .max_iter(options.max_iter)
         // The cones are small and dense; splitting them into cliques only adds variables
         // (and it hid the infeasibility certificate of the zero-slip envelope).
