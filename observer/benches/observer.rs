@@ -1,1 +1,44 @@
-fn main() {}
+//! One estimator step per wheel: the fuzzy observer and the EKF (the daemon's per-frame cost).
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use observer::design::{DesignOptions, design};
+use observer::estimators::{AnyEstimator, Estimator, EstimatorKind, Measurement};
+use observer::{Envelope, QuarterVehicle, Surface, TsModel, Tyre};
+
+fn steps(c: &mut Criterion) {
+    let tyre = Tyre::from(Surface::DryAsphalt);
+    let model =
+        TsModel::new(&tyre, QuarterVehicle::default(), Envelope::default()).expect("default model");
+    let gains = design(&model, &tyre, &DesignOptions::default()).expect("default design");
+    for kind in EstimatorKind::ALL {
+        let mut estimator = AnyEstimator::from_gains(kind, &gains);
+        let m = Measurement {
+            wheel_speed_radps: 80.0,
+            brake_torque_nm: 700.0,
+            long_accel_mps2: Some(-9.0),
+        };
+        estimator.reset(&Measurement {
+            wheel_speed_radps: 100.0,
+            ..m
+        });
+        let mut omega = 100.0;
+        c.bench_function(&format!("{kind}_step_10ms"), |b| {
+            b.iter(|| {
+                // Keep the state moving so the work is representative, never settling.
+                omega = if omega < 20.0 { 100.0 } else { omega - 0.3 };
+                estimator.step(
+                    black_box(0.01),
+                    black_box(&Measurement {
+                        wheel_speed_radps: omega,
+                        ..m
+                    }),
+                )
+            })
+        });
+    }
+}
+
+criterion_group!(benches, steps);
+criterion_main!(benches);

@@ -162,8 +162,15 @@ impl Gains {
         if self.certificate.x_min_eigenvalue <= 0.0 {
             return Err(invalid("certificate: X is not positive definite".into()));
         }
-        if self.certificate.lmi_max_eigenvalues.iter().any(|e| *e >= 0.0) {
-            return Err(invalid("certificate: an LMI is not negative definite".into()));
+        if self
+            .certificate
+            .lmi_max_eigenvalues
+            .iter()
+            .any(|e| *e >= 0.0)
+        {
+            return Err(invalid(
+                "certificate: an LMI is not negative definite".into(),
+            ));
         }
         Ok(())
     }

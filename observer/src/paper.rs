@@ -95,7 +95,9 @@ pub fn simulate(setup: &Setup) -> Vec<Sample> {
     let mut omega_sensor = Sensor::new(setup.wheel_speed, setup.seed, 1);
     let mut torque_sensor = Sensor::new(setup.brake_torque, setup.seed, 2);
     let mut accel_sensor = Sensor::new(setup.accel, setup.seed, 3);
-    let per_sample = (setup.sample_period_s / setup.plant_step_s).round().max(1.0) as usize;
+    let per_sample = (setup.sample_period_s / setup.plant_step_s)
+        .round()
+        .max(1.0) as usize;
     let max_steps = (60.0 / setup.plant_step_s) as usize;
     let mut samples = Vec::new();
     // The brake comes on at t = 0; the first sample is the free-rolling state.
@@ -175,7 +177,10 @@ pub struct ErrorStats {
 
 impl ErrorStats {
     /// Statistics of `estimate − truth` over paired series (empty series give zeros).
-    pub fn of(estimate: impl IntoIterator<Item = f64>, truth: impl IntoIterator<Item = f64>) -> Self {
+    pub fn of(
+        estimate: impl IntoIterator<Item = f64>,
+        truth: impl IntoIterator<Item = f64>,
+    ) -> Self {
         let mut n = 0usize;
         let (mut sum_sq, mut max_abs, mut last) = (0.0, 0.0f64, 0.0);
         for (e, t) in estimate.into_iter().zip(truth) {
@@ -186,7 +191,11 @@ impl ErrorStats {
             n += 1;
         }
         Self {
-            rmse: if n == 0 { 0.0 } else { (sum_sq / n as f64).sqrt() },
+            rmse: if n == 0 {
+                0.0
+            } else {
+                (sum_sq / n as f64).sqrt()
+            },
             max_abs,
             final_error: last,
         }

@@ -203,7 +203,11 @@ mod tests {
 
     #[test]
     fn no_brake_keeps_speed() {
-        let mut plant = Plant::new(QuarterVehicle::default(), 20.0, &[Surface::DryAsphalt.into()]);
+        let mut plant = Plant::new(
+            QuarterVehicle::default(),
+            20.0,
+            &[Surface::DryAsphalt.into()],
+        );
         for _ in 0..5000 {
             plant.step(1e-3, &[0.0]);
         }
@@ -247,8 +251,11 @@ mod tests {
         // A held torque step (a held input keeps the trajectory smooth, so RK4's order shows),
         // large enough to drive the wheel past the friction peak within the run.
         let simulate = |dt: f64| {
-            let mut plant =
-                Plant::new(QuarterVehicle::default(), 30.0, &[Surface::WetAsphalt.into()]);
+            let mut plant = Plant::new(
+                QuarterVehicle::default(),
+                30.0,
+                &[Surface::WetAsphalt.into()],
+            );
             let steps = (0.6 / dt).round() as usize;
             for _ in 0..steps {
                 plant.step(dt, &[800.0]);

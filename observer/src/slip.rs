@@ -13,7 +13,10 @@ pub const DEFAULT_MIN_SPEED_MPS: f64 = 0.5;
 ///
 /// Never NaN or infinite for finite inputs, and 0 for non-finite ones.
 pub fn slip(speed_mps: f64, wheel_speed_radps: f64, radius_m: f64, min_speed_mps: f64) -> f64 {
-    let denominator = speed_mps.abs().max(min_speed_mps.abs()).max(f64::MIN_POSITIVE);
+    let denominator = speed_mps
+        .abs()
+        .max(min_speed_mps.abs())
+        .max(f64::MIN_POSITIVE);
     let slip = (speed_mps - wheel_speed_radps * radius_m) / denominator;
     if slip.is_finite() {
         slip.clamp(-1.0, 1.0)
@@ -24,7 +27,7 @@ pub fn slip(speed_mps: f64, wheel_speed_radps: f64, radius_m: f64, min_speed_mps
 
 /// True where slip is regularised rather than the textbook ratio.
 pub fn is_low_speed(speed_mps: f64, min_speed_mps: f64) -> bool {
-    !(speed_mps.abs() >= min_speed_mps)
+    speed_mps.is_nan() || speed_mps.abs() < min_speed_mps
 }
 
 #[cfg(test)]

@@ -10,7 +10,7 @@
 
 use nalgebra::{Matrix2, RowVector2, Vector2};
 
-use super::{Estimate, Estimator, LowSpeedGate, Measurement, Mode, finite_dt};
+use super::{Estimate, Estimator, GateStep, LowSpeedGate, Measurement, finite_dt};
 use crate::slip::slip;
 use crate::tyre::{Tyre, TyreModel};
 use crate::vehicle::QuarterVehicle;
@@ -104,13 +104,13 @@ impl Ekf {
         Matrix2::from_columns(&[dv, dw])
     }
 
-    fn estimate(&self, m: &Measurement) -> Estimate {
+    fn estimate(&self) -> Estimate {
         Estimate {
             speed_mps: self.x[0],
             wheel_speed_radps: self.x[1],
             slip: slip(
                 self.x[0],
-                m.wheel_speed_radps,
+                self.x[1],
                 self.vehicle.wheel_radius_m,
                 self.gate.min_speed_mps,
             ),
@@ -142,17 +142,12 @@ impl Estimator for Ekf {
             if !self.initialised {
                 self.reset(m);
             }
-            return self.estimate(m);
+            return self.estimate();
         }
         let wheel_linear_mps = m.wheel_speed_radps * self.vehicle.wheel_radius_m;
         match self.gate.update(self.x[0], wheel_linear_mps) {
-            Mode::LowSpeed => {
-                let p = self.p;
-                self.reset(m);
-                // Keep the covariance from growing without bound while parked.
-                self.p = p.map(|v| v.min(1e3));
-            }
-            Mode::Tracking => {
+            GateStep::Low | GateStep::Enter => self.reset(m),
+            GateStep::Track => {
                 let dt = finite_dt(dt_s);
                 let steps = ((dt / MAX_SUBSTEP_S).ceil() as usize).clamp(1, MAX_SUBSTEPS);
                 let h = dt / steps as f64;
@@ -177,6 +172,6 @@ impl Estimator for Ekf {
                 }
             }
         }
-        self.estimate(m)
+        self.estimate()
     }
 }

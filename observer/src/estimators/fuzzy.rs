@@ -3,7 +3,7 @@
 
 use nalgebra::Vector2;
 
-use super::{Estimate, Estimator, LowSpeedGate, Measurement, Mode, finite_dt};
+use super::{Estimate, Estimator, GateStep, LowSpeedGate, Measurement, finite_dt};
 use crate::fuzzy::{TsModel, premise_at};
 use crate::gains::Gains;
 use crate::slip::slip;
@@ -65,14 +65,14 @@ impl FuzzyObserver {
         self.model.blended(&grades) * x + gain * (y - x[1]) + self.model.b2 * u
     }
 
-    fn estimate(&self, m: &Measurement) -> Estimate {
+    fn estimate(&self) -> Estimate {
         let radius = self.model.vehicle.wheel_radius_m;
         Estimate {
             speed_mps: self.state[0],
             wheel_speed_radps: self.state[1],
             slip: slip(
                 self.state[0],
-                m.wheel_speed_radps,
+                self.state[1],
                 radius,
                 self.model.envelope.speed_min_mps,
             ),
@@ -98,16 +98,17 @@ impl Estimator for FuzzyObserver {
             if !self.initialised {
                 self.reset(m);
             }
-            return self.estimate(m);
+            return self.estimate();
         }
         let radius = self.model.vehicle.wheel_radius_m;
         let wheel_linear_mps = m.wheel_speed_radps * radius;
         match self.gate.update(self.state[0], wheel_linear_mps) {
-            Mode::LowSpeed => {
-                // Outside the model's envelope: follow the wheel, keep the state consistent.
+            GateStep::Low | GateStep::Enter => {
+                // Outside the model's envelope, or just back in it: follow the wheel. On entry
+                // this is the clean re-initialisation v̂ = R·ω, ω̂ = ω.
                 self.state = Vector2::new(wheel_linear_mps.max(0.0), m.wheel_speed_radps);
             }
-            Mode::Tracking => {
+            GateStep::Track => {
                 let dt_s = finite_dt(dt_s);
                 let steps = ((dt_s * self.rate_bound / SUBSTEP_FRACTION).ceil() as usize)
                     .clamp(1, MAX_SUBSTEPS);
@@ -121,6 +122,6 @@ impl Estimator for FuzzyObserver {
                 }
             }
         }
-        self.estimate(m)
+        self.estimate()
     }
 }

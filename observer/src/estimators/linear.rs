@@ -3,7 +3,7 @@
 //! integrated open loop. ω' is never differentiated numerically: the J ω' term integrates
 //! exactly to J·Δω.
 
-use super::{Estimate, Estimator, LowSpeedGate, Measurement, Mode, finite_dt};
+use super::{Estimate, Estimator, GateStep, LowSpeedGate, Measurement, finite_dt};
 use crate::slip::slip;
 use crate::vehicle::QuarterVehicle;
 
@@ -31,13 +31,13 @@ impl LinearObserver {
         }
     }
 
-    fn estimate(&self, m: &Measurement) -> Estimate {
+    fn estimate(&self) -> Estimate {
         Estimate {
             speed_mps: self.speed_mps,
-            wheel_speed_radps: m.wheel_speed_radps,
+            wheel_speed_radps: self.last_wheel_speed_radps,
             slip: slip(
                 self.speed_mps,
-                m.wheel_speed_radps,
+                self.last_wheel_speed_radps,
                 self.vehicle.wheel_radius_m,
                 self.gate.min_speed_mps,
             ),
@@ -65,24 +65,23 @@ impl Estimator for LinearObserver {
             if !self.initialised {
                 self.reset(m);
             }
-            return self.estimate(m);
+            return self.estimate();
         }
         let r = self.vehicle.wheel_radius_m;
         let wheel_linear_mps = m.wheel_speed_radps * r;
         match self.gate.update(self.speed_mps, wheel_linear_mps) {
-            Mode::LowSpeed => self.speed_mps = wheel_linear_mps.max(0.0),
-            Mode::Tracking => {
+            GateStep::Low | GateStep::Enter => self.speed_mps = wheel_linear_mps.max(0.0),
+            GateStep::Track => {
                 let rm = r * self.vehicle.mass_kg;
                 // Trapezoidal torque integral over the interval.
                 let torque = 0.5 * (m.brake_torque_nm + self.last_brake_torque_nm);
                 let d_omega = m.wheel_speed_radps - self.last_wheel_speed_radps;
-                self.speed_mps -= (torque * finite_dt(dt_s)
-                    + self.vehicle.wheel_inertia_kgm2 * d_omega)
-                    / rm;
+                self.speed_mps -=
+                    (torque * finite_dt(dt_s) + self.vehicle.wheel_inertia_kgm2 * d_omega) / rm;
             }
         }
         self.last_wheel_speed_radps = m.wheel_speed_radps;
         self.last_brake_torque_nm = m.brake_torque_nm;
-        self.estimate(m)
+        self.estimate()
     }
 }

@@ -16,9 +16,11 @@ pub struct Measurement {
 pub struct Estimate {
     /// Estimated vehicle (body) speed v̂.
     pub speed_mps: f64,
-    /// Estimated wheel speed ω̂ (the measured one where the estimator has no wheel state).
+    /// Estimated wheel speed ω̂ (the last finite measured one where the estimator has no
+    /// wheel state).
     pub wheel_speed_radps: f64,
-    /// Slip computed from v̂ and the measured wheel speed.
+    /// Slip computed from v̂ and the estimator's wheel speed (ω̂, or the last finite measured ω
+    /// for the estimators without a wheel state).
     pub slip: f64,
     /// The regime the estimator is in.
     pub mode: Mode,
@@ -124,6 +126,8 @@ impl FromStr for EstimatorKind {
 }
 
 /// Any of the estimators, for code that picks one at run time.
+// Kept unboxed on purpose: estimators live in a fixed per-wheel slot, never moved per frame.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum AnyEstimator {
     /// The T-S fuzzy observer.
@@ -215,21 +219,23 @@ impl LowSpeedGate {
     }
 
     fn reset(&mut self, speed_mps: f64) {
-        self.low = !(speed_mps >= self.min_speed_mps);
+        self.low = speed_mps.is_nan() || speed_mps < self.min_speed_mps;
     }
 
     /// Decides the regime for this step from the current estimate and the wheel's linear speed.
-    fn update(&mut self, estimate_mps: f64, wheel_linear_mps: f64) -> Mode {
+    fn update(&mut self, estimate_mps: f64, wheel_linear_mps: f64) -> GateStep {
         if self.low {
             if wheel_linear_mps > self.min_speed_mps + LOW_SPEED_HYSTERESIS_MPS {
                 self.low = false;
+                return GateStep::Enter;
             }
-        } else if !(estimate_mps >= self.min_speed_mps) {
+            GateStep::Low
+        } else if estimate_mps.is_nan() || estimate_mps < self.min_speed_mps {
             self.low = true;
+            GateStep::Low
+        } else {
+            GateStep::Track
         }
-        // Leaving low speed is handled by the caller as a transition to Tracking from the
-        // state it set while low (v̂ = R·ω), which is a clean re-initialisation.
-        self.mode()
     }
 
     fn mode(&self) -> Mode {
@@ -239,6 +245,17 @@ impl LowSpeedGate {
             Mode::Tracking
         }
     }
+}
+
+/// What an estimator does this step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GateStep {
+    /// Below the minimum speed: follow the wheel.
+    Low,
+    /// Just left low speed: re-initialise from the measurement.
+    Enter,
+    /// Integrate the model.
+    Track,
 }
 
 /// A usable time step: non-finite or negative intervals integrate nothing.

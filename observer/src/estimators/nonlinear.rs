@@ -3,11 +3,14 @@
 //!
 //! The schedule: while the body barely decelerates the wheel rolls with little slip and R·ω is
 //! a good speed reference, so K is high; under hard braking the wheel slips and R·ω reads low,
-//! so K falls and the accelerometer carries the estimate. K falls linearly from `k_max` at
-//! |a| ≤ `accel_low_mps2` to `k_min` at |a| ≥ `accel_high_mps2`. The defaults (5 → 0.2 1/s
-//! between 1 and 4 m/s²) are not tuned to any scenario. Without an accelerometer a = 0.
+//! so K falls and the accelerometer carries the estimate alone. K falls linearly from `k_max`
+//! at |a| ≤ `accel_low_mps2` to `k_min` at |a| ≥ `accel_high_mps2`. The defaults (5 → 0 1/s
+//! between 0.5 and 2 m/s², i.e. no wheel feedback once braking is clearly slip-producing) are
+//! a principle, not a fit to any scenario: any K > 0 under ABS pulls v̂ towards R·ω, which
+//! is 20 % low at λ = 0.2 (measured: K = 0.2 1/s gave 1.0 m/s RMSE on dry asphalt).
+//! Without an accelerometer a = 0.
 
-use super::{Estimate, Estimator, LowSpeedGate, Measurement, Mode, finite_dt};
+use super::{Estimate, Estimator, GateStep, LowSpeedGate, Measurement, finite_dt};
 use crate::slip::slip;
 use crate::vehicle::QuarterVehicle;
 
@@ -28,9 +31,9 @@ impl Default for NonlinearSchedule {
     fn default() -> Self {
         Self {
             k_max: 5.0,
-            k_min: 0.2,
-            accel_low_mps2: 1.0,
-            accel_high_mps2: 4.0,
+            k_min: 0.0,
+            accel_low_mps2: 0.5,
+            accel_high_mps2: 2.0,
         }
     }
 }
@@ -58,6 +61,7 @@ pub struct NonlinearObserver {
     vehicle: QuarterVehicle,
     schedule: NonlinearSchedule,
     speed_mps: f64,
+    last_wheel_speed_radps: f64,
     gate: LowSpeedGate,
     initialised: bool,
 }
@@ -69,18 +73,19 @@ impl NonlinearObserver {
             vehicle,
             schedule,
             speed_mps: 0.0,
+            last_wheel_speed_radps: 0.0,
             gate: LowSpeedGate::new(min_speed_mps),
             initialised: false,
         }
     }
 
-    fn estimate(&self, m: &Measurement) -> Estimate {
+    fn estimate(&self) -> Estimate {
         Estimate {
             speed_mps: self.speed_mps,
-            wheel_speed_radps: m.wheel_speed_radps,
+            wheel_speed_radps: self.last_wheel_speed_radps,
             slip: slip(
                 self.speed_mps,
-                m.wheel_speed_radps,
+                self.last_wheel_speed_radps,
                 self.vehicle.wheel_radius_m,
                 self.gate.min_speed_mps,
             ),
@@ -95,7 +100,8 @@ impl Estimator for NonlinearObserver {
     }
 
     fn reset(&mut self, m: &Measurement) {
-        self.speed_mps = super::finite_or(m.wheel_speed_radps, 0.0) * self.vehicle.wheel_radius_m;
+        self.last_wheel_speed_radps = super::finite_or(m.wheel_speed_radps, 0.0);
+        self.speed_mps = self.last_wheel_speed_radps * self.vehicle.wheel_radius_m;
         self.gate.reset(self.speed_mps);
         self.initialised = true;
     }
@@ -105,12 +111,12 @@ impl Estimator for NonlinearObserver {
             if !self.initialised {
                 self.reset(m);
             }
-            return self.estimate(m);
+            return self.estimate();
         }
         let wheel_linear_mps = m.wheel_speed_radps * self.vehicle.wheel_radius_m;
         match self.gate.update(self.speed_mps, wheel_linear_mps) {
-            Mode::LowSpeed => self.speed_mps = wheel_linear_mps.max(0.0),
-            Mode::Tracking => {
+            GateStep::Low | GateStep::Enter => self.speed_mps = wheel_linear_mps.max(0.0),
+            GateStep::Track => {
                 let a = m.long_accel_mps2.unwrap_or(0.0);
                 let k = self.schedule.gain(a);
                 let dt = finite_dt(dt_s);
@@ -121,6 +127,7 @@ impl Estimator for NonlinearObserver {
                     wheel_linear_mps + (self.speed_mps - wheel_linear_mps) * decay + a * forced;
             }
         }
-        self.estimate(m)
+        self.last_wheel_speed_radps = m.wheel_speed_radps;
+        self.estimate()
     }
 }
