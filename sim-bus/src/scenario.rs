@@ -1284,6 +1284,29 @@ road = "dry-asphalt"
         assert!(!sna.targets(MessageName::WheelSpeedsFront));
     }
 
+    proptest::proptest! {
+        #[test]
+        fn arbitrary_text_is_an_error_or_a_valid_scenario_never_a_panic(text in "\\PC{0,200}") {
+            let _ = parse(&text);
+        }
+
+        #[test]
+        fn mutated_builtins_never_panic(
+            which in 0..BUILTIN.len(),
+            at in 0usize..2000,
+            insert in "[-=\\[\\]{}\",.a-z0-9 \n]{0,12}",
+        ) {
+            let text = BUILTIN[which].1;
+            let at = text.char_indices().map(|(i, _)| i).nth(at).unwrap_or(text.len());
+            let mut mutated = String::from(&text[..at]);
+            mutated.push_str(&insert);
+            mutated.push_str(&text[at..]);
+            if let Err(e) = parse(&mutated) {
+                proptest::prop_assert!(e.to_string().contains("test.toml"), "{}", e);
+            }
+        }
+    }
+
     #[test]
     fn unknown_scenario_lists_the_builtins() {
         let e = Scenario::resolve("no-such-scenario")

@@ -1043,6 +1043,40 @@ mod tests {
         assert!(errors[0] < 5e-3, "1 ms error {errors:?} m/s");
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+        #[test]
+        fn any_valid_stop_is_finite_and_encodable(
+            speed in 0.5f64..80.0,
+            target in 0.02f64..0.95,
+            torque in 10.0f64..20000.0,
+            surface in 0usize..7,
+            wheels in 1usize..=4,
+            seed in proptest::prelude::any::<u64>(),
+        ) {
+            let mut s = builtin("four-wheel");
+            s.initial_speed_mps = speed;
+            s.stop_speed_mps = 0.1;
+            s.max_duration_s = 2.0;
+            s.seed = seed;
+            s.controller.target_slip = target;
+            s.controller.max_torque_nm = torque;
+            s.wheels.truncate(wheels);
+            for w in &mut s.wheels {
+                w.road = crate::scenario::Road::preset(Surface::ALL[surface]);
+            }
+            let db = db();
+            let mut sim = Simulation::new(&s).unwrap();
+            while let Some(c) = sim.next_cycle().unwrap() {
+                proptest::prop_assert!(c.truth.vehicle_speed_mps.is_finite());
+                for f in &c.frames {
+                    let m = db.message(f.id()).unwrap();
+                    proptest::prop_assert!(m.check(f.data()).is_ok());
+                }
+            }
+        }
+    }
+
     #[test]
     fn sna_fault_needs_no_wheel_speed_message_of_its_own() {
         // A fault on a message the scenario does not send is harmless.
