@@ -9,10 +9,12 @@
 //! Per frame:
 //! 1. Unknown ids and remote frames are ignored; error frames are counted.
 //! 2. An input frame is checked: DLC, checksum, alive counter (repeated or skipped is a
-//!    rejection; the counter resyncs after the message has been silent for its timeout),
-//!    then every mapped signal must decode (not SNA, inside the DBC range). A frame failing
-//!    any check is rejected as a whole and counted by reason; nothing of it reaches an
-//!    estimator.
+//!    rejection; the counter resyncs after the message has been silent for its timeout).
+//!    A frame failing one of these is rejected whole: nothing of it reaches an estimator.
+//!    Then every mapped signal must decode (not SNA, inside the DBC range); a signal that
+//!    does not is rejected on its own, and the frame's other signals are still used, so a
+//!    failed sensor does not take its axle partner down. Either way the frame counts as
+//!    rejected, once per reason, and is logged rate-limited.
 //! 3. An accepted pressure or acceleration frame updates the held input. An accepted wheel
 //!    speed frame steps that wheel's estimators with dt from the frame timestamps, the
 //!    latest brake pressure (T_b = K_b·P_b) and the latest acceleration while fresh.
@@ -104,7 +106,7 @@ pub struct Counters {
     pub frames_in: u64,
     /// Frames produced.
     pub frames_out: u64,
-    /// Input frames that passed every check.
+    /// Input frames that passed every check, signals included.
     pub accepted: u64,
     /// Frames with ids the config does not use, and remote frames.
     pub ignored: u64,
@@ -112,7 +114,8 @@ pub struct Counters {
     pub error_frames: u64,
     /// Error frames reporting bus-off.
     pub bus_off: u64,
-    /// Rejected input frames by reason ([`RejectReason::ALL`] order).
+    /// Rejected input frames by reason ([`RejectReason::ALL`] order). A frame with a bad
+    /// signal counts here too, though its good signals were used.
     pub rejected: [u64; 6],
     /// Wheels that went stale (speed frames stopped).
     pub wheel_timeouts: u64,
@@ -144,7 +147,7 @@ impl Counters {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u8)]
 pub enum StatusMode {
-    /// No wheel has produced an estimate yet.
+    /// Starting up: no estimate yet, or a wheel not heard from within its timeout so far.
     Init = 0,
     /// Every configured wheel valid and inside the model.
     Tracking = 1,
@@ -406,7 +409,9 @@ impl Pipeline {
 
     /// The status mode as it would be sent now.
     pub fn mode(&self) -> StatusMode {
-        if self.wheels.iter().all(|w| w.estimate.is_none()) {
+        // Starting up: nothing estimated yet, or a wheel not heard from and not yet overdue.
+        let pending = |w: &Wheel| w.last_speed_us.is_none() && !w.speed_timed_out;
+        if self.wheels.iter().all(|w| w.estimate.is_none()) || self.wheels.iter().any(pending) {
             return StatusMode::Init;
         }
         let valid = self.wheels.iter().filter(|w| w.valid).count();
@@ -455,10 +460,16 @@ impl Pipeline {
                 return;
             }
         };
-        let mut values = [0.0f64; MAX_INPUT_FIELDS];
+        let mut values = [None::<f64>; MAX_INPUT_FIELDS];
         match self.check_input(index, now_us, frame.data(), &mut values) {
-            Ok(()) => {
+            Ok(None) => {
                 self.counters.accepted += 1;
+                self.apply_input(index, now_us, &values);
+            }
+            Ok(Some(signal_rejection)) => {
+                // The good signals are still used: one failed sensor must not take down
+                // the other signals of its frame (e.g. the other wheel of the axle).
+                self.reject(index, now_us, signal_rejection);
                 self.apply_input(index, now_us, &values);
             }
             Err(rejection) => self.reject(index, now_us, rejection),
@@ -537,15 +548,18 @@ impl Pipeline {
         wheel_lost
     }
 
+    /// Frame-level checks (`Err`: nothing of the frame is used), then every mapped signal:
+    /// a signal that is SNA or out of range is left `None` in `values` and the first such
+    /// problem is returned as `Ok(Some(..))`.
     fn check_input(
         &mut self,
         index: usize,
         now_us: u64,
         data: &[u8],
-        values: &mut [f64; MAX_INPUT_FIELDS],
-    ) -> Result<(), Rejection> {
+        values: &mut [Option<f64>; MAX_INPUT_FIELDS],
+    ) -> Result<Option<Rejection>, Rejection> {
         let Some(input) = self.inputs.get_mut(index) else {
-            return Ok(());
+            return Ok(None);
         };
         if data.len() != input.size {
             return Err(Rejection::Dlc {
@@ -568,17 +582,26 @@ impl Pipeline {
                 status => return Err(Rejection::Counter(status)),
             }
         }
-        for (i, (signal, _, to_si)) in input.fields.iter().enumerate() {
-            let raw = signal.decode(data).map_err(|e| Rejection::Signal(e, i))?;
-            let value = raw * to_si;
-            if !value.is_finite() {
-                return Err(Rejection::Signal(DecodeError::NotFinite, i));
-            }
-            if let Some(slot) = values.get_mut(i) {
-                *slot = value;
+        let mut first_bad = None;
+        for ((i, (signal, _, to_si)), slot) in
+            input.fields.iter().enumerate().zip(values.iter_mut())
+        {
+            let value = signal.decode(data).map(|raw| raw * to_si).and_then(|v| {
+                if v.is_finite() {
+                    Ok(v)
+                } else {
+                    Err(DecodeError::NotFinite)
+                }
+            });
+            match value {
+                Ok(v) => *slot = Some(v),
+                Err(e) => {
+                    *slot = None;
+                    first_bad.get_or_insert(Rejection::Signal(e, i));
+                }
             }
         }
-        Ok(())
+        Ok(first_bad)
     }
 
     fn reject(&mut self, index: usize, now_us: u64, rejection: Rejection) {
@@ -615,7 +638,7 @@ impl Pipeline {
         }
     }
 
-    fn apply_input(&mut self, index: usize, now_us: u64, values: &[f64; MAX_INPUT_FIELDS]) {
+    fn apply_input(&mut self, index: usize, now_us: u64, values: &[Option<f64>; MAX_INPUT_FIELDS]) {
         let Some(input) = self.inputs.get(index) else {
             return;
         };
@@ -624,6 +647,7 @@ impl Pipeline {
         let mut speeds = [None::<(usize, f64)>; 4];
         let mut n_speeds = 0;
         for ((_, role, _), value) in input.fields.iter().zip(values.iter()) {
+            let Some(value) = value else { continue };
             match *role {
                 InputRole::BrakePressure(w) => {
                     if let Some(wheel) = self.wheels.get_mut(w) {

@@ -368,7 +368,7 @@ where
             armed = deadline;
         }
         // One item from the stream (waiting), then up to BATCH more that are ready now.
-        let mut item = tokio::select! {
+        let first = tokio::select! {
             biased;
             () = &mut shutdown => {
                 tracing::info!("shutdown requested");
@@ -399,7 +399,14 @@ where
             }
             item = frames.next() => item,
         };
-        for _ in 0..BATCH {
+        let mut item = first;
+        for n in 0..BATCH {
+            if n > 0 {
+                match frames.next().now_or_never() {
+                    Some(next) => item = next,
+                    None => break,
+                }
+            }
             match item {
                 None | Some(Ok(None)) => {
                     input_ended = true;
@@ -435,10 +442,6 @@ where
                     continue 'outer;
                 }
                 Some(Err(e)) => return Err(RunError::Receive(e)),
-            }
-            match frames.next().now_or_never() {
-                Some(next) => item = next,
-                None => break,
             }
         }
     }
