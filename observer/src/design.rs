@@ -1294,4 +1294,61 @@ mod tests {
             assert!(l[1] > model.a[i][(1, 1)]);
         }
     }
+
+    /// Every preset road (and a Pacejka tyre) gives a certified design with the defaults.
+    #[test]
+    fn every_preset_surface_designs_and_certifies() {
+        let mut tyres: Vec<Tyre> = Surface::ALL.iter().map(|s| Tyre::from(*s)).collect();
+        tyres.push(Tyre::Pacejka(crate::tyre::Pacejka::default()));
+        for tyre in tyres {
+            let model =
+                TsModel::new(&tyre, QuarterVehicle::default(), Envelope::default()).unwrap();
+            let g = design(&model, &tyre, &DesignOptions::default())
+                .unwrap_or_else(|e| panic!("{tyre:?}: {e}"));
+            assert_eq!(certify(&g).unwrap(), g.certificate, "{tyre:?}");
+            assert!(
+                g.gamma > 1.0 && g.gamma < 1e3,
+                "{tyre:?}: gamma {}",
+                g.gamma
+            );
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(12))]
+        /// Whatever the (valid) options, a design either comes with a certificate that holds
+        /// on recomputation, or is a typed error; it never panics.
+        #[test]
+        fn designs_are_certified_or_typed_errors(
+            u in proptest::prop_oneof![proptest::strategy::Just(0.0), 0.0f64..0.05, 1.0f64..1e4],
+            radius in 5.0f64..2000.0,
+            extra_center in 0.0f64..200.0,
+            h_scale in 0.0f64..0.5,
+            margin in 1e-6f64..1e-2,
+        ) {
+            let (tyre, model) = setup(Surface::WetAsphalt);
+            let options = DesignOptions {
+                u,
+                h_scale,
+                pole_radius: radius,
+                pole_center: -(radius + extra_center),
+                margin,
+                ..DesignOptions::default()
+            };
+            match design(&model, &tyre, &options) {
+                Ok(g) => {
+                    let again = certify(&g).unwrap();
+                    proptest::prop_assert_eq!(&again, &g.certificate);
+                    proptest::prop_assert!(g.certificate.lmi_max_eigenvalues.iter().all(|e| *e < 0.0));
+                }
+                Err(
+                    DesignError::Infeasible { .. }
+                    | DesignError::Inaccurate { .. }
+                    | DesignError::SolverFailed { .. }
+                    | DesignError::CertificateFailed { .. },
+                ) => {}
+                Err(e) => proptest::prop_assert!(false, "unexpected error {e}"),
+            }
+        }
+    }
 }
