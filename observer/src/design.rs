@@ -45,10 +45,12 @@
 //!   `d = Σ (μ_i(ξ) − μ_i(ξ̂)) A_i x` completely.** The certificate then covers the error
 //!   dynamics with the premises taken as known, not the observer that runs on estimated
 //!   premises. An honest U (see [`honest_u`]) makes the LMI infeasible for this model: a pure
-//!   v error is invisible to `C = [0 1]`, and the (1,1) entry of (24) after the Schur complement
-//!   of the ε1 block needs `2 A_i[0,0] x11 + 1 + ε1 u + x11²/ε1 < 0`. The best ε1 gives
+//!   v error is invisible to `C = [0 1]`, so the gains cannot touch the (1,1) entry of Θ_i
+//!   (C zeroes the Y_i terms there). After the Schur complement of the ε1 block a necessary
+//!   condition is `2 A_i[0,0] x11 + 1 + ε1 u + x11²/ε1 < 0`; the best ε1 turns it into
 //!   `−2 g f_v,min x11 + 2 √u x11 + 1 < 0`, so feasibility needs the Lipschitz constant √u below
-//!   `g f_v,min` (about 0.13 1/s on dry asphalt, against a sampled √u in the hundreds).
+//!   `g f_v,min` (0.135 1/s on dry asphalt, against a sampled √u of 656 1/s). Test
+//!   `u_feasibility_limit_is_g_fv_min` shows the limit is sharp.
 //! * With u = 0, ε1 only ever helps (the `−ε1 I` block costs nothing), so the infimum is at
 //!   ε1 → ∞ and is not attained. ε1 is therefore capped at [`DesignOptions::eps1_max`]; at the
 //!   cap the neglected remainder `XX/ε1` is tiny against `C_zᵀC_z = I`.
