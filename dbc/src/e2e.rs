@@ -76,12 +76,14 @@ impl E2e {
         CounterTracker::new(self.counter_modulus())
     }
 
+    #[inline]
     fn needed(&self) -> usize {
         self.counter
             .bytes_needed()
             .max(self.checksum.bytes_needed())
     }
 
+    #[inline]
     fn check_len(&self, data: &[u8]) -> Result<(), E2eError> {
         let needed = self.needed();
         if data.len() < needed {
@@ -94,6 +96,7 @@ impl E2e {
     }
 
     /// The checksum `data` should carry on CAN id `id` (its low 16 bits are used).
+    #[inline]
     pub fn compute_checksum(&self, id: u32, data: &[u8]) -> Result<u8, E2eError> {
         self.check_len(data)?;
         Ok(self.crc(id, data))
@@ -112,6 +115,7 @@ impl E2e {
     }
 
     /// Writes `counter` (taken modulo the counter's width) and then the checksum.
+    #[inline]
     pub fn protect(&self, id: u32, data: &mut [u8], counter: u8) -> Result<(), E2eError> {
         self.check_len(data)?;
         let short = E2eError::ShortData {
@@ -124,6 +128,7 @@ impl E2e {
     }
 
     /// Verifies the checksum and returns the frame's alive counter.
+    #[inline]
     pub fn check(&self, id: u32, data: &[u8]) -> Result<u8, E2eError> {
         let expected = self.compute_checksum(id, data)?;
         let short = E2eError::ShortData {
@@ -179,6 +184,7 @@ impl CounterTracker {
     }
 
     /// Classifies `counter` (taken modulo the tracker's modulus) against the previous one.
+    #[inline]
     pub fn observe(&mut self, counter: u8) -> CounterStatus {
         let c = u16::from(counter);
         // Counters come from a field of the right width, so the division is rarely needed.

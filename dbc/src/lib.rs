@@ -67,6 +67,8 @@ pub enum LookupError {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Database {
     messages: Vec<Message>,
+    /// `messages[i].id()`, kept apart so the per-frame lookup searches a compact array.
+    ids: Vec<u32>,
     nodes: Vec<String>,
 }
 
@@ -112,13 +114,14 @@ impl Database {
     }
 
     /// The message with this id (extended ids with bit 31 set, see [`Message::id`]).
+    #[inline]
     pub fn message(&self, id: u32) -> Option<&Message> {
-        let i = self.messages.binary_search_by_key(&id, |m| m.id).ok()?;
+        let i = self.ids.binary_search(&id).ok()?;
         self.messages.get(i)
     }
 
     pub fn message_mut(&mut self, id: u32) -> Option<&mut Message> {
-        let i = self.messages.binary_search_by_key(&id, |m| m.id).ok()?;
+        let i = self.ids.binary_search(&id).ok()?;
         self.messages.get_mut(i)
     }
 
@@ -190,7 +193,12 @@ impl Database {
             }
         }
         let nodes = ast.nodes.iter().map(|n| n.0.clone()).collect();
-        Ok(Self { messages, nodes })
+        let ids = messages.iter().map(|m| m.id).collect();
+        Ok(Self {
+            messages,
+            ids,
+            nodes,
+        })
     }
 }
 

@@ -60,6 +60,7 @@ impl Message {
         self.comment.as_deref()
     }
 
+    #[inline]
     pub fn signals(&self) -> &[Signal] {
         &self.signals
     }
@@ -77,6 +78,7 @@ impl Message {
     }
 
     /// Rejects frames whose length differs from the declared size.
+    #[inline]
     pub fn check_len(&self, data: &[u8]) -> Result<(), DlcError> {
         if data.len() == self.size {
             Ok(())
@@ -132,6 +134,7 @@ impl Message {
     }
 
     /// Writes the alive counter and checksum with the message's own id.
+    #[inline]
     pub fn protect(&self, data: &mut [u8], counter: u8) -> Result<(), E2eError> {
         self.e2e
             .as_ref()
@@ -140,6 +143,7 @@ impl Message {
     }
 
     /// Checks the checksum with the message's own id and returns the alive counter.
+    #[inline]
     pub fn check(&self, data: &[u8]) -> Result<u8, E2eError> {
         self.e2e
             .as_ref()

@@ -44,6 +44,8 @@ pub struct BitLayout {
     /// big-endian (Motorola) `u64`; used when the field lies in those bytes (the common,
     /// fast case).
     word_shift: u8,
+    /// All-ones mask of the field's width.
+    mask: u64,
 }
 
 /// Why a [`BitLayout`] cannot be built.
@@ -115,6 +117,11 @@ impl BitLayout {
             last_byte: to_u8(last)?,
             shift: to_u8(shift)?,
             word_shift: to_u8(word_shift)?,
+            mask: if len >= 64 {
+                u64::MAX
+            } else {
+                (1u64 << len) - 1
+            },
         })
     }
 
@@ -143,24 +150,24 @@ impl BitLayout {
     }
 
     /// Minimum number of data bytes a frame needs to carry this field.
+    #[inline]
     pub const fn bytes_needed(&self) -> usize {
         self.last_byte as usize + 1
     }
 
     /// All-ones mask of the field's width, in the low bits.
+    #[inline]
     pub const fn mask(&self) -> u64 {
-        if self.len >= 64 {
-            u64::MAX
-        } else {
-            (1u64 << self.len) - 1
-        }
+        self.mask
     }
 
+    #[inline]
     fn span<'a>(&self, data: &'a [u8]) -> Option<&'a [u8]> {
         data.get(self.first_byte as usize..=self.last_byte as usize)
     }
 
     /// Whether the field lies in the first 8 bytes, so the one-word fast path applies.
+    #[inline]
     const fn in_first_word(&self) -> bool {
         self.last_byte < 8
     }
@@ -413,6 +420,7 @@ impl Signal {
     }
 
     /// Raw bits as an integer: sign-extended for signed signals, as-is otherwise.
+    #[inline]
     pub fn raw_as_i64(&self, raw: u64) -> i64 {
         match self.kind {
             ValueKind::Signed => {
@@ -431,6 +439,7 @@ impl Signal {
     }
 
     /// The raw bit pattern (unsigned, not sign-extended) of this signal in `data`.
+    #[inline]
     pub fn decode_raw(&self, data: &[u8]) -> Result<u64, DecodeError> {
         self.layout
             .extract(data)
@@ -438,6 +447,7 @@ impl Signal {
     }
 
     /// Physical value of a raw bit pattern, without SNA or range checks.
+    #[inline]
     pub fn raw_to_physical(&self, raw: u64) -> f64 {
         let scaled = match self.kind {
             ValueKind::Unsigned => raw as f64,
@@ -450,6 +460,7 @@ impl Signal {
 
     /// Decodes the physical value, rejecting SNA, non-finite floats and values outside the
     /// DBC range.
+    #[inline]
     pub fn decode(&self, data: &[u8]) -> Result<f64, DecodeError> {
         let raw = self.decode_raw(data)?;
         if self.sna_raw == Some(raw) {
@@ -483,6 +494,7 @@ impl Signal {
     }
 
     /// Writes a raw bit pattern. Fails if it is wider than the signal.
+    #[inline]
     pub fn encode_raw(&self, raw: u64, data: &mut [u8]) -> Result<(), EncodeError> {
         if raw & !self.layout.mask() != 0 {
             return Err(EncodeError::RawTooWide {
@@ -522,6 +534,7 @@ impl Signal {
     }
 
     /// Physical value to raw bit pattern, rounding to the nearest step of `factor`.
+    #[inline]
     pub fn physical_to_raw(&self, value: f64) -> Result<u64, EncodeError> {
         if !value.is_finite() {
             return Err(EncodeError::NotFinite);
@@ -562,6 +575,7 @@ impl Signal {
     }
 
     /// Encodes a physical value into `data`, leaving the other bits alone.
+    #[inline]
     pub fn encode(&self, value: f64, data: &mut [u8]) -> Result<(), EncodeError> {
         let raw = self.physical_to_raw(value)?;
         self.encode_raw(raw, data)
