@@ -6,6 +6,22 @@
 //! counter, checked on inputs with [`CounterTracker`] and written on outputs with
 //! [`E2e::protect`]. The daemon and the simulator both use this crate, by signal name.
 //!
+//! Conventions the codec applies to any DBC:
+//! - **Ids**: [`Message::id`] is `can-dbc`'s raw id, so extended ids carry bit 31 (like
+//!   SocketCAN's `CAN_EFF_FLAG`); [`Database::message`] expects the same.
+//! - **Not available**: a raw value whose `VAL_` description is `"SNA"` (case-insensitive)
+//!   decodes to [`DecodeError::NotAvailable`]. vehicle.dbc declares the all-ones raw value of
+//!   every unsigned physical signal and the most negative raw value of signed ones; flags and
+//!   wrapping counts declare none, because all-ones is a real value for them. A vehicle DBC
+//!   without such entries can set one with [`Signal::set_not_available_raw`].
+//! - **Range**: `[min|max]` is enforced on decode and encode unless `min >= max` (DBC writes
+//!   `[0|0]` for "unbounded"). Encoding rounds to the nearest step of the factor.
+//! - **E2E**: found per message from a `<PFX>_AliveCounter` / `<PFX>_Checksum` pair, or set
+//!   from explicit names with [`Message::e2e_with`]. The checksum is CRC-8/SAE-J1850 over the
+//!   id's low and high byte and every data byte but the checksum's own.
+//! - **Hot path**: [`Signal::decode`], [`Signal::encode`], [`E2e::check`], [`E2e::protect`],
+//!   [`CounterTracker::observe`] and [`Database::message`] never allocate.
+//!
 //! ```
 //! let db = dbc::Database::builtin()?;
 //! let msg = db.message(0x1A0).ok_or("no WheelSpeedsFront")?;

@@ -415,3 +415,38 @@ fn from_path_reads_files_and_reports_missing_ones() {
         Err(DbcError::Io { .. })
     ));
 }
+
+#[test]
+fn ieee_float_signals_follow_sig_valtype() {
+    let text = "VERSION \"\"\n\nBS_:\n\nBU_: A\n\n\
+        BO_ 200 Floats: 8 A\n \
+        SG_ Temp : 0|32@1- (1,0) [0|0] \"degC\" A\n \
+        SG_ Gain : 32|32@1- (2,1) [-100|100] \"\" A\n\n\
+        SIG_VALTYPE_ 200 Temp : 1;\n\
+        SIG_VALTYPE_ 200 Gain : 1;\n";
+    let db = Database::parse(text).unwrap();
+    let msg = db.message(200).unwrap();
+    let temp = msg.signal("Temp").unwrap();
+    let gain = msg.signal("Gain").unwrap();
+    assert_eq!(temp.kind(), ValueKind::Float32);
+    let mut data = [0u8; 8];
+    temp.encode(21.5, &mut data).unwrap();
+    gain.encode(11.0, &mut data).unwrap(); // (11 - 1) / 2 = 5.0
+    // 21.5f32 = 0x41AC0000, 5.0f32 = 0x40A00000, little-endian.
+    assert_eq!(to_cansend(200, &data), "0C8#0000AC410000A040");
+    assert_eq!(temp.decode(&data), Ok(21.5));
+    assert_eq!(gain.decode(&data), Ok(11.0));
+    assert!(matches!(
+        gain.encode(300.0, &mut data),
+        Err(dbc::EncodeError::OutOfRange { .. })
+    ));
+    // A NaN on the bus is refused, not passed on.
+    let (_, nan) = cansend("0C8#0000C07F00000000");
+    assert_eq!(temp.decode(&nan), Err(dbc::DecodeError::NotFinite));
+
+    let bad = text.replace("SG_ Temp : 0|32@1-", "SG_ Temp : 0|16@1-");
+    assert!(matches!(
+        Database::parse(&bad),
+        Err(DbcError::InvalidSignal { .. })
+    ));
+}
