@@ -4,7 +4,7 @@
 //! Criterion reports time per iteration; one iteration simulates `SIMULATED_S` seconds, so
 //! simulated seconds per wall second = SIMULATED_S / (time per iteration).
 
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use sim_bus::{Scenario, Simulation};
 
 const SIMULATED_S: f64 = 1.0;
@@ -19,8 +19,7 @@ fn scenario(name: &str) -> Scenario {
     s
 }
 
-fn run(s: &Scenario, format: bool) -> usize {
-    let mut sim = Simulation::new(s).expect("simulation");
+fn run(mut sim: Simulation, format: bool) -> usize {
     let mut out = Vec::with_capacity(64 * 1024);
     let mut n = 0;
     while let Some(cycle) = sim.next_cycle().expect("cycle") {
@@ -41,8 +40,20 @@ fn bench(c: &mut Criterion) {
     group.throughput(Throughput::Elements((SIMULATED_S * 1000.0) as u64));
     for name in ["dry-asphalt", "four-wheel"] {
         let s = scenario(name);
-        group.bench_function(format!("{name}/core"), |b| b.iter(|| run(&s, false)));
-        group.bench_function(format!("{name}/core+candump"), |b| b.iter(|| run(&s, true)));
+        group.bench_function(format!("{name}/core"), |b| {
+            b.iter_batched(
+                || Simulation::new(&s).expect("simulation"),
+                |sim| run(sim, false),
+                BatchSize::SmallInput,
+            )
+        });
+        group.bench_function(format!("{name}/core+candump"), |b| {
+            b.iter_batched(
+                || Simulation::new(&s).expect("simulation"),
+                |sim| run(sim, true),
+                BatchSize::SmallInput,
+            )
+        });
     }
     group.finish();
 }

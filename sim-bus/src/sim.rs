@@ -13,6 +13,8 @@
 //!    their alive counter and checksum with the DBC's E2E, and the scenario's faults are applied.
 //! 4. The truth row is the true state at the end of the window, i.e. at the frames' timestamp.
 
+use std::sync::OnceLock;
+
 use canbus::{Frame, Timestamp};
 use dbc::{Database, Message};
 use observer::TyreModel;
@@ -232,7 +234,7 @@ impl Simulation {
             scenario.seed,
             ACCEL_STREAM,
         );
-        let messages = build_messages(&Database::builtin()?, &positions, s.send_accel)?;
+        let messages = build_messages(builtin_database()?, &positions, s.send_accel)?;
         Ok(Self {
             plant,
             abs: BangBangAbs {
@@ -411,6 +413,17 @@ impl Simulation {
             wheels,
         }
     }
+}
+
+/// The built-in `vehicle.dbc`, parsed once per process (parsing takes milliseconds, a
+/// simulated second takes less).
+fn builtin_database() -> Result<&'static Database, SimError> {
+    static DATABASE: OnceLock<Database> = OnceLock::new();
+    if let Some(db) = DATABASE.get() {
+        return Ok(db);
+    }
+    let db = Database::builtin()?;
+    Ok(DATABASE.get_or_init(|| db))
 }
 
 fn build_messages(
