@@ -10,6 +10,11 @@
 //! `etc/systemd/system/`, and stub executables at the `ExecStart=` paths. Nothing
 //! is written outside `target/`. `verify` exits 0 even on unknown keys or bad
 //! values (it only warns), so any output at all counts as a failure here.
+//!
+//! systemd has no offline verifier for networkd files, so `vcan0.netdev` and
+//! `vcan0.network` get a structural check here and then a real one: the
+//! distribution's systemd-networkd must create and configure vcan0 from them,
+//! in a throw-away VM.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -40,6 +45,55 @@ pub fn check() -> Result<()> {
     }
     check_networkd(&unit_dir)?;
     eprintln!("systemd-check: {NETDEV} and {NETWORK} are consistent");
+    networkd_in_vm()?;
+    Ok(())
+}
+
+/// Runs the real systemd-networkd on our .netdev/.network in a VM of its own,
+/// and requires that it creates vcan0 as a vcan link, brings it up and reports
+/// it `configured`. (The VM, because networkd on a host would fight the host's.)
+const NETWORKD_CHECK: &str = r#"set -u
+# The VM's /run is a private tmpfs (xtask.tmpfs): nothing here touches the host.
+mountpoint -q /run || { echo "networkd check: /run is not private; refusing"; exit 1; }
+ip link del dev vcan0 2>/dev/null
+mkdir -p /run/systemd/network
+cp systemd/vcan0.netdev systemd/vcan0.network /run/systemd/network/
+# Without udev, networkd only configures links when /sys is read-only (its container rule).
+mount -o remount,ro /sys || exit 1
+SYSTEMD_LOG_LEVEL=debug /lib/systemd/systemd-networkd > /run/networkd.log 2>&1 &
+networkd=$!
+# Poll sparingly: every exec in a TCG guest costs a few hundred ms.
+state=
+for i in $(seq 60); do
+    state=$(awk '/vcan0: State changed:/ { s = $NF } END { print s }' /run/networkd.log)
+    case "$state" in configured | unmanaged | failed | linger) break ;; esac
+    sleep 0.5
+done
+kill "$networkd"
+mount -o remount,rw /sys
+details=$(ip -details link show dev vcan0 2>&1)
+echo "$details"
+if [ "$state" != configured ]; then
+    echo "networkd check: vcan0 ended '${state:-unknown}', not 'configured'; networkd said:"
+    grep -i vcan0 /run/networkd.log
+    exit 1
+fi
+echo "$details" | grep -q '^ *vcan ' || { echo "networkd check: vcan0 is not a vcan link"; exit 1; }
+echo "$details" | grep -qE '[<,]UP[,>]' || { echo "networkd check: vcan0 is not up"; exit 1; }
+echo "networkd check: systemd-networkd created vcan0 from $(basename systemd/vcan0.netdev) and configured it"
+"#;
+
+fn networkd_in_vm() -> Result<()> {
+    let code = crate::vcan::run_script_in_vm(
+        "systemd-networkd on vcan0.netdev/vcan0.network",
+        NETWORKD_CHECK,
+        std::time::Duration::from_secs(300),
+    )?;
+    if code != 0 {
+        bail!(
+            "systemd-networkd did not set up vcan0 from {NETDEV} and {NETWORK} (exit status {code})"
+        );
+    }
     Ok(())
 }
 

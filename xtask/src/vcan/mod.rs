@@ -95,6 +95,23 @@ pub fn test_all() -> Result<()> {
     test(&[], &Options::default())
 }
 
+/// Runs the shell script `text` as root in a throw-away VM, from the workspace
+/// root, and returns its exit code. For checks that need a whole system of their
+/// own (e.g. systemd-networkd), so it uses the VM even where the host has vcan.
+pub fn run_script_in_vm(name: &str, text: &str, timeout: Duration) -> Result<i32> {
+    let dir = work_dir()?;
+    let script = dir.join(format!("check-{}.sh", std::process::id()));
+    fs::write(&script, text)?;
+    eprintln!("vcan-run: {name} in a qemu VM (TCG)");
+    let result = run_in_vm(
+        &["/bin/sh".to_owned(), path_str(&script)?],
+        &util::workspace_root(),
+        timeout,
+    );
+    let _ = fs::remove_file(&script);
+    result
+}
+
 /// Runs `scripts` (default: every `tests/vcan/*.sh`) in one vcan0 session. Every
 /// script runs; the result is an error if any failed.
 pub fn test(scripts: &[String], opts: &Options) -> Result<()> {
@@ -388,7 +405,7 @@ fn scratch_owner(name: &str) -> Option<u32> {
         .strip_suffix(".sh")
         .or_else(|| name.strip_suffix(".cpio"))?;
     let (kind, pid) = stem.rsplit_once('-')?;
-    ["cmd", "initrd", "vcan-test"]
+    ["cmd", "initrd", "vcan-test", "check"]
         .contains(&kind)
         .then(|| pid.parse().ok())?
 }
