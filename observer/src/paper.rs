@@ -37,6 +37,8 @@ pub struct Setup {
     pub accel: SensorError,
     /// Noise seed.
     pub seed: u64,
+    /// Unbraked cruise before the brake comes on, s (0 in the paper).
+    pub cruise_s: f64,
 }
 
 impl Setup {
@@ -66,6 +68,7 @@ impl Setup {
                 gain: 1.0,
             },
             seed,
+            cruise_s: 0.0,
         }
     }
 }
@@ -73,7 +76,7 @@ impl Setup {
 /// One sensor sample with the truth at the same instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
-    /// Time since the brake came on, s.
+    /// Time since the brake came on, s (negative while cruising before it).
     pub time_s: f64,
     /// True body speed.
     pub speed_mps: f64,
@@ -118,15 +121,25 @@ pub fn simulate(setup: &Setup) -> Vec<Sample> {
             long_accel_mps2: Some(accel_sensor.measure(0.0)),
         },
     ));
-    for step in 1..=max_steps {
-        let command = setup.abs.command(plant.slip(0));
+    let cruise_steps = (setup.cruise_s.max(0.0) / setup.plant_step_s).round() as usize;
+    let t0 = cruise_steps as f64 * setup.plant_step_s;
+    if let Some(first) = samples.first_mut() {
+        first.time_s = -t0;
+    }
+    for step in 1..=max_steps + cruise_steps {
+        let braking = step > cruise_steps;
+        let command = if braking {
+            setup.abs.command(plant.slip(0))
+        } else {
+            0.0
+        };
         plant.step(setup.plant_step_s, &[command]);
         omega_sensor.accumulate(plant.wheels[0].wheel_speed_radps);
         torque_sensor.accumulate(plant.wheels[0].brake_torque_nm);
         accel_sensor.accumulate(plant.accel_mps2());
         if step % per_sample == 0 {
             samples.push(Sample {
-                time_s: step as f64 * setup.plant_step_s,
+                time_s: step as f64 * setup.plant_step_s - t0,
                 speed_mps: plant.speed_mps,
                 wheel_speed_radps: plant.wheels[0].wheel_speed_radps,
                 slip: plant.slip(0),

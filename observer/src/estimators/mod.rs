@@ -46,6 +46,7 @@ pub trait Estimator {
 }
 
 pub mod ekf;
+pub mod fusion;
 pub mod fuzzy;
 pub mod linear;
 pub mod nonlinear;
@@ -56,6 +57,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 pub use ekf::{Ekf, EkfNoise};
+pub use fusion::{FusionEstimate, FusionSettings, SpeedFusion};
 pub use fuzzy::FuzzyObserver;
 pub use linear::LinearObserver;
 pub use nonlinear::{NonlinearObserver, NonlinearSchedule};

@@ -1,0 +1,316 @@
+//! The primary vehicle-speed estimator: the accelerometer integrated with an online bias
+//! estimate, anchored by the wheels whenever they can be trusted.
+//!
+//! The paper's observers (and the EKF) infer speed from the brake torque and a friction model.
+//! Measured on the simulator, both are dominated by what they cannot know: a 5 N·m torque
+//! bias drifts them by 0.07 m/s per second of braking, a 5 % torque gain error by more than a
+//! metre per second, and a wrong road by 5–20 times their nominal error. This estimator uses
+//! neither torque magnitudes nor a friction model:
+//!
+//! - state `x = [v, b]`: body speed and accelerometer bias; `v' = a_m − b`, `b` a slow
+//!   random walk (it also absorbs road grade);
+//! - a wheel that is not braked (`T_b` below a threshold for a settling time) and whose speed
+//!   moves with the body (filtered `d(R·ω − v̂)/dt` near 0, so it is not still spinning up)
+//!   rolls with ≈ 0 slip, so `R·ω` is a direct measurement of `v`: this calibrates the bias
+//!   while cruising and anchors `v`;
+//! - a braked wheel has slip ≥ 0, so `R·ω ≤ v`: it is used only as a lower bound (an
+//!   inequality update when the estimate falls below it);
+//! - all wheels share one body, so every valid wheel updates the same state.
+//!
+//! Its accuracy during a stop is set by how well the bias was learnt before it and by the
+//! accelerometer's noise integrated over the stop; with no unbraked phase at all it is only as
+//! good as the accelerometer bias allows. Without an accelerometer it holds v and relies on
+//! the wheels alone.
+
+use nalgebra::{Matrix2, RowVector2, Vector2};
+
+use super::finite_dt;
+
+/// Settings of the fusion filter, in the units of the sensors they describe.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionSettings {
+    /// Wheel radius R, m.
+    pub wheel_radius_m: f64,
+    /// Accelerometer white noise per sample, m/s².
+    pub accel_noise_std_mps2: f64,
+    /// Accelerometer sample period assumed for that noise, s.
+    pub accel_sample_period_s: f64,
+    /// Bias random walk, m/s² per √s.
+    pub bias_walk_mps2_per_sqrt_s: f64,
+    /// Initial bias uncertainty, m/s².
+    pub initial_bias_std_mps2: f64,
+    /// Wheel-speed noise per sample, rad/s.
+    pub wheel_speed_std_radps: f64,
+    /// Slip of an unbraked, free-rolling wheel (rolling resistance, tyre growth), relative.
+    pub free_rolling_slip_std: f64,
+    /// Brake torque below which a wheel counts as unbraked, N·m.
+    pub unbraked_torque_nm: f64,
+    /// Time after the brake is released before the wheel is trusted again, s (spin-up).
+    pub release_settle_s: f64,
+    /// Largest slip rate `d(R·ω − v̂)/dt` of a trusted wheel, m/s². An unbraked wheel that is
+    /// still spinning back up from slip (slowly, on ice) exceeds it.
+    pub max_slip_rate_mps2: f64,
+    /// Memory of the slip-rate regression (exponential forgetting), s.
+    pub slip_rate_tau_s: f64,
+    /// Largest accelerometer bias believed, m/s² (sensor offset plus a 5 % grade).
+    pub max_accel_bias_mps2: f64,
+}
+
+impl Default for FusionSettings {
+    fn default() -> Self {
+        Self {
+            wheel_radius_m: 0.25,
+            accel_noise_std_mps2: 0.1,
+            accel_sample_period_s: 0.01,
+            bias_walk_mps2_per_sqrt_s: 0.002,
+            initial_bias_std_mps2: 0.3,
+            wheel_speed_std_radps: 0.1,
+            free_rolling_slip_std: 0.002,
+            unbraked_torque_nm: 30.0,
+            release_settle_s: 0.2,
+            max_slip_rate_mps2: 0.3,
+            slip_rate_tau_s: 0.3,
+            max_accel_bias_mps2: 0.5,
+        }
+    }
+}
+
+/// What the fusion filter knows after an update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionEstimate {
+    /// Body speed, m/s.
+    pub speed_mps: f64,
+    /// 1σ uncertainty of the speed, m/s.
+    pub speed_std_mps: f64,
+    /// Estimated accelerometer bias, m/s².
+    pub accel_bias_mps2: f64,
+    /// False until the first wheel measurement initialised the filter.
+    pub initialised: bool,
+}
+
+/// Per-wheel bookkeeping: how long the brake has been off.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct WheelState {
+    unbraked_for_s: f64,
+    last_time_s: Option<f64>,
+    /// Exponentially weighted regression of the gap R·ω − v̂ on time since the brake released.
+    slope: SlopeFit,
+}
+
+/// Least-squares slope with exponential forgetting: sums of w, w·t, w·t², w·g, w·t·g.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct SlopeFit {
+    n: f64,
+    t: f64,
+    tt: f64,
+    g: f64,
+    tg: f64,
+}
+
+impl SlopeFit {
+    fn add(&mut self, forget: f64, t: f64, g: f64) {
+        self.n = forget * self.n + 1.0;
+        self.t = forget * self.t + t;
+        self.tt = forget * self.tt + t * t;
+        self.g = forget * self.g + g;
+        self.tg = forget * self.tg + t * g;
+    }
+
+    /// The slope, or None until the points span time.
+    fn slope(&self) -> Option<f64> {
+        let den = self.n * self.tt - self.t * self.t;
+        (self.n >= 3.0 && den > 1e-12).then(|| (self.n * self.tg - self.t * self.g) / den)
+    }
+}
+
+/// The vehicle-level fusion filter for up to four wheels.
+#[derive(Debug, Clone)]
+pub struct SpeedFusion {
+    settings: FusionSettings,
+    x: Vector2<f64>,
+    p: Matrix2<f64>,
+    initialised: bool,
+    time_s: f64,
+    wheels: [WheelState; 4],
+}
+
+impl SpeedFusion {
+    /// A filter waiting for its first wheel measurement.
+    pub fn new(settings: FusionSettings) -> Self {
+        Self {
+            settings,
+            x: Vector2::zeros(),
+            p: Matrix2::identity(),
+            initialised: false,
+            time_s: 0.0,
+            wheels: [WheelState::default(); 4],
+        }
+    }
+
+    /// Forgets everything (for example after every input went stale).
+    pub fn reset(&mut self) {
+        *self = Self::new(self.settings);
+    }
+
+    /// The current estimate.
+    pub fn estimate(&self) -> FusionEstimate {
+        FusionEstimate {
+            speed_mps: self.x[0],
+            speed_std_mps: self.p[(0, 0)].max(0.0).sqrt(),
+            accel_bias_mps2: self.x[1],
+            initialised: self.initialised,
+        }
+    }
+
+    /// Propagates by `dt_s` with a measured acceleration (None: no accelerometer, v held).
+    pub fn predict(&mut self, dt_s: f64, long_accel_mps2: Option<f64>) {
+        let dt = finite_dt(dt_s).min(1.0);
+        self.time_s += dt;
+        if !self.initialised || dt == 0.0 {
+            return;
+        }
+        let s = &self.settings;
+        match long_accel_mps2.filter(|a| a.is_finite()) {
+            Some(a) => {
+                self.x[0] = (self.x[0] + (a - self.x[1]) * dt).max(0.0);
+                let f = Matrix2::new(1.0, -dt, 0.0, 1.0);
+                // Accelerometer noise integrated over dt: a white sequence of variance σ² at
+                // the sample period T has intensity σ²·T.
+                let q_v = s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * dt;
+                let q_b = s.bias_walk_mps2_per_sqrt_s.powi(2) * dt;
+                self.p = f * self.p * f.transpose() + Matrix2::new(q_v, 0.0, 0.0, q_b);
+            }
+            None => {
+                // No accelerometer: v is a random walk as fast as hard braking.
+                self.p[(0, 0)] += 100.0 * dt;
+            }
+        }
+    }
+
+    /// Fuses wheel `index`'s speed, given whether its brake is applied (`brake_torque_nm`).
+    pub fn update_wheel(&mut self, index: usize, wheel_speed_radps: f64, brake_torque_nm: f64) {
+        if !wheel_speed_radps.is_finite() || !brake_torque_nm.is_finite() {
+            return;
+        }
+        let s = self.settings;
+        let z = (wheel_speed_radps * s.wheel_radius_m).max(0.0);
+        let Some(wheel) = self.wheels.get_mut(index) else {
+            return;
+        };
+        let dt = wheel
+            .last_time_s
+            .map_or(0.0, |t| (self.time_s - t).max(0.0));
+        wheel.last_time_s = Some(self.time_s);
+        if brake_torque_nm < s.unbraked_torque_nm {
+            wheel.unbraked_for_s += dt;
+            let forget = (-dt / s.slip_rate_tau_s.max(1e-3)).exp();
+            wheel.slope.add(forget, wheel.unbraked_for_s, z - self.x[0]);
+        } else {
+            wheel.unbraked_for_s = 0.0;
+            wheel.slope = SlopeFit::default();
+        }
+        let settled = wheel
+            .slope
+            .slope()
+            .is_some_and(|rate| rate.abs() < s.max_slip_rate_mps2);
+        let trusted = brake_torque_nm < s.unbraked_torque_nm
+            && wheel.unbraked_for_s >= s.release_settle_s
+            && settled;
+
+        if !self.initialised {
+            self.x = Vector2::new(z, 0.0);
+            self.p = Matrix2::new(
+                if trusted { 0.1 } else { 25.0 },
+                0.0,
+                0.0,
+                s.initial_bias_std_mps2.powi(2),
+            );
+            self.initialised = true;
+            return;
+        }
+        let r_noise = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        if trusted {
+            let r = r_noise + (s.free_rolling_slip_std * z).powi(2);
+            self.update(z, r);
+        } else if z > self.x[0] {
+            // A braked wheel cannot be faster than the body: the bound is active.
+            self.update(z, r_noise);
+        }
+    }
+
+    fn update(&mut self, z: f64, r: f64) {
+        let h = RowVector2::new(1.0, 0.0);
+        let s = self.p[(0, 0)] + r;
+        if !(s.is_finite() && s > 0.0) {
+            return;
+        }
+        let k = self.p * h.transpose() / s;
+        self.x += k * (z - self.x[0]);
+        let b_max = self.settings.max_accel_bias_mps2;
+        self.x[1] = self.x[1].clamp(-b_max, b_max);
+        let i_kh = Matrix2::identity() - k * h;
+        self.p = i_kh * self.p * i_kh.transpose() + k * k.transpose() * r;
+        self.p = 0.5 * (self.p + self.p.transpose());
+        if !self.x.iter().chain(self.p.iter()).all(|v| v.is_finite()) {
+            self.reset();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn learns_the_bias_while_cruising_then_integrates_through_a_stop() {
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        let bias = 0.05;
+        let (mut v, dt) = (30.0, 0.01);
+        // 2 s of cruising, unbraked wheels at ω = v/R, accelerometer reads only its bias.
+        for _ in 0..200 {
+            f.predict(dt, Some(bias));
+            f.update_wheel(0, v / 0.25, 0.0);
+        }
+        assert!((f.estimate().accel_bias_mps2 - bias).abs() < 0.02);
+        // A 3 s stop at −9 m/s² with the wheel at 20 % slip: only the accelerometer counts.
+        for _ in 0..300 {
+            v -= 9.0 * dt;
+            f.predict(dt, Some(-9.0 + bias));
+            f.update_wheel(0, 0.8 * v / 0.25, 800.0);
+        }
+        let e = f.estimate();
+        assert!((e.speed_mps - v).abs() < 0.06, "{} vs {v}", e.speed_mps);
+    }
+
+    #[test]
+    fn a_braked_wheel_is_a_lower_bound_only() {
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        f.update_wheel(0, 80.0, 500.0);
+        let v0 = f.estimate().speed_mps;
+        // Slower braked wheel: no pull down.
+        f.predict(0.01, Some(0.0));
+        f.update_wheel(0, 60.0, 500.0);
+        assert_eq!(f.estimate().speed_mps, v0);
+        // Faster wheel: the estimate rises to it.
+        f.update_wheel(0, 100.0, 500.0);
+        assert!(f.estimate().speed_mps > v0);
+    }
+
+    proptest! {
+        #[test]
+        fn never_non_finite(steps in prop::collection::vec(
+            (0.0f64..0.2, prop::option::of(-50.0f64..50.0), 0usize..6, -10.0f64..400.0, -100.0f64..3000.0),
+            1..80))
+        {
+            let mut f = SpeedFusion::new(FusionSettings::default());
+            for (dt, a, wheel, omega, torque) in steps {
+                f.predict(dt, a);
+                f.update_wheel(wheel, omega, torque);
+                let e = f.estimate();
+                prop_assert!(e.speed_mps.is_finite() && e.speed_std_mps.is_finite() && e.accel_bias_mps2.is_finite());
+                prop_assert!(e.speed_mps >= 0.0);
+            }
+        }
+    }
+}
