@@ -9,8 +9,9 @@
 //!
 //! The library is the pure part: [`Scenario`] (TOML, validated, see [`scenario`] for every
 //! key) and [`Simulation`], which yields one [`Cycle`] of frames and truth per sensor period
-//! with no clock and no I/O. The `sim-bus` binary is the thin async shell that paces cycles (or
-//! not) and writes them to a `canbus` sink and the truth CSV ([`truth`]).
+//! with no clock and no I/O. [`drive`] is the thin async shell around it: it paces cycles (or
+//! not) into any `canbus` sink and writes the truth CSV ([`truth`]); the `sim-bus` binary only
+//! parses flags, opens the sink and calls it.
 //!
 //! ```
 //! let scenario = sim_bus::Scenario::builtin("dry-asphalt").ok_or("missing")??;
@@ -21,6 +22,12 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)
+)]
+
+pub mod drive;
 pub mod scenario;
 pub mod sim;
 pub mod truth;

@@ -1,22 +1,23 @@
-//! `sim-bus`: the thin async shell around [`sim_bus::Simulation`].
+//! `sim-bus`: flags in, [`sim_bus::drive::drive`] out.
 //!
-//! It resolves the scenario, opens the `canbus` sink named by `--bus`, and moves cycles from
-//! the simulation to the sink: paced by a tokio interval in real time (the default on
-//! `can:IFACE`), or as fast as the sink takes them with synthetic timestamps from a fixed epoch
-//! (the default on `log:PATH` / `log:-`, byte-identical for the same scenario and seed).
+//! It resolves the scenario, opens the `canbus` sink named by `--bus`, and hands both to the
+//! library's async shell: paced by a tokio interval in real time (the default on `can:IFACE`),
+//! or as fast as the sink takes frames with synthetic timestamps from a fixed epoch (the
+//! default on `log:PATH` / `log:-`, byte-identical for the same scenario and seed).
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use canbus::transport::{BusError, FrameSink, SinkOptions, open_sink};
+use canbus::transport::{SinkOptions, open_sink};
 use canbus::{BusSpec, Timestamp};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use sim_bus::{BUILTIN, DEFAULT_EPOCH_US, EndReason, Scenario, Simulation, truth};
+use sim_bus::drive::{Pacing, drive};
+use sim_bus::{BUILTIN, DEFAULT_EPOCH_US, EndReason, Scenario, Simulation};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -142,9 +143,7 @@ async fn run(args: RunArgs) -> Result<()> {
         Some(path) => {
             let file = File::create(path)
                 .with_context(|| format!("create truth file {}", path.display()))?;
-            let mut w = BufWriter::new(file);
-            writeln!(w, "{}", truth::header(&sim.wheel_positions()))?;
-            Some(w)
+            Some(BufWriter::new(file))
         }
         None => None,
     };
@@ -164,89 +163,52 @@ async fn run(args: RunArgs) -> Result<()> {
         bar
     });
 
-    let mut interval = tokio::time::interval(Duration::from_micros(sim.period_us()));
-    // After a stall, keep the period rather than sending a burst of late cycles.
-    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let shutdown = tokio::signal::ctrl_c();
-    tokio::pin!(shutdown);
-    let mut frames_sent: u64 = 0;
-    loop {
-        if realtime {
-            tokio::select! {
-                _ = interval.tick() => {}
-                _ = &mut shutdown => {
-                    eprintln!("sim-bus: interrupted at t = {:.2} s", sim.time_s());
-                    break;
-                }
+    let shutdown = async {
+        // Ctrl-C ends a real-time run cleanly; if the handler cannot be installed, run on.
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    };
+    let pacing = if realtime {
+        Pacing::RealTime
+    } else {
+        Pacing::Fast
+    };
+    let summary = drive(
+        &mut sim,
+        &mut sink,
+        pacing,
+        truth_out.as_mut(),
+        shutdown,
+        |cycle| {
+            if let Some(bar) = &progress {
+                let done = (scenario.initial_speed_mps - cycle.truth.vehicle_speed_mps) * 100.0;
+                bar.set_position(done.max(0.0) as u64);
+                bar.set_message(format!(
+                    "{} t = {:.1} s, v = {:.1} m/s",
+                    scenario.name, cycle.truth.time_s, cycle.truth.vehicle_speed_mps
+                ));
             }
-        }
-        let Some(cycle) = sim.next_cycle()? else {
-            break;
-        };
-        for frame in &cycle.frames {
-            send_with_retry(&mut sink, cycle.timestamp, frame).await?;
-            frames_sent += 1;
-        }
-        if realtime {
-            // A live bus has nothing to flush; a real-time log should be readable as it grows.
-            sink.flush().await?;
-        }
-        if let Some(w) = truth_out.as_mut() {
-            truth::write_row(w, &cycle.truth)?;
-        }
-        if let Some(bar) = &progress {
-            let done = (scenario.initial_speed_mps - cycle.truth.vehicle_speed_mps) * 100.0;
-            bar.set_position(done.max(0.0) as u64);
-            bar.set_message(format!(
-                "{} t = {:.1} s, v = {:.1} m/s",
-                scenario.name, cycle.truth.time_s, cycle.truth.vehicle_speed_mps
-            ));
-        }
-    }
-    sink.flush().await?;
-    if let Some(mut w) = truth_out {
-        w.flush().context("write truth file")?;
-    }
+        },
+    )
+    .await?;
     if let Some(bar) = progress {
         bar.finish_and_clear();
     }
     if std::io::stderr().is_terminal() {
-        let how = match sim.end_reason() {
+        let how = match summary.end {
             Some(EndReason::Stopped) => "stopped",
             Some(EndReason::TimeLimit) => "time limit",
             None => "interrupted",
         };
         eprintln!(
-            "sim-bus: {} {how} at t = {:.2} s, v = {:.2} m/s, {frames_sent} frames",
+            "sim-bus: {} {how} at t = {:.2} s, v = {:.2} m/s, {} cycles, {} frames",
             scenario.name,
             sim.time_s(),
-            sim.plant().speed_mps
+            sim.plant().speed_mps,
+            summary.cycles,
+            summary.frames
         );
     }
     Ok(())
-}
-
-/// Sends a frame, backing off on a full transmit queue or an interface that is down.
-async fn send_with_retry<S: FrameSink>(
-    sink: &mut S,
-    timestamp: Timestamp,
-    frame: &canbus::Frame,
-) -> Result<()> {
-    let mut backoff = Duration::from_millis(1);
-    let mut waited = Duration::ZERO;
-    loop {
-        match sink.send(timestamp, frame).await {
-            Ok(()) => return Ok(()),
-            Err(e) if e.is_retryable() && waited < Duration::from_secs(5) => {
-                tokio::time::sleep(backoff).await;
-                waited += backoff;
-                backoff = (backoff * 2).min(Duration::from_millis(100));
-            }
-            Err(e) => return Err(give_up(e)),
-        }
-    }
-}
-
-fn give_up(e: BusError) -> anyhow::Error {
-    anyhow::Error::new(e).context("send frame")
 }
