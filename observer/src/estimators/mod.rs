@@ -45,6 +45,7 @@ pub trait Estimator {
     fn step(&mut self, dt_s: f64, measurement: &Measurement) -> Estimate;
 }
 
+pub mod armed;
 pub mod ekf;
 pub mod fusion;
 pub mod fuzzy;
@@ -56,6 +57,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
+pub use armed::BrakeArmed;
 pub use ekf::{Ekf, EkfNoise};
 pub use fusion::{FusionEstimate, FusionSettings, SpeedFusion};
 pub use fuzzy::FuzzyObserver;
