@@ -4,5 +4,6 @@
 //! estimators on the same measurements), and draws the paper's figures with plotters. It sits
 //! beside the product: nothing in the daemon or the simulator depends on it.
 
+pub mod evaluation;
 pub mod plot;
 pub mod reproduction;

@@ -1,10 +1,14 @@
-//! `report paper`: the paper's Section IV reproduced, with its tables and figures.
+//! `report`: the paper's Section IV reproduced (`paper`), one daemon run scored against the
+//! simulator's truth (`evaluate`), and every built-in scenario over a sweep of seeds, through
+//! the real `sim-bus` and `estimatord` binaries (`sweep`).
 
 use std::path::{Path, PathBuf};
+use std::process::Command as Process;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use observer::Surface;
+use report::evaluation::{ESTIMATORS, Evaluation, evaluate};
 use report::plot::{Series, line_chart};
 use report::reproduction::{SurfaceRun, run_surface, table};
 
@@ -22,25 +26,299 @@ enum Command {
         /// Directory for the PNG figures.
         #[arg(long, default_value = "out/paper")]
         out: PathBuf,
-        /// Noise seed.
+        /// Noise seed of the run that is tabled and plotted.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Also table the mean over seeds 1..=N.
+        #[arg(long, default_value_t = 5)]
+        seeds: u64,
+    },
+    /// Score one `estimatord replay` output log against a `sim-bus --truth` CSV.
+    Evaluate {
+        /// The truth CSV.
+        #[arg(long)]
+        truth: PathBuf,
+        /// The daemon's output log (candump -L).
+        #[arg(long)]
+        log: PathBuf,
+        /// Write estimate and error plots here.
+        #[arg(long)]
+        plots: Option<PathBuf>,
+        /// Name used in titles and file names.
+        #[arg(long, default_value = "run")]
+        name: String,
+    },
+    /// Every built-in scenario (or those named) over seeds, through sim-bus and estimatord.
+    Sweep {
+        /// Daemon config (its outputs.comparison must be on).
+        #[arg(long, default_value = "report/eval.toml")]
+        config: PathBuf,
+        /// Seeds 1..=N.
+        #[arg(long, default_value_t = 5)]
+        seeds: u64,
+        /// Only these scenarios (default: all built-in).
+        #[arg(long = "scenario")]
+        scenarios: Vec<String>,
+        /// The simulator binary.
+        #[arg(long, default_value = "target/release/sim-bus")]
+        sim_bus: PathBuf,
+        /// The daemon binary.
+        #[arg(long, default_value = "target/release/estimatord")]
+        estimatord: PathBuf,
+        /// Scratch directory for logs and truth files.
+        #[arg(long, default_value = "out/sweep")]
+        work: PathBuf,
+        /// Write plots of seed 1 of every scenario here.
+        #[arg(long)]
+        plots: Option<PathBuf>,
     },
 }
 
 fn main() -> Result<()> {
     match Cli::parse().command {
-        Command::Paper { out, seed } => paper(&out, seed),
+        Command::Paper { out, seed, seeds } => paper(&out, seed, seeds),
+        Command::Evaluate {
+            truth,
+            log,
+            plots,
+            name,
+        } => {
+            let db = dbc::Database::builtin()?;
+            let eval = evaluate(&db, &read(&truth)?, &read(&log)?)?;
+            print!("{}", eval_table(&name, &eval));
+            if let Some(dir) = plots {
+                eval_plots(&dir, &name, &eval)?;
+            }
+            Ok(())
+        }
+        Command::Sweep {
+            config,
+            seeds,
+            scenarios,
+            sim_bus,
+            estimatord,
+            work,
+            plots,
+        } => sweep(&SweepArgs {
+            config,
+            seeds,
+            scenarios,
+            sim_bus,
+            estimatord,
+            work,
+            plots,
+        }),
     }
 }
 
-fn paper(out: &Path, seed: u64) -> Result<()> {
+fn read(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+}
+
+fn eval_table(name: &str, eval: &Evaluation) -> String {
+    let mut out = format!("{name}: {} braking samples\n", eval.rows);
+    out.push_str("| estimator | v RMSE (m/s) | v max abs (m/s) | v final (m/s) | outputs |\n");
+    out.push_str("|---|---|---|---|---|\n");
+    for (est, stats, n) in &eval.stats {
+        out.push_str(&format!(
+            "| {est} | {:.4} | {:.4} | {:+.4} | {n} |\n",
+            stats.rmse, stats.max_abs, stats.final_error
+        ));
+    }
+    out
+}
+
+fn eval_plots(dir: &Path, name: &str, eval: &Evaluation) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut estimates = vec![Series {
+        label: "true v",
+        points: eval.truth.clone(),
+    }];
+    let mut errors = Vec::new();
+    let truth: std::collections::BTreeMap<i64, f64> = eval
+        .truth
+        .iter()
+        .map(|(t, v)| ((t * 1e6).round() as i64, *v))
+        .collect();
+    for (est, points) in &eval.series {
+        estimates.push(Series {
+            label: est,
+            points: points.clone(),
+        });
+        errors.push(Series {
+            label: est,
+            points: points
+                .iter()
+                .filter_map(|(t, e)| truth.get(&((t * 1e6).round() as i64)).map(|v| (*t, e - v)))
+                .collect(),
+        });
+    }
+    line_chart(
+        &dir.join(format!("{name}_estimates.png")),
+        &format!("{name}: estimated vehicle speed (daemon output)"),
+        "time since brake onset (s)",
+        "speed (m/s)",
+        &estimates,
+    )?;
+    line_chart(
+        &dir.join(format!("{name}_errors.png")),
+        &format!("{name}: speed error (daemon output)"),
+        "time since brake onset (s)",
+        "v̂ − v (m/s)",
+        &errors,
+    )?;
+    Ok(())
+}
+
+struct SweepArgs {
+    config: PathBuf,
+    seeds: u64,
+    scenarios: Vec<String>,
+    sim_bus: PathBuf,
+    estimatord: PathBuf,
+    work: PathBuf,
+    plots: Option<PathBuf>,
+}
+
+fn run_checked(cmd: &mut Process) -> Result<String> {
+    let out = cmd
+        .output()
+        .with_context(|| format!("starting {:?}", cmd.get_program()))?;
+    anyhow::ensure!(
+        out.status.success(),
+        "{:?} failed ({}): {}",
+        cmd,
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+fn sweep(args: &SweepArgs) -> Result<()> {
+    std::fs::create_dir_all(&args.work)?;
+    let db = dbc::Database::builtin()?;
+    let scenarios: Vec<String> = if args.scenarios.is_empty() {
+        run_checked(Process::new(&args.sim_bus).arg("list"))?
+            .lines()
+            .filter_map(|l| l.split_whitespace().next().map(str::to_owned))
+            .collect()
+    } else {
+        args.scenarios.clone()
+    };
+    println!(
+        "RMSE and max |error| of v (m/s) over the braking phase, daemon output frames, seeds 1..={}",
+        args.seeds
+    );
+    println!(
+        "| scenario | {} | primary / best comparison |",
+        ESTIMATORS
+            .iter()
+            .map(|e| format!("{e} RMSE (worst seed) / max"))
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    println!("|---|{}---|", "---|".repeat(ESTIMATORS.len()));
+    for scenario in &scenarios {
+        // Per estimator: (sum of RMSE, worst RMSE, worst max).
+        let mut acc = vec![(0.0, 0.0f64, 0.0f64, 0u64); ESTIMATORS.len()];
+        let mut worst_ratio = 0.0f64;
+        for seed in 1..=args.seeds {
+            let log = args.work.join(format!("{scenario}-{seed}.log"));
+            let truth = args.work.join(format!("{scenario}-{seed}.csv"));
+            let out = args.work.join(format!("{scenario}-{seed}.out.log"));
+            run_checked(
+                Process::new(&args.sim_bus)
+                    .args(["run", "--scenario", scenario, "--seed", &seed.to_string()])
+                    .arg("--bus")
+                    .arg(format!("log:{}", log.display()))
+                    .arg("--truth")
+                    .arg(&truth),
+            )?;
+            run_checked(
+                Process::new(&args.estimatord)
+                    .arg("replay")
+                    .arg("--config")
+                    .arg(&args.config)
+                    .arg("--input")
+                    .arg(&log)
+                    .arg("--output")
+                    .arg(&out),
+            )?;
+            let eval = evaluate(&db, &read(&truth)?, &read(&out)?)?;
+            let rmse_of = |name: &str| {
+                eval.stats
+                    .iter()
+                    .find(|(e, _, _)| *e == name)
+                    .map(|(_, s, _)| s.rmse)
+            };
+            if let Some(primary) = rmse_of("primary") {
+                let best = ["linear", "nonlinear", "ekf"]
+                    .iter()
+                    .filter_map(|n| rmse_of(n))
+                    .fold(f64::INFINITY, f64::min);
+                worst_ratio = worst_ratio.max(primary / best);
+            }
+            for (i, name) in ESTIMATORS.iter().enumerate() {
+                if let Some((_, s, _)) = eval.stats.iter().find(|(e, _, _)| e == name) {
+                    acc[i].0 += s.rmse;
+                    acc[i].1 = acc[i].1.max(s.rmse);
+                    acc[i].2 = acc[i].2.max(s.max_abs);
+                    acc[i].3 += 1;
+                }
+            }
+            if seed == 1 {
+                if let Some(dir) = &args.plots {
+                    eval_plots(dir, scenario, &eval)?;
+                }
+            }
+        }
+        let cells: Vec<String> = acc
+            .iter()
+            .map(|(sum, worst, max, n)| {
+                if *n == 0 {
+                    "–".to_owned()
+                } else {
+                    format!("{:.3} ({:.3}) / {:.3}", sum / *n as f64, worst, max)
+                }
+            })
+            .collect();
+        println!(
+            "| {scenario} | {} | {:.2} (worst seed) |",
+            cells.join(" | "),
+            worst_ratio
+        );
+    }
+    Ok(())
+}
+
+fn paper(out: &Path, seed: u64, seeds: u64) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     // Figure numbers as in the paper: 3-6 dry asphalt, 7-10 wet cobblestone.
     for (surface, first_figure) in [(Surface::DryAsphalt, 3), (Surface::WetCobblestone, 7)] {
         let run = run_surface(surface, seed)?;
         println!("{}", table(&run));
         figures(&run, out, first_figure)?;
+        if seeds > 1 {
+            let runs = (1..=seeds)
+                .map(|s| run_surface(surface, s))
+                .collect::<Result<Vec<_>, _>>()?;
+            println!("{surface}, mean over seeds 1..={seeds}:");
+            println!("| estimator | v RMSE (m/s) | v max abs (m/s) | slip RMSE |");
+            println!("|---|---|---|---|");
+            for (i, r) in run.runs.iter().enumerate() {
+                let mean = |f: &dyn Fn(&report::reproduction::EstimatorRun) -> f64| {
+                    runs.iter().map(|x| f(&x.runs[i])).sum::<f64>() / runs.len() as f64
+                };
+                println!(
+                    "| {} | {:.4} | {:.4} | {:.4} |",
+                    r.kind,
+                    mean(&|e| e.speed.rmse),
+                    mean(&|e| e.speed.max_abs),
+                    mean(&|e| e.slip.rmse)
+                );
+            }
+            println!();
+        }
     }
     println!("figures written to {}", out.display());
     Ok(())
