@@ -1,0 +1,137 @@
+//! `e2e-check`: the end-to-end checks on candump -L logs recorded from a live bus, for the
+//! `tests/vcan/*.sh` scripts. Every subcommand prints what it measured and exits non-zero
+//! (with the reason) when the check fails.
+//!
+//! ```text
+//! e2e-check live-vs-replay RECORDED REPLAYED   live outputs in RECORDED == replay of it
+//! e2e-check outputs RECORDED                   the daemon answered every input wheel frame,
+//!                                              with good checksums and continuous counters
+//! e2e-check inputs RECORDED                    print only the input frames (for canplayer)
+//! e2e-check same-inputs A B                    A and B carry the same input frames
+//! e2e-check rejected RECORDED MIN              a status frame counts >= MIN rejected frames
+//! ```
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use e2e_tests::logs::read_log;
+use e2e_tests::{Codec, Record, checks};
+
+/// The node that sends the daemon's outputs in vehicle.dbc.
+const DAEMON_NODE: &str = "ESTIMATORD";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("e2e-check: FAILED: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn is_output(codec: &Codec, r: &Record) -> bool {
+    codec
+        .message(&r.frame)
+        .is_some_and(|m| m.transmitter() == Some(DAEMON_NODE))
+}
+
+fn split(codec: &Codec, log: &[Record]) -> (Vec<Record>, Vec<Record>) {
+    log.iter().partition(|r| !is_output(codec, r))
+}
+
+fn run(args: &[String]) -> Result<()> {
+    let codec = Codec::builtin()?;
+    let arg = |i: usize| -> Result<&str> {
+        args.get(i)
+            .map(String::as_str)
+            .with_context(|| format!("missing argument {i}; see the usage in the source"))
+    };
+    match arg(0)? {
+        "live-vs-replay" => {
+            let recorded = read_log(Path::new(arg(1)?))?;
+            let replayed = read_log(Path::new(arg(2)?))?;
+            let a = checks::live_vs_replay(&codec, &recorded, &replayed)?;
+            let (_, live_out) = split(&codec, &recorded);
+            let n = checks::counters(&codec, &live_out)?;
+            println!(
+                "e2e-check: live and replay agree on {} input wheel frames (max |diff| {:.4} m/s, {} extra live timer sets); {n} live output frames have good checksums and continuous counters",
+                a.compared, a.max_diff_mps, a.live_extra
+            );
+        }
+        "outputs" => {
+            let recorded = read_log(Path::new(arg(1)?))?;
+            let (inputs, outputs) = split(&codec, &recorded);
+            let ws = checks::wheel_speed_messages(&codec);
+            let speed_id = codec.message_id_of("VehicleSpeed")?;
+            // Every input wheel frame is followed (in bus order) by an estimate.
+            let mut pending = None;
+            let mut answered = 0;
+            for r in &recorded {
+                if ws.contains_key(&r.frame.id()) {
+                    if let Some(line) = pending {
+                        bail!("input wheel frame at line {line} got no VehicleSpeedEstimate");
+                    }
+                    pending = Some(r.line);
+                } else if r.frame.id() == speed_id && pending.take().is_some() {
+                    answered += 1;
+                }
+            }
+            if let Some(line) = pending {
+                bail!("the last input wheel frame (line {line}) got no VehicleSpeedEstimate");
+            }
+            if answered == 0 {
+                bail!("no input wheel frame in the log");
+            }
+            let n = checks::counters(&codec, &outputs)?;
+            println!(
+                "e2e-check: {answered} input wheel frames ({} input frames in all) each answered; {n} output frames with good checksums and continuous counters",
+                inputs.len()
+            );
+        }
+        "inputs" => {
+            let text = std::fs::read_to_string(arg(1)?).context("reading the log")?;
+            let recorded = e2e_tests::parse_log(arg(1)?, &text)?;
+            let lines: Vec<&str> = text.lines().collect();
+            for r in recorded.iter().filter(|r| !is_output(&codec, r)) {
+                let line = lines.get(r.line - 1).context("line index")?;
+                println!("{line}");
+            }
+        }
+        "same-inputs" => {
+            let a = read_log(Path::new(arg(1)?))?;
+            let b = read_log(Path::new(arg(2)?))?;
+            let frames = |log: &[Record]| -> Vec<canbus::Frame> {
+                split(&codec, log).0.into_iter().map(|r| r.frame).collect()
+            };
+            let (fa, fb) = (frames(&a), frames(&b));
+            if let Some(i) = fa.iter().zip(&fb).position(|(x, y)| x != y) {
+                bail!(
+                    "input frame {i} differs: {:?} vs {:?}",
+                    fa.get(i),
+                    fb.get(i)
+                );
+            }
+            if fa.len() != fb.len() {
+                bail!("{} input frames vs {}", fa.len(), fb.len());
+            }
+            println!(
+                "e2e-check: both logs carry the same {} input frames",
+                fa.len()
+            );
+        }
+        "rejected" => {
+            let recorded = read_log(Path::new(arg(1)?))?;
+            let min: u64 = arg(2)?.parse().context("MIN must be a number")?;
+            let max = checks::max_rejected(&codec, &recorded)?;
+            if max < min {
+                bail!("the status frames count at most {max} rejected frames, expected >= {min}");
+            }
+            println!("e2e-check: the daemon's status counts {max} rejected frames (>= {min})");
+        }
+        other => bail!("unknown subcommand {other:?}"),
+    }
+    Ok(())
+}
