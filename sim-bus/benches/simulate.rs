@@ -13,6 +13,9 @@ fn scenario(name: &str) -> Scenario {
     let mut s = Scenario::builtin(name)
         .expect("built-in exists")
         .expect("built-in parses");
+    // Time a braked second (the ABS is evaluated every plant step), not the built-ins' unbraked
+    // cruise before brake onset.
+    s.controller.brake_start_s = 0.0;
     // Exactly one simulated second per iteration, whatever the stop distance.
     s.stop_speed_mps = 0.0;
     s.max_duration_s = SIMULATED_S;

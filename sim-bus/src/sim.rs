@@ -626,6 +626,21 @@ mod tests {
             .collect()
     }
 
+    /// The scenario's brake onset, s: the built-ins cruise unbraked before it.
+    fn onset_s(s: &Scenario) -> f64 {
+        s.controller.brake_start_s
+    }
+
+    /// The scenario's only fault of `kind`.
+    fn the_fault(s: &Scenario, kind: FaultKind) -> Fault {
+        let mut of_kind = s.faults.iter().filter(|f| f.kind == kind);
+        let fault = of_kind
+            .next()
+            .unwrap_or_else(|| panic!("{}: no {kind:?}", s.name));
+        assert!(of_kind.next().is_none(), "{}: several {kind:?}", s.name);
+        *fault
+    }
+
     fn stats(xs: &[f64]) -> (f64, f64) {
         let n = xs.len() as f64;
         let mean = xs.iter().sum::<f64>() / n;
@@ -660,6 +675,58 @@ mod tests {
             (mean - 120.0).abs() < 0.03 && (std - 0.1).abs() < 0.02,
             "{mean} {std}"
         );
+    }
+
+    #[test]
+    fn the_cruise_before_brake_onset_is_unbraked_at_constant_speed() {
+        let mut cruising = 0;
+        for (name, _) in BUILTIN {
+            let mut s = builtin(name);
+            let onset = onset_s(&s);
+            if onset == 0.0 {
+                continue;
+            }
+            cruising += 1;
+            // Look at every plant step: a 1 kHz "sensor" makes every step a cycle.
+            s.sensors.rate_hz = 1000.0;
+            let mut sim = Simulation::new(&s).unwrap();
+            let (v0, r) = (s.initial_speed_mps, s.vehicle.wheel_radius_m);
+            let mut rows = 0;
+            let braked = loop {
+                let c = sim.next_cycle().unwrap().unwrap();
+                let t = &c.truth;
+                if t.time_s > onset + 1e-9 {
+                    break c;
+                }
+                rows += 1;
+                assert!(
+                    (t.vehicle_speed_mps - v0).abs() < 1e-9,
+                    "{name} at {}",
+                    t.time_s
+                );
+                assert_eq!(t.accel_mps2, 0.0, "{name} at {}", t.time_s);
+                assert!((t.distance_m - v0 * t.time_s).abs() < 1e-6, "{name}");
+                for w in &t.wheels {
+                    let at = format!("{name} {} at {}", w.wheel, t.time_s);
+                    assert_eq!(w.brake_torque_nm, 0.0, "{at}");
+                    assert_eq!(w.brake_pressure_bar, 0.0, "{at}");
+                    assert_eq!(w.slip, 0.0, "{at}");
+                    assert!((w.wheel_speed_radps * r - v0).abs() < 1e-9, "{at}");
+                }
+            };
+            // Every step up to and including the one ending at brake onset.
+            assert_eq!(rows as f64, (onset * 1000.0).round(), "{name}");
+            // And the brake is applied right after: the ABS command goes through the actuator
+            // in the first braked step; the ramp's command starts at 0 N·m, so one step later.
+            let mut torque_nm = braked.truth.wheels[0].brake_torque_nm;
+            if s.controller.kind == ControllerKind::Ramp {
+                assert_eq!(torque_nm, 0.0, "{name}");
+                torque_nm = sim.next_cycle().unwrap().unwrap().truth.wheels[0].brake_torque_nm;
+            }
+            assert!(torque_nm > 0.0, "{name}: no brake after onset");
+        }
+        // Every built-in but late-join (which is about a receiver joining mid-stop) cruises.
+        assert_eq!(cruising, BUILTIN.len() - 1);
     }
 
     #[test]
@@ -706,8 +773,10 @@ mod tests {
             s.sensors.rate_hz = 1000.0;
             let (cycles, sim) = run_all(&s);
             assert_eq!(sim.end_reason(), Some(EndReason::Stopped));
+            // From 0.5 s after brake onset until the stop.
+            let from_s = onset_s(&s) + 0.5;
             let (mut lo, mut hi) = (f64::MAX, f64::MIN);
-            for c in cycles.iter().filter(|c| c.truth.time_s >= 0.5) {
+            for c in cycles.iter().filter(|c| c.truth.time_s >= from_s - 1e-9) {
                 lo = lo.min(c.truth.wheels[0].slip);
                 hi = hi.max(c.truth.wheels[0].slip);
             }
@@ -723,8 +792,8 @@ mod tests {
             assert_eq!(sim.end_reason(), Some(EndReason::Stopped), "{name}");
             let last = cycles.last().unwrap();
             assert!(last.truth.vehicle_speed_mps < s.stop_speed_mps, "{name}");
-            // No stop takes longer than braking at a mean friction of 0.03.
-            let bound_s = s.initial_speed_mps / (0.03 * s.vehicle.gravity_mps2);
+            // No stop takes longer than braking at a mean friction of 0.03 from brake onset.
+            let bound_s = onset_s(&s) + s.initial_speed_mps / (0.03 * s.vehicle.gravity_mps2);
             assert!(last.truth.time_s < bound_s.min(s.max_duration_s), "{name}");
             for c in &cycles {
                 assert!(c.truth.vehicle_speed_mps.is_finite(), "{name}");
@@ -856,14 +925,29 @@ mod tests {
         let (exact_cycles, _) = run_all(&exact);
         let n = decoded_fl(&db, &noisy_cycles);
         let e = decoded_fl(&db, &exact_cycles);
-        let diff = |f: fn(&(f64, f64, f64)) -> f64| -> Vec<f64> {
-            n.iter().zip(&e).map(|(a, b)| f(a) - f(b)).collect()
+        assert_eq!(noisy_cycles.len(), exact_cycles.len());
+        // While braking: in the cruise before brake onset the true pressure is 0, and a
+        // reading below zero is sent as 0, which biases the pressure mean (checked below).
+        let onset = onset_s(&noisy);
+        let braking: Vec<bool> = noisy_cycles
+            .iter()
+            .map(|c| c.truth.time_s > onset + 1e-9)
+            .collect();
+        let diff = |f: fn(&(f64, f64, f64)) -> f64, phase: bool| -> Vec<f64> {
+            n.iter()
+                .zip(&e)
+                .zip(&braking)
+                .filter(|(_, b)| **b == phase)
+                .map(|((a, b), _)| f(a) - f(b))
+                .collect()
         };
-        let (w_mean, w_std) = stats(&diff(|x| x.0));
-        let (p_mean, p_std) = stats(&diff(|x| x.1));
-        let (a_mean, a_std) = stats(&diff(|x| x.2));
+        let (w_mean, w_std) = stats(&diff(|x| x.0, true));
+        let (p_mean, p_std) = stats(&diff(|x| x.1, true));
+        let (a_mean, a_std) = stats(&diff(|x| x.2, true));
         let sensors = SensorSpec::default();
-        // 318 samples: the mean is good to ~0.06 σ, the std to ~0.04 σ (1 σ each).
+        let braked = braking.iter().filter(|b| **b).count();
+        assert!(braked > 300, "{braked} braked samples");
+        // 318 braked samples: the mean is good to ~0.06 σ, the std to ~0.04 σ (1 σ each).
         assert!(w_mean.abs() < 0.03 && (w_std - sensors.wheel_speed_noise_radps).abs() < 0.02);
         assert!(
             (p_mean - sensors.pressure_bias_bar).abs() < 0.12,
@@ -872,6 +956,29 @@ mod tests {
         assert!((p_std - sensors.pressure_noise_bar).abs() < 0.08, "{p_std}");
         assert!((a_mean - sensors.accel_bias_mps2).abs() < 0.03, "{a_mean}");
         assert!((a_std - sensors.accel_noise_mps2).abs() < 0.02, "{a_std}");
+
+        // The cruise: wheel speed and acceleration carry the same noise and bias (500
+        // samples). The pressure reads max(0, bias + noise): for N(0.25, 0.5) bar that has
+        // mean μ Φ(μ/σ) + σ φ(μ/σ) = 0.349 bar.
+        let cruise = braking.iter().filter(|b| !**b).count();
+        assert_eq!(cruise as f64, (onset * 100.0).round(), "cruise samples");
+        let (w_mean, w_std) = stats(&diff(|x| x.0, false));
+        let (a_mean, a_std) = stats(&diff(|x| x.2, false));
+        assert!(w_mean.abs() < 0.03 && (w_std - sensors.wheel_speed_noise_radps).abs() < 0.02);
+        assert!((a_mean - sensors.accel_bias_mps2).abs() < 0.03, "{a_mean}");
+        assert!((a_std - sensors.accel_noise_mps2).abs() < 0.02, "{a_std}");
+        let cruise_p: Vec<f64> = n
+            .iter()
+            .zip(&braking)
+            .filter(|(_, b)| !**b)
+            .map(|(x, _)| x.1)
+            .collect();
+        assert!(cruise_p.iter().all(|p| *p >= 0.0));
+        let (p_mean, _) = stats(&cruise_p);
+        assert!(
+            (p_mean - 0.349).abs() < 0.06,
+            "cruise pressure mean {p_mean}"
+        );
     }
 
     #[test]
@@ -894,13 +1001,24 @@ mod tests {
     #[test]
     fn dropout_silences_the_wheels_message_and_its_counter_skips() {
         let db = db();
-        let (cycles, _) = run_all(&builtin("dropout"));
+        let s = builtin("dropout");
+        let fault = the_fault(&s, FaultKind::Dropout);
+        assert_eq!(fault.wheel, Some(WheelPos::RL));
+        assert!(fault.repeat_every_s.is_none());
+        let (from_s, to_s) = (fault.start_s, fault.start_s + fault.duration_s);
+        // The window lies inside the stop, so the estimators meet it while braking.
+        assert!(
+            from_s > onset_s(&s) && to_s - from_s >= 0.1,
+            "{from_s}..{to_s}"
+        );
+        let (cycles, _) = run_all(&s);
+        assert!(cycles.last().unwrap().truth.time_s > to_s + 0.1);
         let message = db.message(0x1A1).unwrap();
         let mut tracker = message.e2e().unwrap().counter_tracker();
         let mut skips = Vec::new();
         for c in &cycles {
             let rear: Vec<_> = c.frames.iter().filter(|f| f.id() == 0x1A1).collect();
-            let dropped = (1.5..2.0).contains(&(c.truth.time_s + 1e-9));
+            let dropped = (from_s..to_s).contains(&(c.truth.time_s + 1e-9));
             assert_eq!(rear.len(), usize::from(!dropped), "at {}", c.truth.time_s);
             // The other messages keep coming.
             assert!(c.frames.iter().any(|f| f.id() == 0x1A0));
@@ -914,13 +1032,27 @@ mod tests {
             }
         }
         assert_eq!(skips.len(), 1);
-        assert!((skips[0] - 2.0).abs() < 1e-9, "{skips:?}");
+        assert!((skips[0] - to_s).abs() < 1e-9, "{skips:?}");
     }
 
     #[test]
     fn bus_faults_corrupt_jump_duplicate_and_blank_as_configured() {
         let db = db();
-        let (cycles, _) = run_all(&builtin("bus-faults"));
+        let s = builtin("bus-faults");
+        let (cycles, _) = run_all(&s);
+        let bad_fault = the_fault(&s, FaultKind::BadChecksum);
+        let jump_fault = the_fault(&s, FaultKind::CounterJump);
+        let burst_fault = the_fault(&s, FaultKind::Burst);
+        let sna_fault = the_fault(&s, FaultKind::Sna);
+        assert_eq!(jump_fault.jump, 3);
+        assert_eq!(burst_fault.copies, 3);
+        assert_eq!(sna_fault.wheel, Some(WheelPos::FR));
+        // Every fault hits while braking.
+        for f in &s.faults {
+            assert!(f.start_s > onset_s(&s), "{f:?}");
+        }
+        let period_s = |f: &Fault| f.repeat_every_s.unwrap();
+        let sna_mid_s = sna_fault.start_s + 0.5 * sna_fault.duration_s;
         let at = |c: &Cycle, t: f64| (c.truth.time_s - t).abs() < 1e-9;
         let (mut bad, mut jumps, mut dups, mut sna) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -935,7 +1067,7 @@ mod tests {
                         if let CounterStatus::Skipped { expected, found } =
                             bpf_tracker.observe(counter)
                         {
-                            assert_eq!((found + 16 - expected) % 16, 3);
+                            assert_eq!((found + 16 - expected) % 16, jump_fault.jump);
                             jumps.push(c.truth.time_s);
                         }
                     }
@@ -943,7 +1075,9 @@ mod tests {
                     Err(e) => panic!("{e}"),
                 }
             }
-            if c.frames.iter().filter(|f| f.id() == 0x1C0).count() == 3 {
+            if c.frames.iter().filter(|f| f.id() == 0x1C0).count()
+                == usize::from(burst_fault.copies)
+            {
                 dups.push(c.truth.time_s);
             }
             let fr = db.message(0x1A0).unwrap().signal("WheelSpeed_FR").unwrap();
@@ -952,7 +1086,7 @@ mod tests {
                     sna.push(c.truth.time_s);
                 }
             }
-            if at(c, 1.25) {
+            if at(c, sna_mid_s) {
                 let p = db
                     .message(0x1B0)
                     .unwrap()
@@ -962,43 +1096,58 @@ mod tests {
                 assert_eq!(p.decode(f.data()), Err(DecodeError::NotAvailable));
             }
         }
-        let whole = |xs: &[f64], first: f64| {
-            xs.iter()
-                .enumerate()
-                .all(|(i, t)| (t - (first + i as f64)).abs() < 1e-9)
-        };
+        // Each periodic fault hits once per period, from its start until the stop.
         let stop_s = cycles.last().unwrap().truth.time_s;
-        let expected = (stop_s - 0.5).floor() as usize + 1;
-        assert_eq!(bad.len(), expected, "{bad:?}");
-        assert!(
-            whole(&bad, 0.5) && whole(&jumps, 0.7) && whole(&dups, 0.9),
-            "{bad:?} {jumps:?} {dups:?}"
-        );
+        let every_period = |xs: &[f64], f: &Fault| {
+            let expected = ((stop_s - f.start_s) / period_s(f) + 1e-9).floor() as usize + 1;
+            xs.len() == expected
+                && xs
+                    .iter()
+                    .enumerate()
+                    .all(|(i, t)| (t - (f.start_s + i as f64 * period_s(f))).abs() < 1e-9)
+        };
+        assert!(every_period(&bad, &bad_fault), "{bad:?}");
+        assert!(every_period(&jumps, &jump_fault), "{jumps:?}");
+        assert!(every_period(&dups, &burst_fault), "{dups:?}");
         assert!(!jumps.is_empty() && !dups.is_empty());
-        assert_eq!(sna.len(), 20, "{sna:?}");
-        assert!((sna[0] - 1.2).abs() < 1e-9);
+        // The SNA spell covers its whole window, one cycle per 10 ms.
+        let sna_cycles = (sna_fault.duration_s * 100.0).round() as usize;
+        assert!(sna_cycles >= 2);
+        assert_eq!(sna.len(), sna_cycles, "{sna:?}");
+        assert!((sna[0] - sna_fault.start_s).abs() < 1e-9, "{sna:?}");
     }
 
     #[test]
     fn road_change_switches_the_friction_law_at_its_distance() {
-        let (cycles, _) = run_all(&builtin("road-change"));
+        let s = builtin("road-change");
+        let [change] = s.road_changes.as_slice() else {
+            panic!("one road change: {:?}", s.road_changes);
+        };
+        let at_m = change.at_distance_m.unwrap();
+        let (cycles, _) = run_all(&s);
+        // The change comes 25 m into the stop: the cruise before brake onset covers v0 t.
+        let cruise_m = s.initial_speed_mps * onset_s(&s);
+        assert!(
+            (at_m - cruise_m - 25.0).abs() < 1e-6,
+            "{at_m} m vs {cruise_m} m"
+        );
         let dry: observer::Tyre = Surface::DryAsphalt.into();
         let wet: observer::Tyre = Surface::WetAsphalt.into();
         let mut switched = false;
         for c in &cycles {
             let w = &c.truth.wheels[0];
-            let law = if c.truth.distance_m < 25.0 { dry } else { wet };
-            // The change is applied at the start of the step that begins past 25 m, so the
-            // row straddling it may still be on the old road.
+            let law = if c.truth.distance_m < at_m { dry } else { wet };
+            // The change is applied at the start of the step that begins past its distance,
+            // so the row straddling it may still be on the old road.
             let expected = law.mu(w.slip, c.truth.vehicle_speed_mps);
             if (w.mu - expected).abs() > 1e-12 {
                 assert!(
-                    c.truth.distance_m < 25.0 + 0.5,
+                    (at_m..at_m + 0.5).contains(&c.truth.distance_m),
                     "at {} m",
                     c.truth.distance_m
                 );
             }
-            switched |= c.truth.distance_m > 26.0;
+            switched |= c.truth.distance_m > at_m + 1.0;
         }
         assert!(switched);
     }
@@ -1026,16 +1175,18 @@ mod tests {
     #[test]
     fn rk4_at_one_millisecond_has_converged() {
         // The open-loop ramp is smooth (no bang-bang switching), so the error shows the
-        // integrator: compare the state at 1.5 s against a 16 kHz reference.
+        // integrator: compare the state 1.5 s after brake onset against a 16 kHz reference.
         let state = |rate_hz: f64| {
             let mut s = builtin("ramp");
             s.plant_rate_hz = rate_hz;
             s.sensors = s.sensors.exact();
+            let at_s = onset_s(&s) + 1.5;
             let mut sim = Simulation::new(&s).unwrap();
-            while sim.time_s() < 1.5 - 1e-9 {
+            while sim.time_s() < at_s - 1e-9 {
                 sim.next_cycle().unwrap();
             }
             let p = sim.plant();
+            assert!(p.wheels[0].brake_torque_nm > 500.0, "the ramp is under way");
             (p.speed_mps, p.wheels[0].wheel_speed_radps)
         };
         let reference = state(16_000.0);
@@ -1070,7 +1221,8 @@ mod tests {
             let mut s = builtin("four-wheel");
             s.initial_speed_mps = speed;
             s.stop_speed_mps = 0.1;
-            s.max_duration_s = 2.0;
+            // Two seconds of braking after the cruise.
+            s.max_duration_s = s.controller.brake_start_s + 2.0;
             s.seed = seed;
             s.controller.target_slip = target;
             s.controller.max_torque_nm = torque;
@@ -1097,7 +1249,7 @@ mod tests {
         s.faults.push(Fault {
             kind: FaultKind::Dropout,
             start_s: 0.0,
-            duration_s: 10.0,
+            duration_s: s.max_duration_s,
             repeat_every_s: None,
             wheel: None,
             message: Some(MessageName::WheelSpeedsRear),

@@ -111,7 +111,10 @@ fn truth_csv_shares_the_frames_time_base_and_matches_the_decoded_frames() {
 
     let db = dbc::Database::builtin().unwrap();
     let speed = db.message(0x1A0).unwrap().signal("WheelSpeed_FL").unwrap();
-    let mut residuals = Vec::new();
+    // The car cruises unbraked until brake onset; the residuals differ between the phases.
+    let scenario = sim_bus::Scenario::builtin("dry-asphalt").unwrap().unwrap();
+    let onset_us = 1_700_000_000_000_000 + (scenario.controller.brake_start_s * 1e6).round() as u64;
+    let (mut residuals, mut cruise_residuals) = (Vec::new(), Vec::new());
     let mut log_times = Vec::new();
     for line in log.lines() {
         let record = canbus::parse_line(line.as_bytes()).unwrap();
@@ -127,7 +130,12 @@ fn truth_csv_shares_the_frames_time_base_and_matches_the_decoded_frames() {
                 .find(|r| r[0] == time)
                 .expect("a truth row per frame time");
             let measured = speed.decode(record.frame.data()).unwrap();
-            residuals.push(measured - row[2].parse::<f64>().unwrap());
+            let residual = measured - row[2].parse::<f64>().unwrap();
+            if us > onset_us {
+                residuals.push(residual);
+            } else {
+                cruise_residuals.push(residual);
+            }
         }
     }
     let truth_times: Vec<&str> = rows.iter().map(|r| r[0]).collect();
@@ -135,9 +143,25 @@ fn truth_csv_shares_the_frames_time_base_and_matches_the_decoded_frames() {
         log_times, truth_times,
         "one truth row per frame cycle, same timestamps"
     );
-    // 0.1 rad/s noise plus the window mean trailing the decelerating wheel by ~0.2 rad/s.
-    let rms = (residuals.iter().map(|r| r * r).sum::<f64>() / residuals.len() as f64).sqrt();
-    assert!(rms < 0.4, "wheel speed frames vs truth: RMS {rms} rad/s");
+    let rms = |xs: &[f64]| (xs.iter().map(|r| r * r).sum::<f64>() / xs.len() as f64).sqrt();
+    // Braking: 0.1 rad/s noise plus the window mean trailing the decelerating wheel by
+    // ~0.2 rad/s.
+    assert!(residuals.len() > 300, "{} braked cycles", residuals.len());
+    let braked = rms(&residuals);
+    assert!(
+        braked < 0.4,
+        "wheel speed frames vs truth: RMS {braked} rad/s"
+    );
+    // Cruising: the wheel speed is constant, so only the noise (and the 0.01 rad/s step).
+    assert_eq!(
+        cruise_residuals.len() as f64,
+        (scenario.controller.brake_start_s * 100.0).round()
+    );
+    let cruise = rms(&cruise_residuals);
+    assert!(
+        cruise < 0.12,
+        "cruise wheel speed frames vs truth: RMS {cruise} rad/s"
+    );
     let last_speed: f64 = rows.last().unwrap()[1].parse().unwrap();
     assert!(last_speed < 1.0, "ends below stop_speed_mps");
 }
