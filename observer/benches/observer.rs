@@ -40,5 +40,23 @@ fn steps(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, steps);
+fn fusion(c: &mut Criterion) {
+    use observer::estimators::{FusionSettings, SpeedFusion};
+    let mut f = SpeedFusion::new(FusionSettings::default());
+    f.update_wheel(0, 100.0, 0.0);
+    let mut omega = 100.0;
+    // One sample of a four-wheel car: a prediction and four wheel updates.
+    c.bench_function("fusion_cycle_4_wheels", |b| {
+        b.iter(|| {
+            omega = if omega < 20.0 { 100.0 } else { omega - 0.3 };
+            f.predict(black_box(0.01), black_box(Some(-9.0)));
+            for wheel in 0..4 {
+                f.update_wheel(wheel, black_box(omega), black_box(700.0));
+            }
+            f.estimate()
+        })
+    });
+}
+
+criterion_group!(benches, steps, fusion);
 criterion_main!(benches);

@@ -151,12 +151,14 @@ impl Estimator for Ekf {
                 let dt = finite_dt(dt_s);
                 let steps = ((dt / MAX_SUBSTEP_S).ceil() as usize).clamp(1, MAX_SUBSTEPS);
                 let h = dt / steps as f64;
+                // One linearisation per sample for the covariance (second-order transition
+                // matrix); the state itself is integrated through the substeps.
+                let f = self.jacobian(&self.x, m.brake_torque_nm) * dt;
+                let phi = Matrix2::identity() + f + f * f * 0.5;
                 for _ in 0..steps {
-                    let f = self.jacobian(&self.x, m.brake_torque_nm);
                     self.x += self.f(&self.x, m.brake_torque_nm) * h;
-                    let phi = Matrix2::identity() + f * h;
-                    self.p = phi * self.p * phi.transpose() + self.q * h;
                 }
+                self.p = phi * self.p * phi.transpose() + self.q * dt;
                 // Measurement update, Joseph form for symmetry and positivity.
                 let c = RowVector2::new(0.0, 1.0);
                 let r = self.noise.wheel_speed_std_radps.powi(2);

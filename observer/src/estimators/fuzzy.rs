@@ -1,7 +1,7 @@
 //! The paper's T-S fuzzy observer with estimated premise variables, eq. (16):
 //! `x̂' = Σ μ_i(ξ̂) [A_i x̂ + L_i (y − C x̂)] + B2 u`.
 
-use nalgebra::Vector2;
+use nalgebra::{Matrix2, Vector2};
 
 use super::{Estimate, Estimator, GateStep, LowSpeedGate, Measurement, finite_dt};
 use crate::fuzzy::{TsModel, premise_at};
@@ -51,7 +51,8 @@ impl FuzzyObserver {
         &self.model
     }
 
-    fn derivative(&self, x: &Vector2<f64>, y: f64, u: f64) -> Vector2<f64> {
+    /// The blended rule matrices Σ μ_i A_i and gains Σ μ_i L_i at the estimated premise.
+    fn blend(&self, x: &Vector2<f64>) -> (Matrix2<f64>, Vector2<f64>) {
         let radius = self.model.vehicle.wheel_radius_m;
         let env = &self.model.envelope;
         let slip_hat = slip(x[0], x[1], radius, env.speed_min_mps);
@@ -62,7 +63,7 @@ impl FuzzyObserver {
             .iter()
             .zip(&grades)
             .fold(Vector2::zeros(), |acc, (l, m)| acc + l * *m);
-        self.model.blended(&grades) * x + gain * (y - x[1]) + self.model.b2 * u
+        (self.model.blended(&grades), gain)
     }
 
     fn estimate(&self) -> Estimate {
@@ -113,8 +114,13 @@ impl Estimator for FuzzyObserver {
                 let steps = ((dt_s * self.rate_bound / SUBSTEP_FRACTION).ceil() as usize)
                     .clamp(1, MAX_SUBSTEPS);
                 let h = dt_s / steps as f64;
+                // The memberships are held over the sample (they move with v̂ and λ̂, slowly
+                // against 10 ms); the error dynamics are then linear and the Euler substeps
+                // only resolve the fast ω̂ error poles.
+                let (a, l) = self.blend(&self.state);
+                let forced = l * m.wheel_speed_radps + self.model.b2 * m.brake_torque_nm;
                 for _ in 0..steps {
-                    let dx = self.derivative(&self.state, m.wheel_speed_radps, m.brake_torque_nm);
+                    let dx = a * self.state - l * self.state[1] + forced;
                     self.state += dx * h;
                 }
                 if !self.state.iter().all(|x| x.is_finite()) {
