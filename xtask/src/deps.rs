@@ -12,6 +12,8 @@ const APT_PACKAGES: &[&str] = &[
     "libopenblas-dev",    // clarabel's SDP cone (LMI design) links BLAS/LAPACK
     "libgfortran-12-dev", // openblas-src "system" links gfortran's runtime
     "pkg-config",
+    "libfontconfig1-dev", // plotters' font rendering for the report's PNG plots
+    "fonts-dejavu-core",  // a sans-serif font for those plots
     "can-utils",       // candump/cansend/canplayer: the independent bus clients in tests
     "qemu-system-x86", // the vcan VM, where the host kernel has no CAN
     "busybox-static",  // the VM's initramfs userland
