@@ -467,10 +467,9 @@ pub fn dropout_flags(
 pub struct Agreement {
     /// Input wheel speed frames whose estimates were compared.
     pub compared: usize,
-    /// Largest |live − replay| VehicleSpeed, m/s.
+    /// Largest |live − replay| VehicleSpeed over the compared estimates, m/s.
     pub max_diff_mps: f64,
-    /// Estimates sent live beyond the replay's: the live daemon's timer also sends a set when
-    /// a wheel times out between frames, which a replay (time only from frames) cannot.
+    /// Estimates sent live beyond the replay's (see [`bounds::MAX_LIVE_TIMER_SETS`]).
     pub live_extra: usize,
 }
 
@@ -492,12 +491,18 @@ fn same(a: Estimate, b: Estimate) -> bool {
 }
 
 /// Compares the estimates a live daemon sent (in `recorded`, a candump -L log of the bus:
-/// inputs and the daemon's outputs in bus order) with `replayed`, the output of `estimatord
-/// replay` on the same log. Each live `VehicleSpeedEstimate` belongs to the input wheel speed
-/// frame before it in bus order; the replay stamps its outputs with the input's time, and
-/// candump logs the kernel receive time the live daemon also used. Per input frame, the
-/// estimate the replay computed must be among the live ones, and the first live estimate
-/// must be it unless the live daemon sent extra (timer) sets there.
+/// inputs and the daemon's outputs, as the kernel delivered them) with `replayed`, the output
+/// of `estimatord replay` on the recorded input frames.
+///
+/// candump logs each frame's kernel receive time, which is the time the live daemon read too
+/// (SO_TIMESTAMPNS of the same skb), and the replay stamps each output with its input's time.
+/// So the replay's estimate for input wheel frame k is the one stamped with that frame's
+/// time. The live daemon handles frames in batches, so its outputs may trail the inputs on
+/// the bus by several frames, but it sends them in input order. Hence: the replay's estimate
+/// of every input wheel frame, in order, must appear in the live `VehicleSpeedEstimate`
+/// sequence (a subsequence, within [`bounds::LIVE_REPLAY_TOLERANCE_MPS`]). Live estimates
+/// left over are sets its timer sent when a wheel timed out between frames (a replay only
+/// notices at the next frame); at most [`bounds::MAX_LIVE_TIMER_SETS`] of them.
 pub fn live_vs_replay(
     codec: &Codec,
     recorded: &[Record],
@@ -505,90 +510,65 @@ pub fn live_vs_replay(
 ) -> Result<Agreement, E2eError> {
     let ws = wheel_speed_messages(codec);
     let speed_id = codec.message_id_of("VehicleSpeed")?;
-    // Live: (input time, estimates after it) per input wheel frame, in bus order.
-    let mut live: Vec<(u64, usize, Vec<Estimate>)> = Vec::new();
-    let mut before_first = 0;
+    let mut wheel_times: Vec<(u64, usize)> = Vec::new();
+    let mut live: Vec<(usize, Estimate)> = Vec::new();
     for r in recorded {
         if ws.contains_key(&r.frame.id()) {
-            live.push((r.time_us, r.line, Vec::new()));
+            wheel_times.push((r.time_us, r.line));
         } else if r.frame.id() == speed_id {
-            match live.last_mut() {
-                Some((_, _, v)) => v.push(estimate(codec, r)?),
-                None => before_first += 1,
-            }
+            live.push((r.line, estimate(codec, r)?));
         }
     }
-    if before_first > 0 {
-        return fail(format!(
-            "{before_first} VehicleSpeedEstimate frames before any input wheel frame"
-        ));
-    }
-    if live.is_empty() {
+    if wheel_times.is_empty() {
         return fail("the recorded log has no input wheel speed frame".into());
     }
-    // Replay: estimates per input time (all frames of one time are one input cycle).
-    let mut replay: BTreeMap<u64, Vec<Estimate>> = BTreeMap::new();
+    let distinct: BTreeSet<u64> = wheel_times.iter().map(|(t, _)| *t).collect();
+    if distinct.len() != wheel_times.len() {
+        return fail(
+            "two input wheel frames share a timestamp; cannot tell their estimates apart".into(),
+        );
+    }
+    // The replay's first estimate at each time is the one its frame triggered (a timeout
+    // set follows it, or is stamped with a non-wheel frame's time).
+    let mut replay: BTreeMap<u64, Estimate> = BTreeMap::new();
     for r in replayed.iter().filter(|r| r.frame.id() == speed_id) {
-        replay
-            .entry(r.time_us)
-            .or_default()
-            .push(estimate(codec, r)?);
+        if let std::collections::btree_map::Entry::Vacant(slot) = replay.entry(r.time_us) {
+            slot.insert(estimate(codec, r)?);
+        }
     }
-    // Several input frames at one time (several axles) share that time's replay outputs.
-    let mut live_by_time: BTreeMap<u64, (usize, Vec<Estimate>)> = BTreeMap::new();
-    for (t, line, v) in live {
-        let e = live_by_time.entry(t).or_insert((line, Vec::new()));
-        e.1.extend(v);
-    }
+    let mut next_live = live.iter();
     let mut compared = 0;
+    let mut skipped = 0;
     let mut max_diff: f64 = 0.0;
-    let mut live_extra = 0;
-    for (t, (line, live_est)) in &live_by_time {
-        let Some(replay_est) = replay.get(t) else {
+    for (t, line) in &wheel_times {
+        let Some(want) = replay.get(t) else {
             return fail(format!(
-                "input at line {line} ({t} µs): the replay sent no estimate"
+                "input wheel frame at line {line} ({t} µs): the replay sent no estimate for it"
             ));
         };
-        if live_est.is_empty() {
-            return fail(format!(
-                "input at line {line} ({t} µs): the live daemon sent no estimate"
-            ));
-        }
-        if live_est.len() < replay_est.len() {
-            return fail(format!(
-                "input at line {line} ({t} µs): {} live estimates, the replay sent {}",
-                live_est.len(),
-                replay_est.len()
-            ));
-        }
-        live_extra += live_est.len() - replay_est.len();
-        for want in replay_est {
-            if !live_est.iter().any(|got| same(*got, *want)) {
-                return fail(format!(
-                    "input at line {line} ({t} µs): replay estimate {want:?} not among live {live_est:?}"
-                ));
-            }
-        }
-        let (Some(first_live), Some(first_replay)) = (live_est.first(), replay_est.first()) else {
-            continue;
-        };
-        if live_est.len() == replay_est.len() && !same(*first_live, *first_replay) {
-            return fail(format!(
-                "input at line {line} ({t} µs): live {first_live:?}, replay {first_replay:?}"
-            ));
-        }
-        for (a, b) in live_est.iter().zip(replay_est) {
-            if let (Some(x), Some(y)) = (a.0, b.0) {
-                if same(*a, *b) {
+        let mut found = false;
+        for (_, got) in next_live.by_ref() {
+            if same(*got, *want) {
+                if let (Some(x), Some(y)) = (got.0, want.0) {
                     max_diff = max_diff.max((x - y).abs());
                 }
+                found = true;
+                break;
             }
+            skipped += 1;
+        }
+        if !found {
+            return fail(format!(
+                "input wheel frame at line {line} ({t} µs): the replay's estimate {want:?} is not among the live estimates that follow those of the earlier frames ({compared} matched)"
+            ));
         }
         compared += 1;
     }
-    if let Some((t, _)) = replay.iter().find(|(t, _)| !live_by_time.contains_key(t)) {
+    let live_extra = skipped + next_live.count();
+    if live_extra > bounds::MAX_LIVE_TIMER_SETS {
         return fail(format!(
-            "the replay has estimates at {t} µs, where the recording has no input"
+            "{live_extra} live estimates beyond the replay's ({compared} matched), more than the {} timer sets that wheel timeouts explain",
+            bounds::MAX_LIVE_TIMER_SETS
         ));
     }
     Ok(Agreement {

@@ -44,12 +44,12 @@ pub enum E2eError {
     #[error("{0}")]
     Check(String),
     /// A file or process could not be used.
-    #[error("{what}: {source}")]
+    #[error("{what}: {cause}")]
     Io {
         /// What was being done.
         what: String,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (in the message, not chained, so it is printed once).
+        cause: std::io::Error,
     },
     /// A program ran but failed.
     #[error("{0}")]
@@ -58,10 +58,10 @@ pub enum E2eError {
 
 impl E2eError {
     /// An I/O error with what was being done.
-    pub fn io(what: impl Into<String>, source: std::io::Error) -> Self {
+    pub fn io(what: impl Into<String>, cause: std::io::Error) -> Self {
         Self::Io {
             what: what.into(),
-            source,
+            cause,
         }
     }
 }

@@ -4,8 +4,8 @@
 //!
 //! ```text
 //! e2e-check live-vs-replay RECORDED REPLAYED   live outputs in RECORDED == replay of it
-//! e2e-check outputs RECORDED                   the daemon answered every input wheel frame,
-//!                                              with good checksums and continuous counters
+//! e2e-check outputs RECORDED                   an estimate for every input wheel frame,
+//!                                              good checksums and continuous counters
 //! e2e-check inputs RECORDED                    print only the input frames (for canplayer)
 //! e2e-check same-inputs A B                    A and B carry the same input frames
 //! e2e-check rejected RECORDED MIN              a status frame counts >= MIN rejected frames
@@ -66,28 +66,24 @@ fn run(args: &[String]) -> Result<()> {
             let (inputs, outputs) = split(&codec, &recorded);
             let ws = checks::wheel_speed_messages(&codec);
             let speed_id = codec.message_id_of("VehicleSpeed")?;
-            // Every input wheel frame is followed (in bus order) by an estimate.
-            let mut pending = None;
-            let mut answered = 0;
-            for r in &recorded {
-                if ws.contains_key(&r.frame.id()) {
-                    if let Some(line) = pending {
-                        bail!("input wheel frame at line {line} got no VehicleSpeedEstimate");
-                    }
-                    pending = Some(r.line);
-                } else if r.frame.id() == speed_id && pending.take().is_some() {
-                    answered += 1;
-                }
-            }
-            if let Some(line) = pending {
-                bail!("the last input wheel frame (line {line}) got no VehicleSpeedEstimate");
-            }
-            if answered == 0 {
+            // One estimate per input wheel frame at least (the daemon answers in batches, so
+            // its answers may trail the inputs on the bus; live-vs-replay checks which is which).
+            let wheel_frames = inputs
+                .iter()
+                .filter(|r| ws.contains_key(&r.frame.id()))
+                .count();
+            let answered = outputs.iter().filter(|r| r.frame.id() == speed_id).count();
+            if wheel_frames == 0 {
                 bail!("no input wheel frame in the log");
+            }
+            if answered < wheel_frames {
+                bail!(
+                    "{wheel_frames} input wheel frames but only {answered} VehicleSpeedEstimate frames"
+                );
             }
             let n = checks::counters(&codec, &outputs)?;
             println!(
-                "e2e-check: {answered} input wheel frames ({} input frames in all) each answered; {n} output frames with good checksums and continuous counters",
+                "e2e-check: {wheel_frames} input wheel frames ({} input frames in all) -> {answered} estimates; {n} output frames with good checksums and continuous counters",
                 inputs.len()
             );
         }

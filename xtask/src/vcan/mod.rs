@@ -26,8 +26,23 @@ pub const IFACE: &str = "vcan0";
 pub const SCRIPT_DIR: &str = "tests/vcan";
 /// Cargo invocations run on the host before `vcan-test` boots, so the scripts
 /// find the binaries they need already built (building inside TCG is far slower).
-/// Example: `&["build", "--bins", "-p", "daemon", "-p", "sim-bus"]`.
-const VCAN_TEST_PREBUILD: &[&[&str]] = &[];
+/// The tests/vcan scripts run the release `sim-bus`, `estimatord` and `e2e-check`.
+const VCAN_TEST_PREBUILD: &[&[&str]] = &[&[
+    "build",
+    "--release",
+    "-p",
+    "sim-bus",
+    "--bin",
+    "sim-bus",
+    "-p",
+    "estimatord",
+    "--bin",
+    "estimatord",
+    "-p",
+    "e2e-tests",
+    "--bin",
+    "e2e-check",
+]];
 
 /// Kernel modules for the 9p root and for CAN; dependencies are added from modules.dep.
 const GUEST_MODULES: &[&str] = &[

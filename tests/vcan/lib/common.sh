@@ -1,0 +1,106 @@
+# Shared helpers of the tests/vcan/*.sh end-to-end scripts (sourced, not run).
+# They use the release binaries that `cargo xtask vcan-test` builds before it boots
+# the VM, and keep their artefacts under target/vcan-e2e/NAME for a look on failure.
+
+iface=${VCAN_IFACE:-vcan0}
+target=${XTASK_TARGET_DIR:-target}
+bin=$target/release
+config=${E2E_CONFIG:-report/eval.toml}
+export OPENBLAS_NUM_THREADS=1
+
+for b in sim-bus estimatord e2e-check; do
+    if [ ! -x "$bin/$b" ]; then
+        echo "$0: $bin/$b is missing: build it with cargo build --release -p sim-bus -p estimatord -p e2e-tests" >&2
+        exit 1
+    fi
+done
+
+# e2e_setup NAME: a fresh artefact folder in $work.
+e2e_setup() {
+    work=$target/vcan-e2e/$1
+    rm -rf "$work"
+    mkdir -p "$work"
+    pids=
+    trap e2e_cleanup EXIT
+}
+
+# Kill whatever this script started and is still running (by pid, never by name), and
+# keep the script's exit status.
+e2e_cleanup() {
+    status=$?
+    for p in $pids; do
+        kill "$p" 2>/dev/null || true
+    done
+    exit "$status"
+}
+
+# The number of raw CAN receivers (sockets with their filters) bound on $iface.
+raw_receivers() {
+    cat /proc/net/can/rcvlist_* 2>/dev/null | awk -v dev="$iface" '$1 == dev && $NF == "raw" { n++ } END { print n + 0 }'
+}
+
+receivers_above() {
+    [ "$(raw_receivers)" -gt "$1" ]
+}
+
+# wait_for DESCRIPTION COMMAND...: poll COMMAND every 0.1 s, at most 30 s.
+wait_for() {
+    what=$1
+    shift
+    tries=0
+    until "$@"; do
+        tries=$((tries + 1))
+        if [ "$tries" -gt 300 ]; then
+            echo "$0: timed out waiting for $what" >&2
+            exit 1
+        fi
+        sleep 0.1
+    done
+}
+
+# start_candump FILE: candump -L $iface > FILE in the background, once it is bound.
+start_candump() {
+    before=$(raw_receivers)
+    candump -L "$iface" > "$1" &
+    dump_pid=$!
+    pids="$pids $dump_pid"
+    wait_for "candump to bind" receivers_above "$before"
+}
+
+# stop_candump: stop the recorder and let it flush.
+stop_candump() {
+    kill -INT "$dump_pid"
+    wait "$dump_pid" 2>/dev/null
+}
+
+# start_daemon STDERR_FILE: estimatord run on $iface, once its sockets are open.
+start_daemon() {
+    "$bin/estimatord" run --config "$config" --bus "can:$iface" 2> "$1" &
+    daemon_pid=$!
+    pids="$pids $daemon_pid"
+    wait_for "estimatord to open $iface" grep -q "estimating on can:$iface" "$1"
+}
+
+# stop_daemon: SIGTERM, which must end it cleanly with exit status 0.
+stop_daemon() {
+    kill -TERM "$daemon_pid"
+    status=0
+    wait "$daemon_pid" || status=$?
+    if [ "$status" -ne 0 ]; then
+        echo "$0: estimatord exited with status $status after SIGTERM; its log:" >&2
+        tail -n 20 "$work/estimatord.stderr" >&2
+        exit 1
+    fi
+    echo "$0: estimatord exited 0 on SIGTERM"
+}
+
+# replay_inputs RECORDED OUT: estimatord replay of RECORDED's input frames only.
+replay_inputs() {
+    "$bin/e2e-check" inputs "$1" > "$work/recorded-inputs.log" || exit 1
+    "$bin/estimatord" replay --config "$config" --input "$work/recorded-inputs.log" --output "$2" \
+        2> "$work/replay.stderr" || {
+        echo "$0: estimatord replay failed:" >&2
+        tail -n 20 "$work/replay.stderr" >&2
+        exit 1
+    }
+}
