@@ -4,6 +4,7 @@
 //! a real SocketCAN `vcan0`: on the host when its kernel has vcan, otherwise in
 //! a small qemu VM that shares the host's root.
 
+mod demo;
 mod deps;
 mod stages;
 mod systemd;
@@ -27,7 +28,9 @@ struct Cli {
 enum Task {
     /// Install missing system packages (apt), Python modules (pip) and Rust components.
     Deps,
-    /// The paper reproduction: tables on stdout, plots in out/paper/.
+    /// The whole chain on the paper's scenarios: sim-bus log -> estimatord replay -> error
+    /// tables and plots from the daemon's own frames (out/demo/), then the Section IV
+    /// reproduction (out/paper/).
     Demo,
     /// The whole test suite, stage by stage (what CI runs).
     Test {
@@ -76,7 +79,40 @@ impl VmArgs {
     }
 }
 
+/// Every process xtask starts gets this environment. The LMI design (clarabel on OpenBLAS)
+/// otherwise spins a BLAS thread per core, which on the 2-core build machines only contends.
+const CHILD_ENV: &[(&str, &str)] = &[("OPENBLAS_NUM_THREADS", "1")];
+
+/// Children inherit our environment, and edition 2024 allows `set_var` only in `unsafe`
+/// (forbidden here), so when a [`CHILD_ENV`] variable is unset xtask runs itself once more
+/// with it set. A value the caller set is kept.
+fn reexec_with_child_env() -> Option<ExitCode> {
+    let missing: Vec<&(&str, &str)> = CHILD_ENV
+        .iter()
+        .filter(|(key, _)| std::env::var_os(key).is_none())
+        .collect();
+    if missing.is_empty() {
+        return None;
+    }
+    let exe = std::env::current_exe().ok()?;
+    let mut cmd = std::process::Command::new(exe);
+    cmd.args(std::env::args_os().skip(1));
+    for (key, value) in missing {
+        cmd.env(key, value);
+    }
+    Some(match cmd.status() {
+        Ok(status) => ExitCode::from(u8::try_from(util::exit_code(status)).unwrap_or(u8::MAX)),
+        Err(err) => {
+            eprintln!("error: could not re-run xtask with {CHILD_ENV:?}: {err}");
+            ExitCode::FAILURE
+        }
+    })
+}
+
 fn main() -> ExitCode {
+    if let Some(code) = reexec_with_child_env() {
+        return code;
+    }
     match run(Cli::parse().task) {
         Ok(code) => ExitCode::from(code),
         Err(err) => {
@@ -92,19 +128,7 @@ fn run(task: Task) -> Result<u8> {
         Task::Deps => deps::ensure().map(|()| 0),
         Task::Demo => {
             deps::ensure()?;
-            util::run(util::cargo().args([
-                "run",
-                "--release",
-                "-p",
-                "report",
-                "--bin",
-                "report",
-                "--",
-                "paper",
-                "--out",
-                "out/paper",
-            ]))?;
-            Ok(0)
+            demo::run().map(|()| 0)
         }
         Task::Test { only, list } => {
             if list {

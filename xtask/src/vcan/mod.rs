@@ -67,6 +67,7 @@ const PASSED_ENV: &[&str] = &[
     "RUST_LOG",
     "RUST_BACKTRACE",
     "CARGO_TARGET_DIR",
+    "OPENBLAS_NUM_THREADS",
 ];
 const PASSED_ENV_PREFIXES: &[&str] = &["ESTIMATORD_", "SIM_BUS_", "VCAN_", "XTASK_"];
 
