@@ -148,11 +148,16 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
     }
 }
 
-fn runtime() -> Result<tokio::runtime::Runtime, CliError> {
-    tokio::runtime::Builder::new_current_thread()
+/// Runs `main` on a single-threaded runtime. The runtime is not waited for afterwards: a
+/// blocking stdin read (`log:-` on a pipe that stays open) must not keep a stopped daemon alive.
+fn block_on<T>(main: impl Future<Output = Result<T, CliError>>) -> Result<T, CliError> {
+    let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
-        .map_err(CliError::Runtime)
+        .map_err(CliError::Runtime)?;
+    let result = rt.block_on(main);
+    rt.shutdown_background();
+    result
 }
 
 /// Completes on SIGTERM or SIGINT.
@@ -191,8 +196,7 @@ fn run_command(args: RunArgs) -> Result<(), CliError> {
         .output_bus
         .or_else(|| config.output_bus.clone())
         .unwrap_or_else(|| bus.clone());
-    let rt = runtime()?;
-    rt.block_on(async {
+    block_on(async {
         let shutdown = shutdown_signal().map_err(CliError::Runtime)?;
         let source_options = SourceOptions {
             filter: Some(setup.mapping.input_ids().collect()),
@@ -249,8 +253,7 @@ fn replay_command(args: ReplayArgs) -> Result<(), CliError> {
         .unwrap_or_else(|| "vcan0".to_owned());
     let input = BusSpec::Log(log_path(&args.input));
     let output = BusSpec::Log(log_path(&args.output));
-    let rt = runtime()?;
-    rt.block_on(async {
+    block_on(async {
         let shutdown = shutdown_signal().map_err(CliError::Runtime)?;
         let source = open_source(&input, &SourceOptions::default())
             .await

@@ -37,12 +37,16 @@ pub enum ConfigError {
         source: std::io::Error,
     },
     /// The TOML is malformed, has an unknown key or a value of the wrong type.
-    #[error("config {path}: {source}")]
+    #[error("config {path}: line {line}, column {column}: {message}")]
     Parse {
         /// The config file.
         path: PathBuf,
-        /// toml's message (it names the line, column and key).
-        source: Box<toml::de::Error>,
+        /// 1-based line of the offending text.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// toml's message, on one line (it names the key).
+        message: String,
     },
     /// A key holds a value that parses but cannot be used.
     #[error("config {path}: {key}: {reason}")]
@@ -465,9 +469,17 @@ impl Config {
 
     /// Parses and validates config text; `path` locates relative paths and names errors.
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let raw: RawConfig = toml::from_str(text).map_err(|source| ConfigError::Parse {
-            path: path.to_path_buf(),
-            source: Box::new(source),
+        let raw: RawConfig = toml::from_str(text).map_err(|e| {
+            let offset = e.span().map_or(0, |s| s.start).min(text.len());
+            let before = text.get(..offset).unwrap_or_default();
+            let line = before.matches('\n').count() + 1;
+            let column = before.rfind('\n').map_or(offset, |nl| offset - nl - 1) + 1;
+            ConfigError::Parse {
+                path: path.to_path_buf(),
+                line,
+                column,
+                message: e.message().trim().replace('\n', " "),
+            }
         })?;
         validate(raw, path)
     }
@@ -529,7 +541,7 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
     };
     let summary_interval = match raw.summary_interval_s {
         None => Some(Duration::from_secs_f64(DEFAULT_SUMMARY_INTERVAL_S)),
-        Some(s) if s == 0.0 => None,
+        Some(0.0) => None,
         Some(s) if s.is_finite() && s > 0.0 && s <= 86_400.0 => Some(Duration::from_secs_f64(s)),
         Some(s) => {
             return Err(invalid(
@@ -784,7 +796,7 @@ fn validate_estimator(
 ) -> Result<EstimatorConfig, ConfigError> {
     let timeout = |key: &str, ms: Option<f64>| match ms {
         None => Ok(None),
-        Some(ms) if ms.is_finite() && ms >= 1.0 && ms <= 60_000.0 => {
+        Some(ms) if (1.0..=60_000.0).contains(&ms) => {
             Ok(Some(Duration::from_secs_f64(ms / 1000.0)))
         }
         Some(ms) => Err(invalid(key, format!("{ms} must be in [1, 60000] ms"))),
@@ -857,7 +869,11 @@ brake_gain_nm_per_bar = 12.0
     fn unknown_keys_are_errors_naming_the_key() {
         let text = format!("{MINIMAL}\n[estimator]\nprimery = \"ekf\"\n");
         let e = parse(&text).unwrap_err().to_string();
-        assert!(e.contains("primery"), "{e}");
+        assert!(
+            e.contains("primery") && e.contains("line 12, column 1"),
+            "{e}"
+        );
+        assert!(!e.contains('\n'), "one line: {e}");
         let text = MINIMAL.replace("mass_kg", "mass");
         assert!(parse(&text).unwrap_err().to_string().contains("mass"));
     }

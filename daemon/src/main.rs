@@ -11,7 +11,15 @@ fn main() -> ExitCode {
     match execute(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            tracing::error!("{e}");
+            // One line, also for multi-line causes (DBC and TOML parsers draw carets).
+            let message: Vec<String> = e
+                .to_string()
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .map(str::to_owned)
+                .collect();
+            tracing::error!("{}", message.join(" "));
             ExitCode::from(e.exit_code())
         }
     }

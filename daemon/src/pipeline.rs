@@ -168,8 +168,8 @@ pub struct WheelEstimate {
     pub slip: f64,
     /// Below the minimum speed.
     pub low_speed: bool,
-    /// v̂ of each comparison estimator ([`COMPARISON_KINDS`] order).
-    pub comparison_mps: [f64; 3],
+    /// v̂ of each comparison estimator ([`COMPARISON_KINDS`] order), when enabled.
+    pub comparison_mps: Option<[f64; 3]>,
 }
 
 #[derive(Debug, Clone)]
@@ -711,7 +711,11 @@ impl Pipeline {
             OutputRole::AccelTimeout => bit(self.accel_timed_out),
             OutputRole::Comparison(k) => {
                 let k = k.min(2);
-                self.fused(|e| e.comparison_mps.get(k).copied().unwrap_or(f64::NAN))
+                self.fused(|e| {
+                    e.comparison_mps
+                        .and_then(|c| c.get(k).copied())
+                        .unwrap_or(f64::NAN)
+                })
             }
         }
     }
@@ -786,12 +790,13 @@ fn step_wheel(
         }
     }
     let primary = checked_step(&mut wheel.primary, dt_s, &m, counters);
-    let mut comparison_mps = [f64::NAN; 3];
-    if let Some(c) = wheel.comparison.as_deref_mut() {
-        for (slot, e) in comparison_mps.iter_mut().zip(c.iter_mut()) {
+    let comparison_mps = wheel.comparison.as_deref_mut().map(|c| {
+        let mut speeds = [0.0; 3];
+        for (slot, e) in speeds.iter_mut().zip(c.iter_mut()) {
             *slot = checked_step(e, dt_s, &m, counters).speed_mps;
         }
-    }
+        speeds
+    });
     let low_speed = primary.mode == Mode::LowSpeed;
     wheel.estimate = Some(WheelEstimate {
         speed_mps: primary.speed_mps,

@@ -1,0 +1,8 @@
+//! estimatord's integration tests, one binary: the pipeline on bad input, the service loop
+//! in-process over in-memory buses, and the `estimatord` binary itself.
+
+mod bad_input;
+mod binary;
+mod common;
+mod pipeline;
+mod service;

@@ -1,0 +1,215 @@
+//! What the pipeline sends on good input: the output sets, fusion, comparison, E2E.
+
+use estimatord::{StatusMode, WheelName};
+use observer::Surface;
+use observer::plant::{BangBangAbs, Plant};
+
+use crate::common::*;
+
+const T0: u64 = 1_700_000_000_000_000;
+
+#[test]
+fn each_wheel_speed_frame_sends_one_protected_output_set() {
+    let setup = four_wheels();
+    let db = db();
+    let mut p = setup.pipeline();
+    let mut ecu = Ecu::new();
+    let mut t = T0;
+    let mut all = Vec::new();
+    for _ in 0..40 {
+        let frames = ecu.cycle([80.0; 4], [0.0; 4], 0.0);
+        // Pressures and accel send nothing; each speed frame one set for its axle.
+        for (i, f) in frames.iter().enumerate() {
+            let out = feed(&mut p, t, f);
+            match i {
+                0..=2 => assert!(out.is_empty()),
+                3 => assert_eq!(ids(&out), [0x300, 0x301, 0x303, 0x304]),
+                _ => assert_eq!(ids(&out), [0x300, 0x302, 0x303, 0x304]),
+            }
+            all.extend(out);
+        }
+        t += 10_000;
+    }
+    assert_eq!(p.counters().frames_out, all.len() as u64);
+    assert_eq!(p.counters().accepted, 200);
+    // Every output passes its own E2E check (decode() checks), counters run +1 per frame.
+    for id in [0x300u32, 0x301, 0x302, 0x303, 0x304] {
+        let m = db.message(id).unwrap();
+        let counters: Vec<u8> = all
+            .iter()
+            .filter(|f| f.id() == id)
+            .map(|f| m.check(f.data()).unwrap())
+            .collect();
+        for pair in counters.windows(2) {
+            assert_eq!(pair[1], (pair[0] + 1) % 16, "{}", m.name());
+        }
+    }
+    let last_set = &all[all.len() - 4..];
+    for f in last_set {
+        decode(&db, f);
+    }
+    // The fuzzy observer, built for braking, sits a little below R·ω when cruising.
+    let near = |v: Option<f64>| (v.unwrap() - 20.0).abs() < 0.5;
+    assert!(near(last(&db, &all, "VehicleSpeed")));
+    assert_eq!(last(&db, &all, "VehicleSpeedValid"), Some(1.0));
+    assert_eq!(
+        last(&db, &all, "EstimatorMode"),
+        Some(StatusMode::Tracking as u8 as f64)
+    );
+    for w in ["FL", "FR", "RL", "RR"] {
+        assert!(near(last(&db, &all, &format!("CornerSpeed_{w}"))));
+        assert!(last(&db, &all, &format!("Slip_{w}")).unwrap().abs() < 0.03);
+        assert_eq!(last(&db, &all, &format!("WheelValid_{w}")), Some(1.0));
+    }
+    assert_eq!(last(&db, &all, "RejectedFrames"), Some(0.0));
+    // No comparison output unless enabled.
+    assert!(all.iter().all(|f| f.id() != 0x310));
+}
+
+#[test]
+fn status_starts_in_init_until_every_wheel_reported() {
+    let setup = four_wheels();
+    let db = db();
+    let mut p = setup.pipeline();
+    let mut ecu = Ecu::new();
+    let frames = ecu.cycle([80.0; 4], [0.0; 4], 0.0);
+    let out = feed_all(&mut p, T0, &frames[..4]);
+    assert_eq!(
+        last(&db, &out, "EstimatorMode"),
+        Some(StatusMode::Init as u8 as f64)
+    );
+    assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(1.0));
+    let out = feed(&mut p, T0, &frames[4]);
+    assert_eq!(
+        last(&db, &out, "EstimatorMode"),
+        Some(StatusMode::Tracking as u8 as f64)
+    );
+}
+
+#[test]
+fn vehicle_speed_is_the_median_or_mean_of_valid_wheels() {
+    // One wheel reads 30 m/s, three read 20: the median ignores it, the mean does not.
+    let omega = [80.0, 80.0, 80.0, 120.0];
+    // On the linear observer, which holds R·ω exactly at constant speed.
+    let run = |tables: &str| {
+        let tables = format!("[estimator]\nprimary = \"linear\"\n{tables}");
+        let setup = setup_from(&config_text(&["FL", "FR", "RL", "RR"], "", &tables));
+        let mut p = setup.pipeline();
+        let mut ecu = Ecu::new();
+        steady(&mut p, &mut ecu, T0, 5, omega);
+        p.vehicle_speed_mps().unwrap()
+    };
+    assert!((run("") - 20.0).abs() < 1e-9);
+    assert!((run("fusion = \"mean\"\n") - 22.5).abs() < 1e-9);
+    // Two valid wheels: median = mean.
+    let setup = setup_from(&config_text(
+        &["FL", "RR"],
+        "",
+        "[estimator]\nprimary = \"linear\"\n",
+    ));
+    let mut p = setup.pipeline();
+    let mut ecu = Ecu::new();
+    steady(&mut p, &mut ecu, T0, 5, omega);
+    assert!((p.vehicle_speed_mps().unwrap() - 25.0).abs() < 1e-9);
+}
+
+#[test]
+fn comparison_speeds_are_fused_like_the_primary() {
+    let setup = setup_from(&config_text(
+        &["FL", "FR"],
+        "",
+        "[outputs]\ncomparison = true\n",
+    ));
+    let db = db();
+    let mut p = setup.pipeline();
+    let mut ecu = Ecu::new();
+    let mut t = T0;
+    let mut out = Vec::new();
+    for _ in 0..30 {
+        out = feed_all(
+            &mut p,
+            t,
+            &[
+                ecu.frame(
+                    "BrakePressuresFront",
+                    &[("BrakePressure_FL", 0.0), ("BrakePressure_FR", 0.0)],
+                ),
+                ecu.frame(
+                    "WheelSpeedsFront",
+                    &[("WheelSpeed_FL", 80.0), ("WheelSpeed_FR", 80.0)],
+                ),
+            ],
+        );
+        t += 10_000;
+    }
+    assert_eq!(ids(&out), [0x300, 0x301, 0x303, 0x304, 0x310]);
+    for s in ["LinearObserverSpeed", "NonlinearObserverSpeed", "EkfSpeed"] {
+        let v = last(&db, &out, s).unwrap();
+        assert!((v - 20.0).abs() < 0.5, "{s} = {v}");
+    }
+    // Wheels the vehicle lacks are SNA / invalid, not zero speeds.
+    assert!((last(&db, &out, "CornerSpeed_FL").unwrap() - 20.0).abs() < 0.5);
+    let slips = decode(&db, out.iter().find(|f| f.id() == 0x303).unwrap());
+    assert_eq!(slips["Slip_RL"], None);
+    assert_eq!(last(&db, &out, "WheelValid_RL"), Some(0.0));
+}
+
+#[test]
+fn ekf_can_be_the_primary() {
+    let setup = setup_from(&config_text(
+        &["FL"],
+        "",
+        "[estimator]\nprimary = \"ekf\"\n",
+    ));
+    assert_eq!(
+        setup.pipeline().primary(),
+        observer::estimators::EstimatorKind::Ekf
+    );
+    let mut p = setup.pipeline();
+    let mut ecu = Ecu::new();
+    steady(&mut p, &mut ecu, T0, 10, [80.0; 4]);
+    assert!((p.vehicle_speed_mps().unwrap() - 20.0).abs() < 0.5);
+}
+
+/// Closed-loop ABS braking from the core's plant, sent through the DBC: the fuzzy observer
+/// tracks the true speed within 0.5 m/s on dry asphalt.
+#[test]
+fn tracks_an_abs_stop_from_the_plant() {
+    let setup = setup_from(&config_text(&["FL"], "", ""));
+    let mut p = setup.pipeline();
+    let mut ecu = Ecu::new();
+    let mut plant = Plant::new(setup.config.vehicle, 30.0, &[Surface::DryAsphalt.into()]);
+    let abs = BangBangAbs::default();
+    let plant_dt = 0.001;
+    let mut t = T0;
+    let mut worst: f64 = 0.0;
+    for cycle in 0..250 {
+        for _ in 0..10 {
+            let cmd = abs.command(plant.slip(0));
+            plant.step(plant_dt, &[cmd]);
+        }
+        t += 10_000;
+        let w = &plant.wheels[0];
+        feed_all(
+            &mut p,
+            t,
+            &[
+                ecu.frame(
+                    "BrakePressuresFront",
+                    &[("BrakePressure_FL", w.brake_torque_nm / 20.0)],
+                ),
+                ecu.frame("VehicleAccel", &[("LongAccel", plant.accel_mps2())]),
+                ecu.frame(
+                    "WheelSpeedsFront",
+                    &[("WheelSpeed_FL", w.wheel_speed_radps)],
+                ),
+            ],
+        );
+        let est = p.wheel_estimate(WheelName::FL).unwrap();
+        if cycle >= 20 {
+            worst = worst.max((est.speed_mps - plant.speed_mps).abs());
+        }
+    }
+    assert!(plant.speed_mps < 20.0, "the plant braked");
+    assert!(worst < 0.5, "worst speed error {worst} m/s");
+}
