@@ -44,7 +44,7 @@ pub const ACCEL_BIAS_MPS2: f64 = 0.05;
 /// sim-bus default brake pressure bias (0.25 bar) times the default K_b (20 N·m/bar), N·m.
 pub const TORQUE_BIAS_NM: f64 = 5.0;
 
-/// The instantaneous error floor, m/s: 3 × (4·R·σ_ω + μ_peak·g·T_s/2 + LSB/2) ≈ 0.50 m/s.
+/// The instantaneous error floor, m/s: 3 × (4·R·σ_ω + μ_peak·g·T_s/2 + LSB/2) ≈ 0.49 m/s.
 pub fn floor_mps() -> f64 {
     let noise = 4.0 * WHEEL_RADIUS_M * WHEEL_SPEED_NOISE_RADPS;
     let window_lag = MU_PEAK * GRAVITY_MPS2 * SENSOR_PERIOD_S / 2.0;
