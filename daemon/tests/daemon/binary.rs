@@ -22,6 +22,18 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
+/// A spawned daemon that is killed if the test fails before it exits.
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if matches!(self.0.try_wait(), Ok(None)) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -291,22 +303,24 @@ fn sigterm_and_sigint_shut_down_cleanly() {
         let config = config_text(&["FL", "FR", "RL", "RR"], "summary_interval_s = 0.05", "");
         std::fs::write(dir.join("estimatord.toml"), config).unwrap();
         let out = dir.join("out.log");
-        let mut child = estimatord()
-            .args(["run", "--config"])
-            .arg(dir.join("estimatord.toml"))
-            .args(["--bus", "log:-", "--output-bus"])
-            .arg(format!("log:{}", out.display()))
-            .stdin(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
+        let mut child = KillOnDrop(
+            estimatord()
+                .args(["run", "--config"])
+                .arg(dir.join("estimatord.toml"))
+                .args(["--bus", "log:-", "--output-bus"])
+                .arg(format!("log:{}", out.display()))
+                .stdin(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap(),
+        );
         let input = std::fs::read_to_string(fixtures_dir().join(FIXTURE)).unwrap();
         let head: String = input.lines().take(50).map(|l| format!("{l}\n")).collect();
-        let mut stdin = child.stdin.take().unwrap();
+        let mut stdin = child.0.stdin.take().unwrap();
         stdin.write_all(head.as_bytes()).unwrap();
         stdin.flush().unwrap();
         // Wait for a summary that has seen all 50 frames (stdin stays open: a live stream).
-        let mut err = BufReader::new(child.stderr.take().unwrap());
+        let mut err = BufReader::new(child.0.stderr.take().unwrap());
         let deadline = Instant::now() + Duration::from_secs(30);
         let mut line = String::new();
         loop {
@@ -319,13 +333,13 @@ fn sigterm_and_sigint_shut_down_cleanly() {
         }
         let status = Command::new("kill")
             .arg(signal)
-            .arg(child.id().to_string())
+            .arg(child.0.id().to_string())
             .status()
             .unwrap();
         assert!(status.success());
         let mut rest = String::new();
         std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
-        let exit = child.wait().unwrap();
+        let exit = child.0.wait().unwrap();
         assert!(exit.success(), "{signal}: {exit:?}\n{rest}");
         assert!(rest.contains("shutdown requested"), "{rest}");
         drop(stdin);
@@ -340,4 +354,101 @@ fn sigterm_and_sigint_shut_down_cleanly() {
         assert!((80..=82).contains(&written.lines().count()), "{written}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
+}
+
+/// Under systemd (`JOURNAL_STREAM` set) each line carries a syslog priority for journald;
+/// `--log-format json` writes JSON objects.
+#[test]
+fn journald_and_json_log_formats() {
+    let bad = config_text(&["FL"], "", "").replace("20.0", "-1.0");
+    let dir = temp_dir("logfmt");
+    std::fs::copy(systemd_dir().join("gains.toml"), dir.join("gains.toml")).unwrap();
+    std::fs::write(dir.join("estimatord.toml"), bad).unwrap();
+    let o = estimatord()
+        .env("JOURNAL_STREAM", "8:12345")
+        .args(["check", "--config"])
+        .arg(dir.join("estimatord.toml"))
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(err.starts_with("<3>config "), "{err}");
+    assert!(!err.contains('\x1b'), "no colours: {err:?}");
+    let o = estimatord()
+        .args(["--log-format", "json", "check", "--config"])
+        .arg(dir.join("estimatord.toml"))
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(
+        err.starts_with('{') && err.contains("\"level\":\"ERROR\""),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The sd_notify protocol on a real `NOTIFY_SOCKET`: READY=1 with a STATUS once the bus is
+/// open, WATCHDOG=1 at half of `WATCHDOG_USEC`, STOPPING=1 on SIGTERM.
+#[test]
+fn notifies_systemd_ready_watchdog_and_stopping() {
+    use std::os::unix::net::UnixDatagram;
+    let dir = temp_dir("notify");
+    let socket_path = dir.join("notify.sock");
+    let socket = UnixDatagram::bind(&socket_path).unwrap();
+    socket
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    // systemd sets WATCHDOG_PID to the service's pid; `exec` keeps the shell's.
+    let script = format!(
+        "WATCHDOG_PID=$$ exec {} run --config {} --bus log:- --output-bus log:/dev/null",
+        env!("CARGO_BIN_EXE_estimatord"),
+        example_config_path().display()
+    );
+    let child = Command::new("sh")
+        .args(["-c", &script])
+        .env_remove("JOURNAL_STREAM")
+        .env("NOTIFY_SOCKET", &socket_path)
+        .env("WATCHDOG_USEC", "100000")
+        .stdin(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut child = KillOnDrop(child);
+    let mut buf = [0u8; 512];
+    let mut recv = || {
+        let n = socket.recv(&mut buf).unwrap();
+        String::from_utf8_lossy(&buf[..n]).into_owned()
+    };
+    let ready = recv();
+    assert!(
+        ready.contains("READY=1") && ready.contains("STATUS=estimating on log:-"),
+        "{ready}"
+    );
+    let started = Instant::now();
+    let mut watchdogs = 0;
+    while watchdogs < 3 {
+        if recv().contains("WATCHDOG=1") {
+            watchdogs += 1;
+        }
+    }
+    // About every 50 ms.
+    assert!(
+        started.elapsed() < Duration::from_secs(2),
+        "{:?}",
+        started.elapsed()
+    );
+    Command::new("kill")
+        .arg("-TERM")
+        .arg(child.0.id().to_string())
+        .status()
+        .unwrap();
+    let mut stopping = false;
+    for _ in 0..50 {
+        if recv().contains("STOPPING=1") {
+            stopping = true;
+            break;
+        }
+    }
+    assert!(stopping);
+    assert!(child.0.wait().unwrap().success());
+    std::fs::remove_dir_all(&dir).unwrap();
 }
