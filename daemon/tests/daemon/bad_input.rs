@@ -190,7 +190,12 @@ fn out_of_range_values_are_rejected() {
 
 #[test]
 fn a_wheel_that_stops_is_invalid_left_out_and_reinitialised_on_resume() {
-    let setup = four_wheels();
+    // Median fusion, so VehicleSpeed is visibly the valid wheels' own estimates.
+    let setup = setup_from(&config_text(
+        &["FL", "FR", "RL", "RR"],
+        "",
+        "[estimator]\nfusion = \"median\"\n",
+    ));
     let db = db();
     let mut p = setup.pipeline();
     let mut ecu = Ecu::new();

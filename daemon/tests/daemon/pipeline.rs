@@ -93,6 +93,11 @@ fn vehicle_speed_is_the_median_or_mean_of_valid_wheels() {
     // On the linear observer, which holds R·ω exactly at constant speed.
     let run = |tables: &str| {
         let tables = format!("[estimator]\nprimary = \"linear\"\n{tables}");
+        let tables = if tables.contains("fusion") {
+            tables
+        } else {
+            format!("{tables}fusion = \"median\"\n")
+        };
         let setup = setup_from(&config_text(&["FL", "FR", "RL", "RR"], "", &tables));
         let mut p = setup.pipeline();
         let mut ecu = Ecu::new();
@@ -105,7 +110,7 @@ fn vehicle_speed_is_the_median_or_mean_of_valid_wheels() {
     let setup = setup_from(&config_text(
         &["FL", "RR"],
         "",
-        "[estimator]\nprimary = \"linear\"\n",
+        "[estimator]\nprimary = \"linear\"\nfusion = \"median\"\n",
     ));
     let mut p = setup.pipeline();
     let mut ecu = Ecu::new();
