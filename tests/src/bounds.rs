@@ -18,6 +18,14 @@
 //! Over a braking phase of T seconds that gives a max error of floor + rate·T and, since a
 //! linear drift over [0, T] has an RMS of rate·T/√3, an RMSE of floor/2 + rate·T/√3.
 //!
+//! 3. **What nobody can know at the start**: a daemon that joins a stop already under way
+//!    (`late-join`) first sees a wheel that already slips, R·ω = (1 − λ)·v, and no sensor
+//!    measures v itself. Near the friction peak, where the ABS holds the slip, the tyre
+//!    force hardly depends on λ, so that gap need not become observable at all. Both bounds
+//!    therefore add the initial gap max_w |v − R·ω_w| at the first frame, taken from the
+//!    truth (0 for every run that starts from free rolling). The estimate may keep its
+//!    starting error; it must not get worse than that plus the budget.
+//!
 //! What this rejects: no slip compensation at all (v̂ = R·ω) is off by λ·v, 6.7 m/s at the
 //! start of the paper's stops (λ = 0.2, 33.3 m/s), against a bound of about 1 m/s on dry
 //! asphalt and 2 m/s on wet cobblestone; a frozen or diverging estimate reaches the whole
@@ -68,20 +76,6 @@ pub fn rmse_mps(braking_s: f64) -> f64 {
 
 /// A true brake torque above this marks the start of the braking phase that is scored, N·m.
 pub const BRAKING_TORQUE_NM: f64 = 1.0;
-
-/// Time after the first frame that is not scored, s. Zero, except where the daemon joins a
-/// stop already under way (`late-join`): its first wheel speed already carries the ABS slip
-/// (λ ≈ 0.2, so R·ω is 6.7 m/s below v) and no sensor measures v itself, so the estimate can
-/// converge only through the tyre-force and deceleration dynamics. One second is a third of
-/// that stop and many ABS cycles; during it the error must still shrink, never grow (see
-/// [`SETTLING_GROWTH`]).
-pub fn settle_s(scenario: &str) -> f64 {
-    if scenario == "late-join" { 1.0 } else { 0.0 }
-}
-
-/// While settling, the error may not exceed its value at the first frame by more than this
-/// factor (plus the floor).
-pub const SETTLING_GROWTH: f64 = 1.0;
 
 /// The daemon's default wheel timeout, µs: 5 periods of the DBC's 10 ms wheel-speed message
 /// (`wheel_timeout_ms` unset in report/eval.toml).

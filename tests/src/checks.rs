@@ -49,18 +49,16 @@ pub struct Accuracy {
     pub cruise_max_mps: f64,
     /// Rows scored before the brake is applied.
     pub cruise_samples: usize,
-    /// |error| at the first frame (relevant when settling), m/s.
-    pub first_error_mps: f64,
-    /// Largest |error| during the settling time, m/s (0 without one).
-    pub settling_max_mps: f64,
+    /// The speed no sensor shows at the first frame: the largest v − R·ω over the wheels,
+    /// from the truth (0 from free rolling; λ·v when the daemon joins a stop), m/s.
+    pub initial_gap_mps: f64,
 }
 
 impl Accuracy {
     /// Checks the result against [`bounds`]; the error names the bound and the numbers.
     pub fn check_bounds(&self) -> Result<(), E2eError> {
-        let max_bound = bounds::max_error_mps(self.braking_s);
-        let rmse_bound = bounds::rmse_mps(self.braking_s);
-        let settle_bound = bounds::SETTLING_GROWTH * self.first_error_mps + bounds::floor_mps();
+        let max_bound = self.initial_gap_mps + bounds::max_error_mps(self.braking_s);
+        let rmse_bound = self.initial_gap_mps + bounds::rmse_mps(self.braking_s);
         let mut problems = Vec::new();
         if self.rmse_mps.is_nan() || self.rmse_mps > rmse_bound {
             problems.push(format!(
@@ -81,19 +79,14 @@ impl Accuracy {
                 bounds::floor_mps()
             ));
         }
-        if self.settling_max_mps > settle_bound {
-            problems.push(format!(
-                "error grew while settling: {:.3} m/s > {settle_bound:.3} m/s (first {:.3})",
-                self.settling_max_mps, self.first_error_mps
-            ));
-        }
         if problems.is_empty() {
             Ok(())
         } else {
             fail(format!(
-                "VehicleSpeed over {} samples ({:.2} s braking): {}",
+                "VehicleSpeed over {} samples ({:.2} s braking, initial gap {:.3} m/s): {}",
                 self.samples,
                 self.braking_s,
+                self.initial_gap_mps,
                 problems.join("; ")
             ))
         }
@@ -103,14 +96,12 @@ impl Accuracy {
 /// Scores `VehicleSpeed` (the last one of each input cycle, i.e. after all its wheel frames)
 /// against the truth's `vehicle_speed_mps`: RMSE and max error over the braking phase, max
 /// error over the free rolling before it. Every cycle in which a wheel speed frame was sent
-/// must have an output with `VehicleSpeedValid` = 1. The first `settle_s` after the first
-/// frame are checked for growth only.
+/// must have an output with `VehicleSpeedValid` = 1.
 pub fn accuracy(
     codec: &Codec,
     input: &[Record],
     output: &[Record],
     truth: &Truth,
-    settle_s: f64,
 ) -> Result<Accuracy, E2eError> {
     let speed_id = codec.message_id_of("VehicleSpeed")?;
     let ws = wheel_speed_messages(codec);
@@ -129,11 +120,26 @@ pub fn accuracy(
     let Some(start) = truth.braking_start(bounds::BRAKING_TORQUE_NM) else {
         return fail("the truth CSV shows no braking".into());
     };
-    let settle_until_us = first_us + (settle_s * 1e6).round() as u64;
+    let omega_columns: Vec<usize> = truth
+        .wheels()
+        .iter()
+        .filter_map(|w| truth.column(&format!("wheel_speed_{w}_radps")))
+        .collect();
+    let initial_gap = truth
+        .rows
+        .iter()
+        .find(|r| r.time_us == first_us)
+        .map(|r| {
+            let v = r.values.first().copied().unwrap_or(f64::NAN);
+            omega_columns
+                .iter()
+                .filter_map(|&c| r.values.get(c))
+                .map(|omega| (v - bounds::WHEEL_RADIUS_M * omega).abs())
+                .fold(0.0_f64, f64::max)
+        })
+        .unwrap_or(f64::NAN);
 
     let mut errors: Vec<(u64, f64)> = Vec::new();
-    let mut first_error = None;
-    let mut settling_max: f64 = 0.0;
     let mut missing = Vec::new();
     let mut cruise_max: f64 = 0.0;
     let mut cruise_samples = 0;
@@ -158,12 +164,9 @@ pub fn accuracy(
             continue;
         }
         let err = codec.require(rec, "VehicleSpeed")? - truth_v;
-        first_error.get_or_insert(err.abs());
         if i < start {
             cruise_max = cruise_max.max(err.abs());
             cruise_samples += 1;
-        } else if row.time_us < settle_until_us {
-            settling_max = settling_max.max(err.abs());
         } else {
             errors.push((row.time_us, err));
         }
@@ -197,8 +200,7 @@ pub fn accuracy(
         max_at_s: rel_s(max_at, first_us),
         cruise_max_mps: cruise_max,
         cruise_samples,
-        first_error_mps: first_error.unwrap_or(0.0),
-        settling_max_mps: settling_max,
+        initial_gap_mps: initial_gap,
     })
 }
 

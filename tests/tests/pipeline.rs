@@ -43,23 +43,24 @@ fn check_scenario(scenario: &str) {
         output.len(),
         "{scenario}: every output is protected"
     );
-    let acc = checks::accuracy(&codec, &input, &output, &truth, bounds::settle_s(scenario))
+    let acc = checks::accuracy(&codec, &input, &output, &truth)
         .unwrap_or_else(|e| fail("VehicleSpeed against the truth", e));
     eprintln!(
-        "{scenario}: {} cycles, {} wheel frames -> {} estimates ({} timeout sets); VehicleSpeed over {:.2} s: RMSE {:.3} m/s (bound {:.3}), max {:.3} m/s at {:.2} s (bound {:.3}); before braking max {:.3} m/s over {} cycles (bound {:.3})",
+        "{scenario}: {} cycles, {} wheel frames -> {} estimates ({} timeout sets); VehicleSpeed over {:.2} s: RMSE {:.3} m/s (bound {:.3}), max {:.3} m/s at {:.2} s (bound {:.3}); before braking max {:.3} m/s over {} cycles (bound {:.3}); initial gap {:.3} m/s",
         coverage.cycles,
         coverage.wheel_frames,
         coverage.speed_frames,
         coverage.extra_sets,
         acc.braking_s,
         acc.rmse_mps,
-        bounds::rmse_mps(acc.braking_s),
+        acc.initial_gap_mps + bounds::rmse_mps(acc.braking_s),
         acc.max_abs_mps,
         acc.max_at_s,
-        bounds::max_error_mps(acc.braking_s),
+        acc.initial_gap_mps + bounds::max_error_mps(acc.braking_s),
         acc.cruise_max_mps,
         acc.cruise_samples,
         bounds::floor_mps(),
+        acc.initial_gap_mps,
     );
     acc.check_bounds()
         .unwrap_or_else(|e| fail("accuracy bounds", e));
@@ -293,7 +294,7 @@ fn a_slip_blind_estimate_fails_the_bounds() {
             canbus::Frame::new_data(canbus::CanId::new(rec.frame.id(), false).unwrap(), &data)
                 .unwrap();
     }
-    let acc = checks::accuracy(&codec, &input, &output, &truth, 0.0).unwrap();
+    let acc = checks::accuracy(&codec, &input, &output, &truth).unwrap();
     let err = acc.check_bounds().expect_err("R·ω must fail");
     assert!(err.to_string().contains("bound"), "{err}");
     let _ = Path::new(&run.dir);
