@@ -194,14 +194,18 @@ impl AccelUnit {
     }
 }
 
-/// How the valid wheels' speeds combine into `VehicleSpeed`.
+/// How `VehicleSpeed` is formed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Fusion {
-    /// The median of the valid wheels (the mean of the middle two for an even count, so
-    /// the mean for two wheels). One wheel that goes wrong cannot drag it when 3 or 4 are
-    /// valid.
+    /// The vehicle-level filter (`observer::estimators::SpeedFusion`): the accelerometer
+    /// integrated with an online bias estimate, anchored by the unbraked wheels and bounded
+    /// below by the braked ones. Uses no torque and no friction model.
     #[default]
+    Kalman,
+    /// The median of the valid wheels' primary estimates (the mean of the middle two for an
+    /// even count, so the mean for two wheels). One wheel that goes wrong cannot drag it
+    /// when 3 or 4 are valid.
     Median,
     /// The arithmetic mean of the valid wheels.
     Mean,
@@ -211,6 +215,7 @@ impl Fusion {
     /// As written in the config.
     pub const fn as_str(self) -> &'static str {
         match self {
+            Fusion::Kalman => "kalman",
             Fusion::Median => "median",
             Fusion::Mean => "mean",
         }
@@ -262,6 +267,8 @@ struct RawEstimator {
     wheel_timeout_ms: Option<f64>,
     input_timeout_ms: Option<f64>,
     fusion: Option<Fusion>,
+    braked_torque_nm: Option<f64>,
+    release_s: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -380,8 +387,14 @@ pub struct EstimatorConfig {
     pub wheel_timeout: Option<Duration>,
     /// Brake pressure and acceleration timeout; `None`: 5 periods of their message.
     pub input_timeout: Option<Duration>,
-    /// How wheels combine into `VehicleSpeed`.
+    /// How `VehicleSpeed` is formed.
     pub fusion: Fusion,
+    /// Brake torque from which a wheel counts as braked, N·m: the per-wheel observers are
+    /// armed (start from v̂ = R·ω) when it is crossed, and the Kalman filter stops using
+    /// the wheel as a speed reference.
+    pub braked_torque_nm: f64,
+    /// Time the brake must be off before a per-wheel observer disarms, s.
+    pub release_s: f64,
 }
 
 /// One wheel that exists on the vehicle.
@@ -806,6 +819,26 @@ fn validate_estimator(
         wheel_timeout: timeout("estimator.wheel_timeout_ms", e.wheel_timeout_ms)?,
         input_timeout: timeout("estimator.input_timeout_ms", e.input_timeout_ms)?,
         fusion: e.fusion.unwrap_or_default(),
+        braked_torque_nm: match e.braked_torque_nm {
+            None => observer::estimators::armed::DEFAULT_BRAKED_TORQUE_NM,
+            Some(t) if t.is_finite() && t > 0.0 && t < 10_000.0 => t,
+            Some(t) => {
+                return Err(invalid(
+                    "estimator.braked_torque_nm",
+                    format!("{t} must be in (0, 10000) N·m"),
+                ));
+            }
+        },
+        release_s: match e.release_s {
+            None => observer::estimators::armed::DEFAULT_RELEASE_S,
+            Some(t) if t.is_finite() && (0.0..=60.0).contains(&t) => t,
+            Some(t) => {
+                return Err(invalid(
+                    "estimator.release_s",
+                    format!("{t} must be in [0, 60] s"),
+                ));
+            }
+        },
     })
 }
 
@@ -837,7 +870,7 @@ brake_gain_nm_per_bar = 12.0
         assert_eq!(c.output_bus, None);
         assert_eq!(c.summary_interval, Some(Duration::from_secs(10)));
         assert_eq!(c.estimator.primary, EstimatorKind::Fuzzy);
-        assert_eq!(c.estimator.fusion, Fusion::Median);
+        assert_eq!(c.estimator.fusion, Fusion::Kalman);
         assert_eq!(c.estimator.wheel_timeout, None);
         let w = &c.wheels[0];
         assert_eq!(w.speed_signal, "WheelSpeed_FL");

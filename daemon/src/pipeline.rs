@@ -39,7 +39,11 @@
 use canbus::{CanId, Frame, Timestamp};
 use dbc::{CounterStatus, DecodeError, E2e, E2eError, Signal};
 use observer::Gains;
-use observer::estimators::{AnyEstimator, Estimate, Estimator, EstimatorKind, Measurement, Mode};
+use observer::estimators::{
+    AnyEstimator, BrakeArmed, Estimate, Estimator, EstimatorKind, FusionSettings, Measurement,
+    Mode, SpeedFusion,
+};
+use observer::slip::slip;
 
 use crate::config::{Config, Fusion, WheelName};
 use crate::mapping::{InputRole, Mapping, MappingError, OutputRole};
@@ -178,8 +182,10 @@ struct Wheel {
     brake_gain_nm_per_bar: f64,
     speed_timeout_us: u64,
     pressure_timeout_us: u64,
-    primary: AnyEstimator,
-    comparison: Option<Box<[AnyEstimator; 3]>>,
+    primary: BrakeArmed<AnyEstimator>,
+    comparison: Option<Box<[BrakeArmed<AnyEstimator>; 3]>>,
+    /// Last accepted wheel speed, rad/s (a magnitude).
+    omega_radps: f64,
     /// Timestamp of the last accepted speed frame.
     last_speed_us: Option<u64>,
     /// Fresh: an accepted speed frame within the timeout.
@@ -279,6 +285,14 @@ pub struct Pipeline {
     last_accel_us: Option<u64>,
     accel_timed_out: bool,
     fusion: Fusion,
+    /// The vehicle-level filter behind `VehicleSpeed` with `fusion = "kalman"`.
+    speed_fusion: SpeedFusion,
+    /// Time the filter has been propagated to.
+    fusion_us: Option<u64>,
+    /// The accelerometer is configured (else the filter runs on the wheels alone).
+    has_accel: bool,
+    wheel_radius_m: f64,
+    min_speed_mps: f64,
     primary: EstimatorKind,
     counters: Counters,
     limiter: RateLimiter,
@@ -300,6 +314,13 @@ impl Pipeline {
     /// Builds the pipeline from an already resolved mapping.
     pub fn from_mapping(mapping: &Mapping, config: &Config, gains: &Gains) -> Self {
         let comparison = config.outputs.comparison;
+        let armed = |kind| {
+            BrakeArmed::with_thresholds(
+                AnyEstimator::from_gains(kind, gains),
+                config.estimator.braked_torque_nm,
+                config.estimator.release_s,
+            )
+        };
         let wheels = mapping
             .wheels
             .iter()
@@ -308,10 +329,9 @@ impl Pipeline {
                 brake_gain_nm_per_bar: w.brake_gain_nm_per_bar,
                 speed_timeout_us: micros(w.speed_timeout),
                 pressure_timeout_us: micros(w.pressure_timeout),
-                primary: AnyEstimator::from_gains(config.estimator.primary, gains),
-                comparison: comparison.then(|| {
-                    Box::new(COMPARISON_KINDS.map(|k| AnyEstimator::from_gains(k, gains)))
-                }),
+                primary: armed(config.estimator.primary),
+                comparison: comparison.then(|| Box::new(COMPARISON_KINDS.map(armed))),
+                omega_radps: 0.0,
                 last_speed_us: None,
                 valid: false,
                 speed_timed_out: false,
@@ -377,6 +397,15 @@ impl Pipeline {
             last_accel_us: None,
             accel_timed_out: false,
             fusion: config.estimator.fusion,
+            speed_fusion: SpeedFusion::new(FusionSettings {
+                wheel_radius_m: config.vehicle.wheel_radius_m,
+                unbraked_torque_nm: config.estimator.braked_torque_nm,
+                ..FusionSettings::default()
+            }),
+            fusion_us: None,
+            has_accel: mapping.accel.is_some(),
+            wheel_radius_m: config.vehicle.wheel_radius_m,
+            min_speed_mps: gains.envelope.speed_min_mps,
             primary: config.estimator.primary,
             counters: Counters::default(),
             limiter: RateLimiter::default(),
@@ -402,9 +431,27 @@ impl Pipeline {
             .and_then(|w| w.estimate)
     }
 
-    /// The fused speed over the valid wheels (primary estimator), `None` with no valid wheel.
+    /// `VehicleSpeed`: the Kalman filter's speed (or, with `fusion = "median"|"mean"`, the
+    /// wheels' primary estimates combined), `None` with no valid wheel.
     pub fn vehicle_speed_mps(&self) -> Option<f64> {
-        self.fused(|e| e.speed_mps)
+        match self.fusion {
+            Fusion::Kalman => {
+                let e = self.speed_fusion.estimate();
+                (e.initialised && self.wheels.iter().any(|w| w.valid) && e.speed_mps.is_finite())
+                    .then_some(e.speed_mps.max(0.0))
+            }
+            Fusion::Median | Fusion::Mean => self.fused(|e| e.speed_mps),
+        }
+    }
+
+    /// Propagates the Kalman filter to `now_us` with the held acceleration.
+    fn advance_fusion(&mut self, now_us: u64) {
+        let dt_s = match self.fusion_us {
+            Some(t) if now_us > t => (now_us - t) as f64 * 1e-6,
+            _ => 0.0,
+        };
+        self.fusion_us = Some(now_us.max(self.fusion_us.unwrap_or(0)));
+        self.speed_fusion.predict(dt_s, self.accel_mps2);
     }
 
     /// The status mode as it would be sent now.
@@ -646,6 +693,7 @@ impl Pipeline {
         // its pressure steps the estimator with the new pressure.
         let mut speeds = [None::<(usize, f64)>; 4];
         let mut n_speeds = 0;
+        let mut accel_arrived = false;
         for ((_, role, _), value) in input.fields.iter().zip(values.iter()) {
             let Some(value) = value else { continue };
             match *role {
@@ -661,9 +709,12 @@ impl Pipeline {
                     }
                 }
                 InputRole::LongAccel => {
+                    // The sample is the mean over the interval that ends now: propagate
+                    // with it over that interval.
                     self.accel_mps2 = Some(*value);
                     self.last_accel_us = Some(now_us);
                     self.accel_timed_out = false;
+                    accel_arrived = true;
                 }
                 InputRole::WheelSpeed(w) => {
                     if let Some(slot) = speeds.get_mut(n_speeds) {
@@ -674,10 +725,23 @@ impl Pipeline {
             }
         }
         let accel = self.accel_mps2;
+        if accel_arrived || (n_speeds > 0 && (!self.has_accel || self.accel_timed_out)) {
+            // No acceleration to propagate with: the wheel frames drive the filter's clock.
+            self.advance_fusion(now_us);
+        }
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
                 step_wheel(wheel, now_us, *omega, accel, &mut self.counters);
+                self.speed_fusion.update_wheel(
+                    *w,
+                    wheel.omega_radps,
+                    wheel.brake_gain_nm_per_bar * wheel.pressure_bar,
+                );
             }
+        }
+        if self.accel_timed_out && self.wheels.iter().all(|w| !w.valid) {
+            // Nothing left to carry the estimate: start over from the next wheel.
+            self.speed_fusion.reset();
         }
     }
 
@@ -704,7 +768,19 @@ impl Pipeline {
             OutputRole::RejectedFrames => Some(self.counters.rejected_total() as f64),
             OutputRole::CornerSpeed(w) => valid_estimate(w).map(|e| e.speed_mps),
             // The DBC's sign convention: negative when braking.
-            OutputRole::Slip(w) => valid_estimate(w).map(|e| -e.slip),
+            OutputRole::Slip(w) => match self.fusion {
+                // Slip against the vehicle-level speed, the one a slip controller needs.
+                Fusion::Kalman => wheel(w).filter(|w| w.valid).and_then(|wh| {
+                    let v = self.vehicle_speed_mps()?;
+                    let low = v < self.min_speed_mps;
+                    Some(if low {
+                        0.0
+                    } else {
+                        -slip(v, wh.omega_radps, self.wheel_radius_m, self.min_speed_mps)
+                    })
+                }),
+                Fusion::Median | Fusion::Mean => valid_estimate(w).map(|e| -e.slip),
+            },
             OutputRole::WheelValid(w) => bit(wheel(w).is_some_and(|w| w.valid)),
             OutputRole::SpeedTimeout(w) => bit(wheel(w).is_some_and(|w| w.speed_timed_out)),
             OutputRole::PressureTimeout(w) => bit(wheel(w).is_some_and(|w| w.pressure_timed_out)),
@@ -771,6 +847,7 @@ fn step_wheel(
         brake_torque_nm: wheel.brake_gain_nm_per_bar * wheel.pressure_bar,
         long_accel_mps2: accel_mps2,
     };
+    wheel.omega_radps = m.wheel_speed_radps;
     let fresh = !wheel.valid;
     if fresh && wheel.last_speed_us.is_some() {
         counters.wheel_resumes += 1;
@@ -811,7 +888,7 @@ fn step_wheel(
 
 /// A step whose result is finite and non-negative; a non-finite estimate resets the estimator.
 fn checked_step(
-    e: &mut AnyEstimator,
+    e: &mut impl Estimator,
     dt_s: f64,
     m: &Measurement,
     counters: &mut Counters,
@@ -839,7 +916,9 @@ pub fn fuse(fusion: Fusion, speeds: &mut [f64]) -> Option<f64> {
     }
     let value = match fusion {
         Fusion::Mean => speeds.iter().sum::<f64>() / speeds.len() as f64,
-        Fusion::Median => {
+        // The per-wheel combinations (CornerSpeed-based comparisons) use the median under
+        // the Kalman filter too.
+        Fusion::Kalman | Fusion::Median => {
             speeds.sort_unstable_by(f64::total_cmp);
             let n = speeds.len();
             let hi = speeds.get(n / 2).copied().unwrap_or(0.0);

@@ -14,13 +14,13 @@ const APT_PACKAGES: &[&str] = &[
     "pkg-config",
     "libfontconfig1-dev", // plotters' font rendering for the report's PNG plots
     "fonts-dejavu-core",  // a sans-serif font for those plots
-    "can-utils",       // candump/cansend/canplayer: the independent bus clients in tests
-    "qemu-system-x86", // the vcan VM, where the host kernel has no CAN
-    "busybox-static",  // the VM's initramfs userland
-    "kmod",            // depmod for the VM kernel's modules
-    "xz-utils",        // unpacks the VM kernel once, so qemu boots it without decompressing
-    "iproute2",        // `ip link add dev vcan0 type vcan`
-    "systemd",         // systemd-analyze for the unit checks
+    "can-utils",          // candump/cansend/canplayer: the independent bus clients in tests
+    "qemu-system-x86",    // the vcan VM, where the host kernel has no CAN
+    "busybox-static",     // the VM's initramfs userland
+    "kmod",               // depmod for the VM kernel's modules
+    "xz-utils",           // unpacks the VM kernel once, so qemu boots it without decompressing
+    "iproute2",           // `ip link add dev vcan0 type vcan`
+    "systemd",            // systemd-analyze for the unit checks
     "python3",
 ];
 
