@@ -289,6 +289,8 @@ pub struct Pipeline {
     speed_fusion: SpeedFusion,
     /// Time the filter has been propagated to.
     fusion_us: Option<u64>,
+    /// Time of the latest frame.
+    clock_us: u64,
     /// The accelerometer is configured (else the filter runs on the wheels alone).
     has_accel: bool,
     wheel_radius_m: f64,
@@ -403,6 +405,7 @@ impl Pipeline {
                 ..FusionSettings::default()
             }),
             fusion_us: None,
+            clock_us: 0,
             has_accel: mapping.accel.is_some(),
             wheel_radius_m: config.vehicle.wheel_radius_m,
             min_speed_mps: gains.envelope.speed_min_mps,
@@ -437,8 +440,18 @@ impl Pipeline {
         match self.fusion {
             Fusion::Kalman => {
                 let e = self.speed_fusion.estimate();
-                (e.initialised && self.wheels.iter().any(|w| w.valid) && e.speed_mps.is_finite())
-                    .then_some(e.speed_mps.max(0.0))
+                // The filter stands at the last acceleration sample; a wheel frame of the same
+                // cycle arrives before it. Extrapolate with the held acceleration so the speed
+                // sent now is the speed now (else it is one period old: μ·g·10 ms ≈ 0.1 m/s
+                // high under hard braking).
+                let ahead_s = self
+                    .fusion_us
+                    .map_or(0.0, |t| self.clock_us.saturating_sub(t) as f64 * 1e-6)
+                    .min(0.1);
+                let accel = self.accel_mps2.map_or(0.0, |a| a - e.accel_bias_mps2);
+                let v = e.speed_mps + accel * ahead_s;
+                (e.initialised && self.wheels.iter().any(|w| w.valid) && v.is_finite())
+                    .then_some(v.max(0.0))
             }
             Fusion::Median | Fusion::Mean => self.fused(|e| e.speed_mps),
         }
@@ -694,6 +707,7 @@ impl Pipeline {
         let mut speeds = [None::<(usize, f64)>; 4];
         let mut n_speeds = 0;
         let mut accel_arrived = false;
+        let mut new_accel = None;
         for ((_, role, _), value) in input.fields.iter().zip(values.iter()) {
             let Some(value) = value else { continue };
             match *role {
@@ -709,9 +723,7 @@ impl Pipeline {
                     }
                 }
                 InputRole::LongAccel => {
-                    // The sample is the mean over the interval that ends now: propagate
-                    // with it over that interval.
-                    self.accel_mps2 = Some(*value);
+                    new_accel = Some(*value);
                     self.last_accel_us = Some(now_us);
                     self.accel_timed_out = false;
                     accel_arrived = true;
@@ -724,11 +736,16 @@ impl Pipeline {
                 }
             }
         }
-        let accel = self.accel_mps2;
+        if new_accel.is_some() {
+            self.accel_mps2 = new_accel;
+        }
         if accel_arrived || (n_speeds > 0 && (!self.has_accel || self.accel_timed_out)) {
-            // No acceleration to propagate with: the wheel frames drive the filter's clock.
+            // An acceleration sample is the mean over the interval that ends now: propagate
+            // with it over that interval. Without one, the wheel frames drive the clock.
             self.advance_fusion(now_us);
         }
+        self.clock_us = self.clock_us.max(now_us);
+        let accel = self.accel_mps2;
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
                 step_wheel(wheel, now_us, *omega, accel, &mut self.counters);

@@ -14,7 +14,7 @@
 //!   rolls with ≈ 0 slip, so `R·ω` is a direct measurement of `v`: this calibrates the bias
 //!   while cruising and anchors `v`;
 //! - a braked wheel has slip ≥ 0, so `R·ω ≤ v`: it is used only as a lower bound (an
-//!   inequality update when the estimate falls below it);
+//!   update when the estimate falls clearly, 3σ, below it);
 //! - all wheels share one body, so every valid wheel updates the same state.
 //!
 //! Its accuracy during a stop is set by how well the bias was learnt before it and by the
@@ -87,6 +87,9 @@ pub struct FusionEstimate {
     /// False until the first wheel measurement initialised the filter.
     pub initialised: bool,
 }
+
+/// How many standard deviations a braked wheel must exceed v̂ by before it lifts it.
+const BOUND_SIGMAS: f64 = 3.0;
 
 /// Per-wheel bookkeeping: how long the brake has been off.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -232,8 +235,9 @@ impl SpeedFusion {
         if trusted {
             let r = r_noise + (s.free_rolling_slip_std * z).powi(2);
             self.update(z, r);
-        } else if z > self.x[0] {
-            // A braked wheel cannot be faster than the body: the bound is active.
+        } else if z - self.x[0] > BOUND_SIGMAS * r_noise.sqrt() {
+            // A braked wheel cannot be faster than the body. Only a clear violation counts:
+            // applying every noisy sample above v̂ would pull the estimate up by the noise.
             self.update(z, r_noise);
         }
     }
