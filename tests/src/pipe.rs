@@ -63,12 +63,23 @@ fn spawn_err(what: &str) -> impl Fn(std::io::Error) -> E2eError + '_ {
 /// `sim-bus run --scenario SCENARIO --bus log:- --truth DIR/truth.csv | tee DIR/input.log |
 /// estimatord replay --config CONFIG --input - --output -`, in `scratch_dir(tag)`.
 pub fn sim_to_daemon(scenario: &str, config: &Path, tag: &str) -> Result<PipeRun, E2eError> {
+    sim_to_daemon_with(scenario, &[], config, tag)
+}
+
+/// [`sim_to_daemon`] with extra `sim-bus run` arguments (for example `--seed N`).
+pub fn sim_to_daemon_with(
+    scenario: &str,
+    sim_args: &[&str],
+    config: &Path,
+    tag: &str,
+) -> Result<PipeRun, E2eError> {
     let dir = scratch_dir(tag)?;
     let truth = dir.join("truth.csv");
     let input_log = dir.join("input.log");
     let mut sim = command("sim-bus")?
         .args(["run", "--scenario", scenario, "--bus", "log:-", "--truth"])
         .arg(&truth)
+        .args(sim_args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(stderr_file(&dir, "sim-bus.stderr")?)
