@@ -222,10 +222,14 @@ fn sweep(args: &SweepArgs) -> Result<()> {
         // Per estimator: (sum of RMSE, worst RMSE, worst max).
         let mut acc = vec![(0.0, 0.0f64, 0.0f64, 0u64); ESTIMATORS.len()];
         let mut worst_ratio = 0.0f64;
+        // A scenario may be a file path: name the scratch files after its stem.
+        let stem = Path::new(scenario)
+            .file_stem()
+            .map_or_else(|| scenario.clone(), |s| s.to_string_lossy().into_owned());
         for seed in 1..=args.seeds {
-            let log = args.work.join(format!("{scenario}-{seed}.log"));
-            let truth = args.work.join(format!("{scenario}-{seed}.csv"));
-            let out = args.work.join(format!("{scenario}-{seed}.out.log"));
+            let log = args.work.join(format!("{stem}-{seed}.log"));
+            let truth = args.work.join(format!("{stem}-{seed}.csv"));
+            let out = args.work.join(format!("{stem}-{seed}.out.log"));
             run_checked(
                 Process::new(&args.sim_bus)
                     .args(["run", "--scenario", scenario, "--seed", &seed.to_string()])
@@ -268,7 +272,7 @@ fn sweep(args: &SweepArgs) -> Result<()> {
             }
             if seed == 1 {
                 if let Some(dir) = &args.plots {
-                    eval_plots(dir, scenario, &eval)?;
+                    eval_plots(dir, &stem, &eval)?;
                 }
             }
         }
@@ -283,7 +287,7 @@ fn sweep(args: &SweepArgs) -> Result<()> {
             })
             .collect();
         println!(
-            "| {scenario} | {} | {:.2} (worst seed) |",
+            "| {stem} | {} | {:.2} (worst seed) |",
             cells.join(" | "),
             worst_ratio
         );
