@@ -105,17 +105,8 @@ impl Ekf {
     }
 
     fn estimate(&self) -> Estimate {
-        Estimate {
-            speed_mps: self.x[0],
-            wheel_speed_radps: self.x[1],
-            slip: slip(
-                self.x[0],
-                self.x[1],
-                self.vehicle.wheel_radius_m,
-                self.gate.min_speed_mps,
-            ),
-            mode: self.gate.mode(),
-        }
+        self.gate
+            .estimate(self.x[0], self.x[1], self.vehicle.wheel_radius_m)
     }
 }
 

@@ -67,18 +67,11 @@ impl FuzzyObserver {
     }
 
     fn estimate(&self) -> Estimate {
-        let radius = self.model.vehicle.wheel_radius_m;
-        Estimate {
-            speed_mps: self.state[0],
-            wheel_speed_radps: self.state[1],
-            slip: slip(
-                self.state[0],
-                self.state[1],
-                radius,
-                self.model.envelope.speed_min_mps,
-            ),
-            mode: self.gate.mode(),
-        }
+        self.gate.estimate(
+            self.state[0],
+            self.state[1],
+            self.model.vehicle.wheel_radius_m,
+        )
     }
 }
 

@@ -4,7 +4,6 @@
 //! exactly to J·Δω.
 
 use super::{Estimate, Estimator, GateStep, LowSpeedGate, Measurement, finite_dt};
-use crate::slip::slip;
 use crate::vehicle::QuarterVehicle;
 
 /// The Linear Observer for one wheel.
@@ -32,17 +31,11 @@ impl LinearObserver {
     }
 
     fn estimate(&self) -> Estimate {
-        Estimate {
-            speed_mps: self.speed_mps,
-            wheel_speed_radps: self.last_wheel_speed_radps,
-            slip: slip(
-                self.speed_mps,
-                self.last_wheel_speed_radps,
-                self.vehicle.wheel_radius_m,
-                self.gate.min_speed_mps,
-            ),
-            mode: self.gate.mode(),
-        }
+        self.gate.estimate(
+            self.speed_mps,
+            self.last_wheel_speed_radps,
+            self.vehicle.wheel_radius_m,
+        )
     }
 }
 

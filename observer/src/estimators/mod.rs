@@ -242,6 +242,16 @@ impl LowSpeedGate {
         }
     }
 
+    /// The estimate for a speed and wheel speed in the current regime, with its slip.
+    fn estimate(&self, speed_mps: f64, wheel_speed_radps: f64, radius_m: f64) -> Estimate {
+        Estimate {
+            speed_mps,
+            wheel_speed_radps,
+            slip: crate::slip::slip(speed_mps, wheel_speed_radps, radius_m, self.min_speed_mps),
+            mode: self.mode(),
+        }
+    }
+
     fn mode(&self) -> Mode {
         if self.low {
             Mode::LowSpeed

@@ -11,7 +11,6 @@
 //! Without an accelerometer a = 0.
 
 use super::{Estimate, Estimator, GateStep, LowSpeedGate, Measurement, finite_dt};
-use crate::slip::slip;
 use crate::vehicle::QuarterVehicle;
 
 /// The gain schedule K(|a|).
@@ -80,17 +79,11 @@ impl NonlinearObserver {
     }
 
     fn estimate(&self) -> Estimate {
-        Estimate {
-            speed_mps: self.speed_mps,
-            wheel_speed_radps: self.last_wheel_speed_radps,
-            slip: slip(
-                self.speed_mps,
-                self.last_wheel_speed_radps,
-                self.vehicle.wheel_radius_m,
-                self.gate.min_speed_mps,
-            ),
-            mode: self.gate.mode(),
-        }
+        self.gate.estimate(
+            self.speed_mps,
+            self.last_wheel_speed_radps,
+            self.vehicle.wheel_radius_m,
+        )
     }
 }
 
