@@ -6,6 +6,7 @@
 
 mod demo;
 mod deps;
+mod fuzz;
 mod stages;
 mod systemd;
 mod util;
@@ -41,6 +42,9 @@ enum Task {
         #[arg(long)]
         list: bool,
     },
+    /// Each cargo-fuzz target in fuzz/ for ~20 s from its committed corpus (installs cargo-fuzz
+    /// if missing); fails on any crash.
+    FuzzSmoke,
     /// `systemd-analyze verify` and the `security` exposure bound on systemd/*.service.
     SystemdCheck,
     /// Run a command where a real SocketCAN vcan0 is up (host, or a qemu VM).
@@ -138,6 +142,7 @@ fn run(task: Task) -> Result<u8> {
             deps::ensure()?;
             stages::run(&only).map(|()| 0)
         }
+        Task::FuzzSmoke => fuzz::smoke().map(|()| 0),
         Task::SystemdCheck => {
             deps::ensure()?;
             systemd::check().map(|()| 0)
