@@ -16,7 +16,7 @@ use crate::util;
 /// The paper's two scenarios (sim-bus built-ins).
 pub const SCENARIOS: &[&str] = &["dry-asphalt", "wet-cobblestone"];
 /// The daemon config: the example config with the comparison estimators on.
-const CONFIG: &str = "report/eval.toml";
+const CONFIG: &str = "report/eval-fl.toml";
 /// Where the chain writes its logs, tables' inputs and plots.
 const DEMO_DIR: &str = "out/demo";
 /// Where `report paper` writes its figures.
