@@ -7,8 +7,9 @@ use e2e_tests::logs::{Record, read_log};
 use e2e_tests::pipe;
 use e2e_tests::{Codec, parse_log};
 
-fn run() -> (Codec, Vec<Record>, Vec<Record>) {
-    let run = pipe::sim_to_daemon("dry-asphalt", &pipe::eval_config(), "checks-catch")
+/// One real run into its own scratch folder (`tag`: the tests of this file run in parallel).
+fn run(tag: &str) -> (Codec, Vec<Record>, Vec<Record>) {
+    let run = pipe::sim_to_daemon("dry-asphalt", &pipe::eval_config(), tag)
         .unwrap_or_else(|e| panic!("{e}"));
     let input = read_log(&run.input_log).unwrap();
     let output = parse_log("output log", &run.output).unwrap();
@@ -41,7 +42,7 @@ fn as_recorded(codec: &Codec, input: &[Record], output: &[Record]) -> Vec<Record
 
 #[test]
 fn broken_outputs_are_caught() {
-    let (codec, input, output) = run();
+    let (codec, input, output) = run("checks-catch-1");
     checks::coverage(&codec, &input, &output, true).unwrap();
     checks::counters(&codec, &output).unwrap();
     let speed_id = codec.message_id_of("VehicleSpeed").unwrap();
@@ -78,7 +79,7 @@ fn broken_outputs_are_caught() {
 
 #[test]
 fn live_and_replay_must_agree() {
-    let (codec, input, output) = run();
+    let (codec, input, output) = run("checks-catch-2");
     let recorded = as_recorded(&codec, &input, &output);
     let agreement = checks::live_vs_replay(&codec, &recorded, &output).unwrap();
     assert_eq!(agreement.live_extra, 0);
