@@ -10,8 +10,9 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     // The path only anchors relative paths (gains, dbc); nothing is read from it.
-    if let Ok(config) = estimatord::Config::from_toml_str(text, Path::new("/fuzz/estimatord.toml")) {
-        // An accepted config must name at least the wheels it runs.
+    if let Ok(config) = estimatord::Config::from_toml_str(text, Path::new("/fuzz/estimatord.toml"))
+    {
+        // Debug-formatting an accepted config must not panic either.
         let _ = format!("{config:?}");
     }
 });

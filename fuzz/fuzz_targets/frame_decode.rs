@@ -83,7 +83,11 @@ fuzz_target!(|input: &[u8]| {
         pipeline.on_frame(now, &frame, &mut |f| outputs.push(f));
         fed += 1;
     }
-    assert_eq!(pipeline.counters().frames_in, fed, "frames_in counts every frame fed");
+    assert_eq!(
+        pipeline.counters().frames_in,
+        fed,
+        "frames_in counts every frame fed"
+    );
 
     for f in &outputs {
         let m = db
