@@ -49,29 +49,7 @@ enum Command {
         name: String,
     },
     /// Every built-in scenario (or those named) over seeds, through sim-bus and estimatord.
-    Sweep {
-        /// Daemon config (its outputs.comparison must be on).
-        #[arg(long, default_value = "report/eval.toml")]
-        config: PathBuf,
-        /// Seeds 1..=N.
-        #[arg(long, default_value_t = 5)]
-        seeds: u64,
-        /// Only these scenarios (default: all built-in).
-        #[arg(long = "scenario")]
-        scenarios: Vec<String>,
-        /// The simulator binary.
-        #[arg(long, default_value = "target/release/sim-bus")]
-        sim_bus: PathBuf,
-        /// The daemon binary.
-        #[arg(long, default_value = "target/release/estimatord")]
-        estimatord: PathBuf,
-        /// Scratch directory for logs and truth files.
-        #[arg(long, default_value = "out/sweep")]
-        work: PathBuf,
-        /// Write plots of seed 1 of every scenario here.
-        #[arg(long)]
-        plots: Option<PathBuf>,
-    },
+    Sweep(SweepArgs),
 }
 
 fn main() -> Result<()> {
@@ -91,23 +69,7 @@ fn main() -> Result<()> {
             }
             Ok(())
         }
-        Command::Sweep {
-            config,
-            seeds,
-            scenarios,
-            sim_bus,
-            estimatord,
-            work,
-            plots,
-        } => sweep(&SweepArgs {
-            config,
-            seeds,
-            scenarios,
-            sim_bus,
-            estimatord,
-            work,
-            plots,
-        }),
+        Command::Sweep(args) => sweep(&args),
     }
 }
 
@@ -170,13 +132,28 @@ fn eval_plots(dir: &Path, name: &str, eval: &Evaluation) -> Result<()> {
     Ok(())
 }
 
+#[derive(Debug, clap::Args)]
 struct SweepArgs {
+    /// Daemon config (its outputs.comparison must be on).
+    #[arg(long, default_value = "report/eval.toml")]
     config: PathBuf,
+    /// Seeds 1..=N.
+    #[arg(long, default_value_t = 5)]
     seeds: u64,
+    /// Only these scenarios (default: all built-in).
+    #[arg(long = "scenario")]
     scenarios: Vec<String>,
+    /// The simulator binary.
+    #[arg(long, default_value = "target/release/sim-bus")]
     sim_bus: PathBuf,
+    /// The daemon binary.
+    #[arg(long, default_value = "target/release/estimatord")]
     estimatord: PathBuf,
+    /// Scratch directory for logs and truth files.
+    #[arg(long, default_value = "out/sweep")]
     work: PathBuf,
+    /// Write plots of seed 1 of every scenario here.
+    #[arg(long)]
     plots: Option<PathBuf>,
 }
 
