@@ -1,0 +1,81 @@
+#!/usr/bin/env python3
+"""Checks a soak run against the faults its scenario injected (daemon/bench/soak.sh, live-soak.sh).
+
+    soak_check.py SCENARIO INPUT_LOG OUTPUT_LOG RSS_FILE SUMMARY_LINE START_S END_S
+
+INPUT_LOG holds the input frames the daemon was given (one candump line each), OUTPUT_LOG the
+frames it sent, RSS_FILE one VmRSS sample (kB) per line, SUMMARY_LINE the daemon's final
+counters log line. Exit status 1 on any mismatch.
+"""
+import re, sys, tomllib
+scenario, log, out, rss_file, summary, start, end = sys.argv[1:]
+sc = tomllib.load(open(scenario, "rb"))
+period_us = 10_000
+cycles = int(round(sc["max_duration_s"] * 1e6)) // period_us
+us = lambda s: int(round(s * 1e6))
+
+def active_cycles(f):
+    """Cycle indices (1-based, t = k * 10 ms) where the fault is active, as sim-bus defines it."""
+    s, d = us(f["start_s"]), max(us(f.get("duration_s", 0.0)), period_us)
+    rep = us(f["repeat_every_s"]) if "repeat_every_s" in f else None
+    hit = []
+    for k in range(1, cycles + 1):
+        t = k * period_us
+        if t < s:
+            continue
+        off = (t - s) % rep if rep else t - s
+        if off < d:
+            hit.append(k)
+    return hit
+
+faults = {f["kind"]: f for f in sc["fault"]}
+n = {kind: active_cycles(f) for kind, f in faults.items()}
+dropout_events = sum(1 for i, k in enumerate(n["dropout"]) if i == 0 or n["dropout"][i - 1] != k - 1)
+copies = faults["burst"].get("copies", 3)
+
+c = dict(re.findall(r"(\w+)=(\d+)", summary))
+c = {k: int(v) for k, v in c.items()}
+wheel_timeouts = int(re.search(r"timeouts wheel=(\d+)", summary).group(1))
+log_frames = sum(1 for _ in open(log))
+out_frames = sum(1 for _ in open(out))
+rss = [int(x) for x in open(rss_file) if x.strip()]
+
+expected_in = 5 * cycles - len(n["dropout"]) + len(n["burst"]) * (copies - 1)
+checks = [
+    ("frames in (log lines)", c["in"], log_frames),
+    ("frames in (from the scenario)", c["in"], expected_in),
+    ("accepted + rejected + ignored", c["accepted"] + c["rejected"] + c["ignored"], c["in"]),
+    ("frames out = lines written", c["out"], out_frames),
+    ("frames sent = out", c["sent"], c["out"]),
+    ("tx dropped", c["tx_dropped"], 0),
+    ("malformed lines", c["malformed_lines"], 0),
+    ("checksum: one per bad-checksum cycle", c["checksum"], len(n["bad-checksum"])),
+    ("counter_repeated: (copies-1) per burst cycle", c["counter_repeated"], len(n["burst"]) * (copies - 1)),
+    ("counter_skipped: one per counter jump + one after each bad checksum",
+     c["counter_skipped"], len(n["counter-jump"]) + len(n["bad-checksum"])),
+    ("sna: FR speed + pressure frame per sna cycle", c["sna"], 2 * len(n["sna"])),
+    ("dlc / range", c["dlc"] + c["range"], 0),
+    ("wheel timeouts: RL + RR per dropout", wheel_timeouts, 2 * dropout_events),
+    ("wheel resumes = timeouts", c["resumes"], wheel_timeouts),
+    ("estimator resets", c["resets"], 0),
+]
+print(f"simulated {cycles * period_us / 1e6:.0f} s, {cycles} cycles, wall {float(end) - float(start):.1f} s")
+print(f"faults injected (active cycles): bad-checksum {len(n['bad-checksum'])}, counter-jump "
+      f"{len(n['counter-jump'])}, burst {len(n['burst'])} x{copies}, dropout {len(n['dropout'])} "
+      f"cycles in {dropout_events} events, sna {len(n['sna'])}")
+print(f"daemon: {summary.split('INFO', 1)[1].strip()}")
+ok = True
+for name, got, want in checks:
+    good = got == want
+    ok &= good
+    print(f"  {'ok  ' if good else 'FAIL'} {name}: {got:,} (expected {want:,})")
+if not rss:
+    print("FAIL no RSS samples"); sys.exit(1)
+tenth = rss[: max(1, len(rss) // 10)]
+early = max(tenth)
+print(f"RSS: {len(rss)} samples, start {rss[0]} kB, end {rss[-1]} kB, max {max(rss)} kB, "
+      f"max of the first tenth {early} kB")
+if rss[-1] > early * 1.10:
+    ok = False
+    print(f"  FAIL RSS grew from {early} kB to {rss[-1]} kB")
+sys.exit(0 if ok else 1)
