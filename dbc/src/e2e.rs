@@ -145,32 +145,76 @@ impl E2e {
 }
 
 /// What a received alive counter says about the frame sequence.
+///
+/// With delta = (found − last) mod modulus: 0 is [`Self::Repeated`], 1 is [`Self::Ok`],
+/// `2..=max_delta` is [`Self::Lost`] (accepted, like AUTOSAR E2E's `OKSOMELOST` under
+/// `MaxDeltaCounter`) and anything larger is [`Self::Skipped`] (rejected).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum CounterStatus {
     /// Exactly one more than the previous counter.
     Ok,
     /// Same counter as the previous frame: a stuck sender or a duplicated frame.
     Repeated,
-    /// Frames were lost (or reordered). The tracker continues from `found`.
+    /// Ahead by no more than the tracker's maximum delta: `lost` frames (≥ 1) are missing,
+    /// but the sequence is still taken as continuous. The tracker continues from here.
+    Lost { lost: u8 },
+    /// Frames were lost beyond the maximum delta (or reordered). The tracker continues from
+    /// `found`.
     Skipped { expected: u8, found: u8 },
     /// First frame, or first after [`CounterTracker::reset`]: nothing to compare with.
     Resync,
+}
+
+impl CounterStatus {
+    /// The frame may be used: [`Self::Ok`], [`Self::Lost`] or [`Self::Resync`].
+    pub const fn is_accepted(self) -> bool {
+        matches!(self, Self::Ok | Self::Lost { .. } | Self::Resync)
+    }
 }
 
 /// Follows one message's alive counter. Pure state machine: no clock, no IO.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct CounterTracker {
     modulus: u16,
+    /// Largest counter delta still accepted, `1..modulus` (1 accepts only +1).
+    max_delta: u8,
     last: Option<u8>,
 }
 
 impl CounterTracker {
-    /// A tracker for counters that count `0..modulus` and wrap (`modulus` 0 is taken as 1).
+    /// A strict tracker (maximum delta 1) for counters that count `0..modulus` and wrap
+    /// (`modulus` 0 is taken as 1).
     pub const fn new(modulus: u16) -> Self {
         Self {
             modulus: if modulus == 0 { 1 } else { modulus },
+            max_delta: 1,
             last: None,
         }
+    }
+
+    /// The same tracker accepting counter deltas up to `max_delta` ([`CounterStatus::Lost`]
+    /// for 2 and more). Clamped to `1..=modulus − 1`: 0 would reject every new value, and a
+    /// delta is never more than `modulus − 1` (which already accepts every value but a
+    /// repeat, i.e. turns the skip check off). Callers taking it from a user should reject
+    /// such values themselves rather than rely on the clamp.
+    pub const fn with_max_delta(mut self, max_delta: u8) -> Self {
+        let most = self.modulus - 1;
+        let d = max_delta as u16;
+        self.max_delta = if d > most { most as u8 } else { max_delta };
+        if self.max_delta == 0 {
+            self.max_delta = 1;
+        }
+        self
+    }
+
+    /// Number of distinct counter values.
+    pub const fn modulus(&self) -> u16 {
+        self.modulus
+    }
+
+    /// Largest counter delta accepted (1: strict).
+    pub const fn max_delta(&self) -> u8 {
+        self.max_delta
     }
 
     /// Forgets the previous counter (e.g. after a timeout), so the next frame resyncs.
@@ -192,21 +236,36 @@ impl CounterTracker {
             c
         } else {
             c % self.modulus
-        } as u8;
+        };
         let Some(last) = self.last else {
-            self.last = Some(found);
+            self.last = Some(found as u8);
             return CounterStatus::Resync;
         };
-        if found == last {
+        let last = u16::from(last);
+        // Both are below the modulus, so one conditional add is the modular difference.
+        let delta = if found >= last {
+            found - last
+        } else {
+            found + self.modulus - last
+        };
+        if delta == 0 {
             return CounterStatus::Repeated;
         }
-        let next = u16::from(last) + 1;
-        let expected = if next >= self.modulus { 0 } else { next as u8 };
-        self.last = Some(found);
-        if found == expected {
+        // `found` came from a u8 and `delta` ≤ `max_delta` (a u8) for `Lost`: the casts are exact.
+        self.last = Some(found as u8);
+        if delta == 1 {
             CounterStatus::Ok
+        } else if delta <= u16::from(self.max_delta) {
+            CounterStatus::Lost {
+                lost: (delta - 1) as u8,
+            }
         } else {
-            CounterStatus::Skipped { expected, found }
+            let next = last + 1;
+            let expected = if next >= self.modulus { 0 } else { next as u8 };
+            CounterStatus::Skipped {
+                expected,
+                found: found as u8,
+            }
         }
     }
 }

@@ -18,7 +18,10 @@
 //!   `[0|0]` for "unbounded"). Encoding rounds to the nearest step of the factor.
 //! - **E2E**: found per message from a `<PFX>_AliveCounter` / `<PFX>_Checksum` pair, or set
 //!   from explicit names with [`Message::e2e_with`]. The checksum is CRC-8/SAE-J1850 over the
-//!   id's low and high byte and every data byte but the checksum's own.
+//!   id's low and high byte and every data byte but the checksum's own. The alive counter
+//!   is checked against a maximum delta ([`CounterTracker::with_max_delta`], AUTOSAR's
+//!   `MaxDeltaCounter`): a counter up to that far ahead is accepted as
+//!   [`CounterStatus::Lost`], further is [`CounterStatus::Skipped`]; the default is strict (1).
 //! - **Hot path**: [`Signal::decode`], [`Signal::encode`], [`E2e::check`], [`E2e::protect`],
 //!   [`CounterTracker::observe`] and [`Database::message`] never allocate.
 //!

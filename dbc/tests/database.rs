@@ -329,6 +329,132 @@ fn counter_tracker_classifies_repeat_skip_wrap_and_resync() {
 }
 
 #[test]
+fn counter_tracker_with_max_delta_two_accepts_one_lost_frame() {
+    let mut t = CounterTracker::new(16).with_max_delta(2);
+    assert_eq!(t.max_delta(), 2);
+    assert_eq!(t.observe(3), CounterStatus::Resync);
+    assert_eq!(t.observe(4), CounterStatus::Ok);
+    assert_eq!(t.observe(4), CounterStatus::Repeated);
+    assert_eq!(t.observe(6), CounterStatus::Lost { lost: 1 });
+    assert!(CounterStatus::Lost { lost: 1 }.is_accepted());
+    assert_eq!(t.last(), Some(6), "a Lost frame advances the tracker");
+    assert_eq!(t.observe(7), CounterStatus::Ok);
+    assert_eq!(
+        t.observe(10),
+        CounterStatus::Skipped {
+            expected: 8,
+            found: 10
+        },
+        "delta 3 is beyond the maximum"
+    );
+    assert!(
+        !CounterStatus::Skipped {
+            expected: 8,
+            found: 10
+        }
+        .is_accepted()
+    );
+    assert_eq!(t.observe(11), CounterStatus::Ok);
+    // Over the wrap: 14 -> 0 is delta 2, 15 -> 1 too, 15 -> 2 is delta 3.
+    assert_eq!(
+        t.observe(14),
+        CounterStatus::Skipped {
+            expected: 12,
+            found: 14
+        }
+    );
+    assert_eq!(t.observe(0), CounterStatus::Lost { lost: 1 });
+    assert_eq!(
+        t.observe(15),
+        CounterStatus::Skipped {
+            expected: 1,
+            found: 15
+        }
+    );
+    assert_eq!(t.observe(1), CounterStatus::Lost { lost: 1 });
+    t.reset();
+    assert_eq!(t.observe(15), CounterStatus::Resync);
+    assert_eq!(t.observe(0), CounterStatus::Ok, "15 wraps to 0");
+    t.reset();
+    assert_eq!(t.observe(15), CounterStatus::Resync);
+    assert_eq!(
+        t.observe(2),
+        CounterStatus::Skipped {
+            expected: 0,
+            found: 2
+        }
+    );
+
+    // The same sequence strict: every gap is a skip.
+    let mut t = CounterTracker::new(16).with_max_delta(1);
+    assert_eq!(t, CounterTracker::new(16));
+    assert_eq!(t.observe(14), CounterStatus::Resync);
+    assert_eq!(
+        t.observe(0),
+        CounterStatus::Skipped {
+            expected: 15,
+            found: 0
+        }
+    );
+    assert_eq!(
+        t.observe(2),
+        CounterStatus::Skipped {
+            expected: 1,
+            found: 2
+        }
+    );
+    assert_eq!(t.observe(3), CounterStatus::Ok);
+}
+
+#[test]
+fn counter_tracker_max_delta_is_clamped_to_the_modulus() {
+    assert_eq!(CounterTracker::new(16).with_max_delta(0).max_delta(), 1);
+    assert_eq!(CounterTracker::new(16).with_max_delta(15).max_delta(), 15);
+    assert_eq!(CounterTracker::new(16).with_max_delta(16).max_delta(), 15);
+    assert_eq!(CounterTracker::new(16).with_max_delta(255).max_delta(), 15);
+    assert_eq!(CounterTracker::new(2).with_max_delta(2).max_delta(), 1);
+    assert_eq!(CounterTracker::new(1).with_max_delta(5).max_delta(), 1);
+    assert_eq!(
+        CounterTracker::new(256).with_max_delta(255).max_delta(),
+        255
+    );
+    // The largest delta: 255 ahead on an 8-bit counter is 254 lost frames.
+    let mut t = CounterTracker::new(256).with_max_delta(255);
+    assert_eq!(t.observe(1), CounterStatus::Resync);
+    assert_eq!(t.observe(0), CounterStatus::Lost { lost: 254 });
+}
+
+proptest::proptest! {
+    /// The classification is the delta arithmetic, for every width, maximum and pair.
+    #[test]
+    fn counter_status_matches_the_modular_delta(
+        bits in 1u32..=8,
+        max_delta in 0u8..=255,
+        last in 0u8..=255,
+        found in 0u8..=255,
+    ) {
+        let modulus = 1u16 << bits;
+        let mut t = CounterTracker::new(modulus).with_max_delta(max_delta);
+        let max = u16::from(max_delta).clamp(1, modulus - 1);
+        proptest::prop_assert_eq!(u16::from(t.max_delta()), max);
+        let (l, f) = (u16::from(last) % modulus, u16::from(found) % modulus);
+        proptest::prop_assert_eq!(t.observe(last), CounterStatus::Resync);
+        let delta = (f + modulus - l) % modulus;
+        let want = match delta {
+            0 => CounterStatus::Repeated,
+            1 => CounterStatus::Ok,
+            d if d <= max => CounterStatus::Lost { lost: (d - 1) as u8 },
+            _ => CounterStatus::Skipped {
+                expected: ((l + 1) % modulus) as u8,
+                found: f as u8,
+            },
+        };
+        proptest::prop_assert_eq!(t.observe(found), want);
+        proptest::prop_assert_eq!(t.last(), Some(if delta == 0 { l } else { f } as u8));
+    }
+}
+
+#[test]
 fn multiplexed_signals_are_only_present_for_their_switch_value() {
     let text = "VERSION \"\"\n\nBS_:\n\nBU_: A\n\n\
         BO_ 100 Mux: 8 A\n \
