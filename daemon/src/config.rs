@@ -24,6 +24,9 @@ pub const DEFAULT_SUMMARY_INTERVAL_S: f64 = 10.0;
 pub const DEFAULT_TIMEOUT_PERIODS: u64 = 5;
 /// Period assumed for a message whose DBC declares no `GenMsgCycleTime`.
 pub const DEFAULT_PERIOD_MS: u64 = 10;
+/// Largest alive-counter delta accepted by default: one lost (or corrupted) frame is
+/// tolerated, so it costs that frame alone and not the good one after it as well.
+pub const DEFAULT_MAX_COUNTER_DELTA: u8 = 2;
 
 /// A config that could not be loaded. Each names the file and, where it can, the key.
 #[derive(Debug, thiserror::Error)]
@@ -266,6 +269,8 @@ struct RawEstimator {
     primary: Option<EstimatorKind>,
     wheel_timeout_ms: Option<f64>,
     input_timeout_ms: Option<f64>,
+    // Wide, so a negative or huge value is a range error naming the key, not a type error.
+    max_counter_delta: Option<i64>,
     fusion: Option<Fusion>,
     braked_torque_nm: Option<f64>,
     release_s: Option<f64>,
@@ -387,6 +392,10 @@ pub struct EstimatorConfig {
     pub wheel_timeout: Option<Duration>,
     /// Brake pressure and acceleration timeout; `None`: 5 periods of their message.
     pub input_timeout: Option<Duration>,
+    /// Largest alive-counter delta an input frame may show and still be accepted
+    /// (AUTOSAR E2E's `MaxDeltaCounter`), 1..=255: 1 is strict (only +1), 2 tolerates one
+    /// lost frame. Above a message's counter modulus − 1 it acts as modulus − 1 for it.
+    pub max_counter_delta: u8,
     /// How `VehicleSpeed` is formed.
     pub fusion: Fusion,
     /// Brake torque from which a wheel counts as braked, N·m: the per-wheel observers are
@@ -818,6 +827,16 @@ fn validate_estimator(
         primary: e.primary.unwrap_or(EstimatorKind::Fuzzy),
         wheel_timeout: timeout("estimator.wheel_timeout_ms", e.wheel_timeout_ms)?,
         input_timeout: timeout("estimator.input_timeout_ms", e.input_timeout_ms)?,
+        max_counter_delta: match e.max_counter_delta {
+            None => DEFAULT_MAX_COUNTER_DELTA,
+            // A delta is below the counter's modulus, at most 256 for an 8-bit counter.
+            Some(d) => u8::try_from(d).ok().filter(|&d| d >= 1).ok_or_else(|| {
+                invalid(
+                    "estimator.max_counter_delta",
+                    format!("{d} must be in [1, 255] (1: strict, every frame +1)"),
+                )
+            })?,
+        },
         fusion: e.fusion.unwrap_or_default(),
         braked_torque_nm: match e.braked_torque_nm {
             None => observer::estimators::armed::DEFAULT_BRAKED_TORQUE_NM,
@@ -872,6 +891,7 @@ brake_gain_nm_per_bar = 12.0
         assert_eq!(c.estimator.primary, EstimatorKind::Fuzzy);
         assert_eq!(c.estimator.fusion, Fusion::Kalman);
         assert_eq!(c.estimator.wheel_timeout, None);
+        assert_eq!(c.estimator.max_counter_delta, 2);
         let w = &c.wheels[0];
         assert_eq!(w.speed_signal, "WheelSpeed_FL");
         assert_eq!(w.pressure_signal, "BrakePressure_FL");
@@ -933,6 +953,18 @@ brake_gain_nm_per_bar = 12.0
                 "estimator.wheel_timeout_ms",
             ),
             (
+                format!("{MINIMAL}[estimator]\nmax_counter_delta = 0\n"),
+                "estimator.max_counter_delta",
+            ),
+            (
+                format!("{MINIMAL}[estimator]\nmax_counter_delta = 256\n"),
+                "estimator.max_counter_delta",
+            ),
+            (
+                format!("{MINIMAL}[estimator]\nmax_counter_delta = -1\n"),
+                "estimator.max_counter_delta",
+            ),
+            (
                 format!("{MINIMAL}[design]\nroad = \"lava\"\n"),
                 "design.road",
             ),
@@ -957,6 +989,16 @@ brake_gain_nm_per_bar = 12.0
                 other => panic!("{key}: {other:?}"),
             }
         }
+    }
+
+    #[test]
+    fn max_counter_delta_takes_one_to_255() {
+        for d in [1u8, 2, 15, 255] {
+            let text = format!("{MINIMAL}[estimator]\nmax_counter_delta = {d}\n");
+            assert_eq!(parse(&text).unwrap().estimator.max_counter_delta, d);
+        }
+        let text = format!("{MINIMAL}[estimator]\nmax_counter_delta = 2.5\n");
+        assert!(matches!(parse(&text), Err(ConfigError::Parse { .. })));
     }
 
     #[test]
