@@ -8,8 +8,12 @@
 //!
 //! Per frame:
 //! 1. Unknown ids and remote frames are ignored; error frames are counted.
-//! 2. An input frame is checked: DLC, checksum, alive counter (repeated or skipped is a
-//!    rejection; the counter resyncs after the message has been silent for its timeout).
+//! 2. An input frame is checked: DLC, checksum, alive counter. The counter may run ahead by
+//!    up to `max_counter_delta` (AUTOSAR E2E's `MaxDeltaCounter`): a frame after one or more
+//!    lost ones (or ones rejected here, e.g. for a bad checksum, which never advance the
+//!    counter) is accepted and the missing frames are counted in [`Counters::counter_lost`].
+//!    A repeated counter, or one further ahead, is a rejection; the counter resyncs after
+//!    the message has been silent for its timeout.
 //!    A frame failing one of these is rejected whole: nothing of it reaches an estimator.
 //!    Then every mapped signal must decode (not SNA, inside the DBC range); a signal that
 //!    does not is rejected on its own, and the frame's other signals are still used, so a
@@ -121,6 +125,11 @@ pub struct Counters {
     /// Rejected input frames by reason ([`RejectReason::ALL`] order). A frame with a bad
     /// signal counts here too, though its good signals were used.
     pub rejected: [u64; 6],
+    /// Frames missing between two frames whose alive counters were further apart than +1
+    /// but within `max_counter_delta` (the sum of [`CounterStatus::Lost`]'s `lost`): lost on
+    /// the bus or rejected here (a corrupted frame is counted in `rejected` too). The frames
+    /// that revealed the gap were accepted; this does not count towards `frames_in`.
+    pub counter_lost: u64,
     /// Wheels that went stale (speed frames stopped).
     pub wheel_timeouts: u64,
     /// Brake pressure inputs that went stale.
@@ -351,7 +360,22 @@ impl Pipeline {
                 name: p.message.name().to_owned(),
                 size: p.message.size(),
                 e2e: p.e2e,
-                tracker: p.e2e.map(|e| e.counter_tracker()),
+                tracker: p.e2e.map(|e| {
+                    let t = e
+                        .counter_tracker()
+                        .with_max_delta(config.estimator.max_counter_delta);
+                    if t.max_delta() < config.estimator.max_counter_delta {
+                        tracing::warn!(
+                            message = p.message.name(),
+                            modulus = t.modulus(),
+                            max_counter_delta = config.estimator.max_counter_delta,
+                            "max_counter_delta is not below the alive counter's modulus; \
+                             using {} (only a repeated counter is rejected)",
+                            t.max_delta()
+                        );
+                    }
+                    t
+                }),
                 timeout_us: micros(p.timeout),
                 last_seen_us: None,
                 fields: p
@@ -639,6 +663,7 @@ impl Pipeline {
             }
             match tracker.observe(counter) {
                 CounterStatus::Ok | CounterStatus::Resync => {}
+                CounterStatus::Lost { lost } => self.counters.counter_lost += u64::from(lost),
                 status => return Err(Rejection::Counter(status)),
             }
         }

@@ -283,14 +283,15 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
     }
     format!(
         "frames in={} out={} sent={} accepted={} ignored={} rejected={} ({reasons}) \
-         error_frames={} bus_off={} timeouts wheel={} pressure={} accel={} resumes={} \
-         malformed_lines={} rx_failures={} tx_failures={} tx_dropped={} clamped={} resets={}",
+         counter_lost={} error_frames={} bus_off={} timeouts wheel={} pressure={} accel={} \
+         resumes={} malformed_lines={} rx_failures={} tx_failures={} tx_dropped={} clamped={} resets={}",
         c.frames_in,
         c.frames_out,
         s.frames_sent,
         c.accepted,
         c.ignored,
         c.rejected_total(),
+        c.counter_lost,
         c.error_frames,
         c.bus_off,
         c.wheel_timeouts,

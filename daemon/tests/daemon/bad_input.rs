@@ -11,7 +11,11 @@ const FRONT: &str = "WheelSpeedsFront";
 
 /// A pipeline warmed up on 4 wheels at 80 rad/s (20 m/s), with the ECU that fed it.
 fn warm() -> (estimatord::Pipeline, Ecu, u64) {
-    let setup = four_wheels();
+    warm_on(&four_wheels())
+}
+
+/// [`warm`] on a given setup.
+fn warm_on(setup: &estimatord::Setup) -> (estimatord::Pipeline, Ecu, u64) {
     let mut p = setup.pipeline();
     let mut ecu = Ecu::new();
     let (t, _) = steady(&mut p, &mut ecu, T0, 20, [80.0; 4]);
@@ -136,6 +140,88 @@ fn repeated_and_skipped_counters_are_rejected_then_resynced() {
         before,
         "the accepted frame was used"
     );
+}
+
+/// Sends a corrupted front frame (counter 4) and then the next good one (counter 5) after
+/// `warm_on(setup)`; returns the pipeline and the FL estimate before the good frame.
+fn corrupted_then_good(
+    setup: &estimatord::Setup,
+) -> (estimatord::Pipeline, estimatord::WheelEstimate) {
+    let (mut p, ecu, t) = warm_on(setup);
+    // warm() sent 20 front frames: counters 0..=19 mod 16, so the last was 3.
+    let values = [("WheelSpeed_FL", 40.0), ("WheelSpeed_FR", 40.0)];
+    let mut corrupted = ecu.payload(FRONT, &values, 4);
+    corrupted[7] ^= 0x01;
+    let corrupted = Frame::standard(0x1A0, &corrupted).unwrap();
+    assert_rejected(&mut p, t, &corrupted, RejectReason::BadChecksum);
+    let before = p.wheel_estimate(WheelName::FL).unwrap();
+    let good = Frame::standard(0x1A0, &ecu.payload(FRONT, &values, 5)).unwrap();
+    feed(&mut p, t + 10_000, &good);
+    let c = p.counters();
+    assert_eq!(c.accepted + c.rejected_total() + c.ignored, c.frames_in);
+    (p, before)
+}
+
+#[test]
+fn a_corrupted_frame_costs_only_itself_the_next_good_one_is_accepted_as_lost() {
+    let (p, before) = corrupted_then_good(&four_wheels());
+    let c = p.counters();
+    assert_eq!(c.rejected_for(RejectReason::BadChecksum), 1);
+    assert_eq!(c.rejected_for(RejectReason::CounterSkipped), 0);
+    assert_eq!(
+        c.rejected_total(),
+        1,
+        "only the corrupted frame is rejected"
+    );
+    assert_eq!(c.counter_lost, 1, "counter 3 -> 5: one frame missing");
+    assert_ne!(
+        p.wheel_estimate(WheelName::FL).unwrap(),
+        before,
+        "the good frame after the corrupted one was used"
+    );
+    let line = estimatord::service::summary_line(c, &estimatord::RunStats::default());
+    assert!(
+        line.contains(") counter_lost=1 error_frames=0 "),
+        "counter_lost after the reject reasons, outside the parentheses: {line}"
+    );
+}
+
+#[test]
+fn with_max_counter_delta_1_the_good_frame_after_a_corrupted_one_is_rejected() {
+    let strict = setup_from(&config_text(
+        &["FL", "FR", "RL", "RR"],
+        "",
+        "[estimator]\nmax_counter_delta = 1\n",
+    ));
+    let (p, before) = corrupted_then_good(&strict);
+    let c = p.counters();
+    assert_eq!(c.rejected_for(RejectReason::BadChecksum), 1);
+    assert_eq!(c.rejected_for(RejectReason::CounterSkipped), 1);
+    assert_eq!(c.counter_lost, 0);
+    assert_eq!(p.wheel_estimate(WheelName::FL).unwrap(), before);
+}
+
+#[test]
+fn counter_gaps_up_to_the_maximum_are_accepted_and_counted() {
+    let tolerant = setup_from(&config_text(
+        &["FL", "FR", "RL", "RR"],
+        "",
+        "[estimator]\nmax_counter_delta = 4\n",
+    ));
+    let (mut p, ecu, t) = warm_on(&tolerant);
+    let values = [("WheelSpeed_FL", 80.0), ("WheelSpeed_FR", 80.0)];
+    let front = |counter| Frame::standard(0x1A0, &ecu.payload(FRONT, &values, counter)).unwrap();
+    let accepted = p.counters().accepted;
+    // Last counter 3: 7 is 3 lost, then 10 is 2 lost, then 15 (delta 5) is a skip.
+    feed(&mut p, t, &front(7));
+    feed(&mut p, t + 10_000, &front(10));
+    assert_eq!(p.counters().accepted, accepted + 2);
+    assert_eq!(p.counters().counter_lost, 5);
+    assert_rejected(&mut p, t + 20_000, &front(15), RejectReason::CounterSkipped);
+    // Over the wrap from 15: 2 is delta 3.
+    feed(&mut p, t + 30_000, &front(2));
+    assert_eq!(p.counters().accepted, accepted + 3);
+    assert_eq!(p.counters().counter_lost, 7);
 }
 
 #[test]
