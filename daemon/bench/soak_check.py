@@ -6,8 +6,11 @@
 INPUT_LOG holds the input frames the daemon was given (one candump line each), OUTPUT_LOG the
 frames it sent, RSS_FILE one VmRSS sample (kB) per line, SUMMARY_LINE the daemon's final
 counters log line. Exit status 1 on any mismatch.
+
+The daemon is assumed to run with the default `[estimator] max_counter_delta = 2`; set
+MAX_COUNTER_DELTA in the environment when its config says otherwise.
 """
-import re, sys, tomllib
+import os, re, sys, tomllib
 scenario, log, out, rss_file, summary, start, end = sys.argv[1:]
 sc = tomllib.load(open(scenario, "rb"))
 period_us = 10_000
@@ -32,6 +35,26 @@ faults = {f["kind"]: f for f in sc["fault"]}
 n = {kind: active_cycles(f) for kind, f in faults.items()}
 dropout_events = sum(1 for i, k in enumerate(n["dropout"]) if i == 0 or n["dropout"][i - 1] != k - 1)
 copies = faults["burst"].get("copies", 3)
+max_delta = int(os.environ.get("MAX_COUNTER_DELTA", "2"))
+
+def runs(hit):
+    """Lengths of the runs of consecutive cycles in a sorted cycle list."""
+    out = []
+    for i, k in enumerate(hit):
+        if i > 0 and hit[i - 1] == k - 1:
+            out[-1] += 1
+        else:
+            out.append(1)
+    return out
+
+# The daemon accepts an alive-counter step up to max_delta (the frames in between count as
+# counter_lost) and rejects a larger one as counter_skipped. A corrupted frame does not advance
+# the counter, so a run of L bad-checksum cycles makes the next good frame step by L + 1; each
+# counter-jump cycle steps by jump + 1 (and the sequence continues from there).
+jump = faults["counter-jump"].get("jump", 5)
+steps = [(L + 1, 1) for L in runs(n["bad-checksum"])] + [(jump + 1, len(n["counter-jump"]))]
+lost = sum((step - 1) * k for step, k in steps if step <= max_delta)
+skipped = sum(k for step, k in steps if step > max_delta)
 
 c = dict(re.findall(r"(\w+)=(\d+)", summary))
 c = {k: int(v) for k, v in c.items()}
@@ -41,18 +64,24 @@ out_frames = sum(1 for _ in open(out))
 rss = [int(x) for x in open(rss_file) if x.strip()]
 
 expected_in = 5 * cycles - len(n["dropout"]) + len(n["burst"]) * (copies - 1)
+expected_rejected = (len(n["bad-checksum"]) + len(n["burst"]) * (copies - 1) + skipped
+                     + 2 * len(n["sna"]))
 checks = [
     ("frames in (log lines)", c["in"], log_frames),
     ("frames in (from the scenario)", c["in"], expected_in),
     ("accepted + rejected + ignored", c["accepted"] + c["rejected"] + c["ignored"], c["in"]),
+    ("accepted = frames in - the rejections the faults cause", c["accepted"],
+     expected_in - expected_rejected),
     ("frames out = lines written", c["out"], out_frames),
     ("frames sent = out", c["sent"], c["out"]),
     ("tx dropped", c["tx_dropped"], 0),
     ("malformed lines", c["malformed_lines"], 0),
     ("checksum: one per bad-checksum cycle", c["checksum"], len(n["bad-checksum"])),
     ("counter_repeated: (copies-1) per burst cycle", c["counter_repeated"], len(n["burst"]) * (copies - 1)),
-    ("counter_skipped: one per counter jump + one after each bad checksum",
-     c["counter_skipped"], len(n["counter-jump"]) + len(n["bad-checksum"])),
+    (f"counter_skipped: counter steps above max_counter_delta = {max_delta} (the jumps of "
+     f"{jump})", c["counter_skipped"], skipped),
+    ("counter_lost: frames missing behind accepted steps (one per bad-checksum cycle)",
+     c["counter_lost"], lost),
     ("sna: FR speed + pressure frame per sna cycle", c["sna"], 2 * len(n["sna"])),
     ("dlc / range", c["dlc"] + c["range"], 0),
     ("wheel timeouts: RL + RR per dropout", wheel_timeouts, 2 * dropout_events),
