@@ -589,3 +589,105 @@ pub fn max_rejected(codec: &Codec, log: &[Record]) -> Result<u64, E2eError> {
     }
     Ok(max)
 }
+
+/// Wheel-frame-to-estimate latency on a live bus, from the recorder's own timestamps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Latency {
+    /// Input wheel frames, each answered by one `VehicleSpeedEstimate`.
+    pub answered: usize,
+    /// Estimates with no wheel frame waiting for them: the daemon's timeout sets.
+    pub unsolicited: usize,
+    /// Sorted latencies, µs.
+    pub latencies_us: Vec<u64>,
+    /// Estimates per second in each whole second of the run: min and max.
+    pub rate_min_per_s: usize,
+    pub rate_max_per_s: usize,
+    /// Input wheel frames per second, over the same whole seconds: min and max.
+    pub input_rate_min_per_s: usize,
+    pub input_rate_max_per_s: usize,
+}
+
+impl Latency {
+    /// The nearest-rank `q` quantile (0..=1), µs.
+    pub fn quantile_us(&self, q: f64) -> u64 {
+        let n = self.latencies_us.len();
+        if n == 0 {
+            return 0;
+        }
+        let rank = ((q * n as f64).ceil() as usize).clamp(1, n);
+        self.latencies_us.get(rank - 1).copied().unwrap_or(0)
+    }
+}
+
+/// Pairs every input wheel frame with the next `VehicleSpeedEstimate` the recorder saw after
+/// it, in order (the daemon answers each wheel frame with one set, in arrival order), and
+/// returns the time between the two. Fails if a wheel frame is never answered or an answer
+/// is stamped before its question.
+pub fn latency(codec: &Codec, recorded: &[Record]) -> Result<Latency, E2eError> {
+    let ws = wheel_speed_messages(codec);
+    let speed_id = codec.message_id_of("VehicleSpeed")?;
+    let mut pending: std::collections::VecDeque<&Record> = std::collections::VecDeque::new();
+    let mut latencies_us = Vec::new();
+    let mut unsolicited = 0;
+    let mut inputs_per_s: BTreeMap<u64, usize> = BTreeMap::new();
+    let mut outputs_per_s: BTreeMap<u64, usize> = BTreeMap::new();
+    for r in recorded {
+        if ws.contains_key(&r.frame.id()) {
+            pending.push_back(r);
+            *inputs_per_s.entry(r.time_us / 1_000_000).or_default() += 1;
+        } else if r.frame.id() == speed_id {
+            *outputs_per_s.entry(r.time_us / 1_000_000).or_default() += 1;
+            match pending.pop_front() {
+                Some(question) => {
+                    let Some(dt) = r.time_us.checked_sub(question.time_us) else {
+                        return fail(format!(
+                            "line {}: estimate stamped {} µs before the wheel frame of line {}",
+                            r.line,
+                            question.time_us - r.time_us,
+                            question.line
+                        ));
+                    };
+                    latencies_us.push(dt);
+                }
+                None => unsolicited += 1,
+            }
+        }
+    }
+    if let Some(q) = pending.front() {
+        return fail(format!(
+            "{} input wheel frames were never answered, the first at line {}",
+            pending.len(),
+            q.line
+        ));
+    }
+    if latencies_us.is_empty() {
+        return fail("the recorded log has no answered input wheel frame".into());
+    }
+    latencies_us.sort_unstable();
+    // Whole seconds only: the first and last are partial.
+    let whole = |m: &BTreeMap<u64, usize>| -> (usize, usize) {
+        let (Some(&first), Some(&last)) =
+            (inputs_per_s.keys().next(), inputs_per_s.keys().next_back())
+        else {
+            return (0, 0);
+        };
+        let counts: Vec<usize> = (first + 1..last)
+            .map(|s| m.get(&s).copied().unwrap_or(0))
+            .collect();
+        (
+            counts.iter().copied().min().unwrap_or(0),
+            counts.iter().copied().max().unwrap_or(0),
+        )
+    };
+    let (rate_min_per_s, rate_max_per_s) = whole(&outputs_per_s);
+    let (input_rate_min_per_s, input_rate_max_per_s) = whole(&inputs_per_s);
+    Ok(Latency {
+        answered: latencies_us.len(),
+        unsolicited,
+        latencies_us,
+        rate_min_per_s,
+        rate_max_per_s,
+        input_rate_min_per_s,
+        input_rate_max_per_s,
+    })
+}

@@ -122,3 +122,30 @@ fn live_and_replay_must_agree() {
     missed.remove(j);
     assert!(checks::live_vs_replay(&codec, &missed, &output).is_err());
 }
+
+#[test]
+fn latency_pairs_each_wheel_frame_with_its_answer() {
+    let (codec, input, output) = run("checks-catch-latency");
+    // as_recorded stamps every answer 1 µs after its wheel frame.
+    let recorded = as_recorded(&codec, &input, &output);
+    let l = checks::latency(&codec, &recorded).unwrap();
+    assert_eq!(l.latencies_us.first(), Some(&1));
+    assert_eq!(l.quantile_us(0.99), 1);
+    assert_eq!(l.quantile_us(1.0), 1);
+    assert!(l.rate_min_per_s > 0 && l.rate_min_per_s == l.input_rate_min_per_s);
+
+    // Delay the answer to one wheel frame by 2 ms: the maximum shows it.
+    let speed_id = codec.message_id_of("VehicleSpeed").unwrap();
+    let mut late = recorded.clone();
+    let i = late.iter().position(|r| r.frame.id() == speed_id).unwrap();
+    late[i].time_us += 2_000;
+    let l = checks::latency(&codec, &late).unwrap();
+    assert_eq!(l.quantile_us(1.0), 2_001);
+
+    // The last answer lost: its wheel frame is reported unanswered.
+    let mut lost = recorded.clone();
+    let j = lost.iter().rposition(|r| r.frame.id() == speed_id).unwrap();
+    lost.remove(j);
+    let err = checks::latency(&codec, &lost).unwrap_err().to_string();
+    assert!(err.contains("never answered"), "{err}");
+}

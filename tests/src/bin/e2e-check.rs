@@ -9,6 +9,9 @@
 //! e2e-check inputs RECORDED                    print only the input frames (for canplayer)
 //! e2e-check same-inputs A B                    A and B carry the same input frames
 //! e2e-check rejected RECORDED MIN              a status frame counts >= MIN rejected frames
+//! e2e-check latency RECORDED                   every input wheel frame answered; prints the
+//!                                              wheel-frame-to-estimate latency quantiles and
+//!                                              the estimate rate (a measurement, no bound)
 //! ```
 
 use std::path::Path;
@@ -126,6 +129,25 @@ fn run(args: &[String]) -> Result<()> {
                 bail!("the status frames count at most {max} rejected frames, expected >= {min}");
             }
             println!("e2e-check: the daemon's status counts {max} rejected frames (>= {min})");
+        }
+        "latency" => {
+            let recorded = read_log(Path::new(arg(1)?))?;
+            let l = checks::latency(&codec, &recorded)?;
+            let q = |x: f64| l.quantile_us(x);
+            println!(
+                "e2e-check: latency over {} answered wheel frames: p50 {} µs, p90 {} µs, p99 {} µs, p99.9 {} µs, max {} µs; estimates per whole second {}..{} (input wheel frames {}..{}); {} timeout sets",
+                l.answered,
+                q(0.50),
+                q(0.90),
+                q(0.99),
+                q(0.999),
+                q(1.0),
+                l.rate_min_per_s,
+                l.rate_max_per_s,
+                l.input_rate_min_per_s,
+                l.input_rate_max_per_s,
+                l.unsolicited
+            );
         }
         other => bail!("unknown subcommand {other:?}"),
     }

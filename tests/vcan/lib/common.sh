@@ -58,10 +58,14 @@ wait_for() {
     done
 }
 
-# start_candump FILE: candump -L $iface > FILE in the background, once it is bound.
+# start_candump FILE [ARGS...]: candump -L ARGS (default $iface; e.g. "-r 8388608 vcan0,1A0:7FF"
+# for a bigger buffer and only some ids) > FILE in the background, once it is bound.
 start_candump() {
     before=$(raw_receivers)
-    candump -L "$iface" > "$1" &
+    out=$1
+    shift
+    [ $# -gt 0 ] || set -- "$iface"
+    candump -L "$@" > "$out" &
     dump_pid=$!
     pids="$pids $dump_pid"
     wait_for "candump to bind" receivers_above "$before"
