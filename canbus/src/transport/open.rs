@@ -1,5 +1,6 @@
 //! Open a source or sink from a [`BusSpec`].
 
+use std::os::unix::fs::FileTypeExt;
 use std::pin::Pin;
 
 use tokio::io::{AsyncBufRead, AsyncWrite, BufReader};
@@ -83,16 +84,34 @@ pub async fn open_source(spec: &BusSpec, options: &SourceOptions) -> Result<BusS
         }
         BusSpec::Log(path) => {
             let reader: DynBufRead = match path {
-                LogPath::Stdio => Box::pin(BufReader::with_capacity(64 * 1024, tokio::io::stdin())),
+                LogPath::Stdio => match stdin_pipe() {
+                    Some(pipe) => Box::pin(BufReader::with_capacity(64 * 1024, pipe)),
+                    None => Box::pin(BufReader::with_capacity(64 * 1024, tokio::io::stdin())),
+                },
                 LogPath::File(path) => {
-                    let file =
-                        tokio::fs::File::open(path)
+                    let open_error = |source| BusError::OpenLog {
+                        path: path.clone(),
+                        source,
+                    };
+                    let is_fifo = std::fs::metadata(path)
+                        .map_err(open_error)?
+                        .file_type()
+                        .is_fifo();
+                    if is_fifo {
+                        // A blocking open waits for the writer, as reading a FIFO with cat
+                        // does; a non-blocking one would read end-of-input at once.
+                        let owned = path.clone();
+                        let file = tokio::task::spawn_blocking(move || std::fs::File::open(owned))
                             .await
-                            .map_err(|source| BusError::OpenLog {
-                                path: path.clone(),
-                                source,
-                            })?;
-                    Box::pin(BufReader::with_capacity(64 * 1024, file))
+                            .map_err(|join| open_error(std::io::Error::other(join)))?
+                            .map_err(open_error)?;
+                        let pipe = tokio::net::unix::pipe::Receiver::from_file(file)
+                            .map_err(open_error)?;
+                        Box::pin(BufReader::with_capacity(64 * 1024, pipe))
+                    } else {
+                        let file = tokio::fs::File::open(path).await.map_err(open_error)?;
+                        Box::pin(BufReader::with_capacity(64 * 1024, file))
+                    }
                 }
             };
             Ok(BusSource::Log(
@@ -100,6 +119,17 @@ pub async fn open_source(spec: &BusSpec, options: &SourceOptions) -> Result<BusS
             ))
         }
     }
+}
+
+/// Stdin as an epoll-driven pipe reader when it is a pipe or FIFO (`candump -L vcan0 |
+/// estimatord replay --input -`). tokio's own stdin reads on its blocking pool, which costs
+/// two thread hand-offs per read: most of the daemon's CPU when frames arrive one cycle at a
+/// time. `None` for a file or terminal, which keep that blocking reader.
+fn stdin_pipe() -> Option<tokio::net::unix::pipe::Receiver> {
+    use std::os::fd::AsFd;
+    // A duplicate, so dropping the receiver never closes fd 0 under anyone else's feet.
+    let fd = std::io::stdin().as_fd().try_clone_to_owned().ok()?;
+    tokio::net::unix::pipe::Receiver::from_owned_fd(fd).ok()
 }
 
 /// Open a sink: a send-only SocketCAN socket (it receives nothing, so its
@@ -162,6 +192,36 @@ mod tests {
 
     fn temp_path(name: &str) -> PathBuf {
         std::env::temp_dir().join(format!("canbus-{}-{name}", std::process::id()))
+    }
+
+    #[tokio::test]
+    async fn a_fifo_is_read_once_its_writer_opens_until_it_closes() {
+        let path = temp_path("frames.fifo");
+        let made = std::process::Command::new("mkfifo")
+            .arg(&path)
+            .status()
+            .unwrap();
+        assert!(made.success(), "mkfifo failed");
+        let spec: BusSpec = format!("log:{}", path.display()).parse().unwrap();
+        let writer_path = path.clone();
+        // The writer opens late: the reader must wait for it, not read end-of-input.
+        let writer = std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            std::fs::write(
+                writer_path,
+                "(1.000001) vcan0 1A0#01\n(1.010001) vcan0 1A1#0203\n",
+            )
+            .unwrap();
+        });
+        let mut source = open_source(&spec, &SourceOptions::default()).await.unwrap();
+        assert!(matches!(source, BusSource::Log(_)));
+        let mut ids = Vec::new();
+        while let Some(r) = source.recv().await.unwrap() {
+            ids.push(r.frame.id());
+        }
+        writer.join().unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(ids, [0x1A0, 0x1A1]);
     }
 
     #[tokio::test]
