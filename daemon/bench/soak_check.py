@@ -8,7 +8,8 @@ frames it sent, RSS_FILE one VmRSS sample (kB) per line, SUMMARY_LINE the daemon
 counters log line. Exit status 1 on any mismatch.
 
 The daemon is assumed to run with the default `[estimator] max_counter_delta = 2`; set
-MAX_COUNTER_DELTA in the environment when its config says otherwise.
+MAX_COUNTER_DELTA in the environment when its config says otherwise. SOAK_END_TIMEOUTS: wheel
+timeouts expected after the last frame (a live daemon outlives its input; 0 for a replay).
 """
 import os, re, sys, tomllib
 scenario, log, out, rss_file, summary, start, end = sys.argv[1:]
@@ -36,6 +37,8 @@ n = {kind: active_cycles(f) for kind, f in faults.items()}
 dropout_events = sum(1 for i, k in enumerate(n["dropout"]) if i == 0 or n["dropout"][i - 1] != k - 1)
 copies = faults["burst"].get("copies", 3)
 max_delta = int(os.environ.get("MAX_COUNTER_DELTA", "2"))
+# A live daemon outlives its input: every wheel times out once after the last frame.
+end_timeouts = int(os.environ.get("SOAK_END_TIMEOUTS", "0"))
 
 def runs(hit):
     """Lengths of the runs of consecutive cycles in a sorted cycle list."""
@@ -84,8 +87,9 @@ checks = [
      c["counter_lost"], lost),
     ("sna: FR speed + pressure frame per sna cycle", c["sna"], 2 * len(n["sna"])),
     ("dlc / range", c["dlc"] + c["range"], 0),
-    ("wheel timeouts: RL + RR per dropout", wheel_timeouts, 2 * dropout_events),
-    ("wheel resumes = timeouts", c["resumes"], wheel_timeouts),
+    (f"wheel timeouts: RL + RR per dropout (+ {end_timeouts} after the last frame)",
+     wheel_timeouts, 2 * dropout_events + end_timeouts),
+    ("wheel resumes = timeouts during the run", c["resumes"], wheel_timeouts - end_timeouts),
     ("estimator resets", c["resets"], 0),
 ]
 print(f"simulated {cycles * period_us / 1e6:.0f} s, {cycles} cycles, wall {float(end) - float(start):.1f} s")

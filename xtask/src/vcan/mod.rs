@@ -69,7 +69,14 @@ const PASSED_ENV: &[&str] = &[
     "CARGO_TARGET_DIR",
     "OPENBLAS_NUM_THREADS",
 ];
-const PASSED_ENV_PREFIXES: &[&str] = &["ESTIMATORD_", "SIM_BUS_", "VCAN_", "XTASK_"];
+const PASSED_ENV_PREFIXES: &[&str] = &[
+    "ESTIMATORD_",
+    "SIM_BUS_",
+    "VCAN_",
+    "XTASK_",
+    "LIVE_",
+    "E2E_",
+];
 
 #[derive(Debug, Clone)]
 pub struct Options {

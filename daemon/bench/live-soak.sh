@@ -1,0 +1,44 @@
+#!/bin/sh
+# Live soak on a real SocketCAN vcan0: daemon/bench/soak.toml (4 wheels at 100 Hz, a bus fault
+# every few seconds) from sim-bus in real time into `estimatord run`, recorded by candump -L as
+# an independent client, while the daemon's VmRSS is sampled every second. Then the same
+# fault-count checks as the replay soak (daemon/bench/soak_check.py), on what the recorder saw.
+#
+#   cargo build --release -p sim-bus -p estimatord -p e2e-tests
+#   cargo xtask vcan-run --timeout 4000 -- daemon/bench/live-soak.sh   # LIVE_SOAK_S=3600
+#
+# Exit status 1 on any mismatch, on a recorder drop, or on RSS growth over 10 %.
+set -eu
+cd "$(dirname "$0")/../.."
+E2E_CONFIG=${E2E_CONFIG:-systemd/estimatord.toml}
+. tests/vcan/lib/common.sh
+e2e_setup live-soak
+secs=${LIVE_SOAK_S:-3600}
+sed "s/^max_duration_s = .*/max_duration_s = $secs/" daemon/bench/soak.toml > "$work/soak.toml"
+record_spec="$iface,1A0:7FF,1A1:7FF,1B0:7FF,1B1:7FF,1C0:7FF,300:7FF,301:7FF,302:7FF,303:7FF,304:7FF,310:7FF"
+
+start_candump "$work/raw.log" -d -r 8388608 "$record_spec"
+RUST_LOG=info start_daemon "$work/estimatord.stderr"
+: > "$work/rss.txt"
+( while kill -0 "$daemon_pid" 2>/dev/null; do
+      awk '/^VmRSS:/ { print $2 }' "/proc/$daemon_pid/status" >> "$work/rss.txt" 2>/dev/null || true
+      sleep 1
+  done ) &
+pids="$pids $!"
+start=$(date +%s.%N)
+"$bin/sim-bus" run --scenario "$work/soak.toml" --bus "can:$iface" 2> "$work/sim-bus.stderr"
+end=$(date +%s.%N)
+sleep 0.5
+stop_daemon
+stop_candump
+
+if grep -q DROPCOUNT "$work/raw.log"; then
+    echo "$0: the recorder (candump) itself dropped frames: $(grep DROPCOUNT "$work/raw.log" | tail -n 1)" >&2
+    exit 1
+fi
+"$bin/e2e-check" inputs "$work/raw.log" > "$work/in.log"
+grep -vxFf "$work/in.log" "$work/raw.log" > "$work/out.log" || true
+summary=$(grep -E 'INFO.* frames in=' "$work/estimatord.stderr" | tail -n 1)
+[ -n "$summary" ] || { echo "$0: no final summary line" >&2; exit 1; }
+SOAK_END_TIMEOUTS=4 python3 daemon/bench/soak_check.py "$work/soak.toml" "$work/in.log" \
+    "$work/out.log" "$work/rss.txt" "$summary" "$start" "$end"
