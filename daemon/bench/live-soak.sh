@@ -36,8 +36,10 @@ if grep -q DROPCOUNT "$work/raw.log"; then
     echo "$0: the recorder (candump) itself dropped frames: $(grep DROPCOUNT "$work/raw.log" | tail -n 1)" >&2
     exit 1
 fi
-"$bin/e2e-check" inputs "$work/raw.log" > "$work/in.log"
-grep -vxFf "$work/in.log" "$work/raw.log" > "$work/out.log" || true
+# Split by id: the recorder only took vehicle.dbc's ids, and 0x1A0-0x1C0 are the inputs.
+awk -v in_log="$work/in.log" -v out_log="$work/out.log" '{
+    if ($3 ~ /^(1A0|1A1|1B0|1B1|1C0)#/) print > in_log; else print > out_log
+}' "$work/raw.log"
 summary=$(grep -E 'INFO.* frames in=' "$work/estimatord.stderr" | tail -n 1)
 [ -n "$summary" ] || { echo "$0: no final summary line" >&2; exit 1; }
 SOAK_END_TIMEOUTS=4 python3 daemon/bench/soak_check.py "$work/soak.toml" "$work/in.log" \
