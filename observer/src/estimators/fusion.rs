@@ -15,7 +15,11 @@
 //!   while cruising and anchors `v`;
 //! - a braked wheel has slip ≥ 0, so `R·ω ≤ v`: it is used only as a lower bound (an
 //!   update when the estimate falls clearly, 3σ, below it);
-//! - all wheels share one body, so every valid wheel updates the same state.
+//! - all wheels share one body, so every valid wheel updates the same state;
+//! - a trusted measurement waits `trust_delay_s` before it is fused (shifted by the
+//!   accelerometer's integral meanwhile), and is dropped if its wheel's brake comes on in that
+//!   time: the sensors report the onset a window late, and by then the wheel is already
+//!   slipping.
 //!
 //! Its accuracy during a stop is set by how well the bias was learnt before it and by the
 //! accelerometer's noise integrated over the stop; with no unbraked phase at all it is only as
@@ -54,6 +58,9 @@ pub struct FusionSettings {
     pub slip_rate_tau_s: f64,
     /// Largest accelerometer bias believed, m/s² (sensor offset plus a 5 % grade).
     pub max_accel_bias_mps2: f64,
+    /// How long a trusted wheel measurement is held back before it is fused, s. At most
+    /// `PENDING` sensor periods; 0 fuses at once.
+    pub trust_delay_s: f64,
 }
 
 impl Default for FusionSettings {
@@ -71,6 +78,7 @@ impl Default for FusionSettings {
             max_slip_rate_mps2: 0.3,
             slip_rate_tau_s: 0.3,
             max_accel_bias_mps2: 0.5,
+            trust_delay_s: 0.03,
         }
     }
 }
@@ -91,13 +99,55 @@ pub struct FusionEstimate {
 /// How many standard deviations a braked wheel must exceed v̂ by before it lifts it.
 const BOUND_SIGMAS: f64 = 3.0;
 
-/// Per-wheel bookkeeping: how long the brake has been off.
+/// Trusted measurements a wheel can hold back at once (the oldest is fused when it is full).
+const PENDING: usize = 8;
+
+/// A trusted wheel measurement waiting for `trust_delay_s`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Pending {
+    time_s: f64,
+    speed_mps: f64,
+    variance_mps2: f64,
+    /// `∫(a − b̂) dt` when it was taken, to carry it to the time it is fused.
+    accel_integral_mps: f64,
+}
+
+/// Per-wheel bookkeeping: how long the brake has been off, and the held-back measurements.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct WheelState {
     unbraked_for_s: f64,
     last_time_s: Option<f64>,
     /// Exponentially weighted regression of the gap R·ω − v̂ on time since the brake released.
     slope: SlopeFit,
+    /// Ring buffer, oldest at `pending_head`.
+    pending: [Pending; PENDING],
+    pending_head: usize,
+    pending_len: usize,
+}
+
+impl WheelState {
+    fn push(&mut self, m: Pending) -> Option<Pending> {
+        let evicted = (self.pending_len == PENDING).then(|| self.pop()).flatten();
+        let slot = (self.pending_head + self.pending_len) % PENDING;
+        if let Some(p) = self.pending.get_mut(slot) {
+            *p = m;
+            self.pending_len += 1;
+        }
+        evicted
+    }
+
+    fn oldest(&self) -> Option<&Pending> {
+        (self.pending_len > 0)
+            .then(|| self.pending.get(self.pending_head))
+            .flatten()
+    }
+
+    fn pop(&mut self) -> Option<Pending> {
+        let m = *self.oldest()?;
+        self.pending_head = (self.pending_head + 1) % PENDING;
+        self.pending_len -= 1;
+        Some(m)
+    }
 }
 
 /// Least-squares slope with exponential forgetting: sums of w, w·t, w·t², w·g, w·t·g.
@@ -134,6 +184,8 @@ pub struct SpeedFusion {
     p: Matrix2<f64>,
     initialised: bool,
     time_s: f64,
+    /// `∫(a − b̂) dt` since the start: v̂'s motion from the accelerometer alone.
+    accel_integral_mps: f64,
     wheels: [WheelState; 4],
 }
 
@@ -146,6 +198,7 @@ impl SpeedFusion {
             p: Matrix2::identity(),
             initialised: false,
             time_s: 0.0,
+            accel_integral_mps: 0.0,
             wheels: [WheelState::default(); 4],
         }
     }
@@ -175,6 +228,7 @@ impl SpeedFusion {
         let s = &self.settings;
         match long_accel_mps2.filter(|a| a.is_finite()) {
             Some(a) => {
+                self.accel_integral_mps += (a - self.x[1]) * dt;
                 self.x[0] = (self.x[0] + (a - self.x[1]) * dt).max(0.0);
                 let f = Matrix2::new(1.0, -dt, 0.0, 1.0);
                 // Accelerometer noise integrated over dt: a white sequence of variance σ² at
@@ -211,6 +265,8 @@ impl SpeedFusion {
         } else {
             wheel.unbraked_for_s = 0.0;
             wheel.slope = SlopeFit::default();
+            // The brake came on: what this wheel measured just before was already slipping.
+            wheel.pending_len = 0;
         }
         let settled = wheel
             .slope
@@ -233,13 +289,45 @@ impl SpeedFusion {
         }
         let r_noise = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
         if trusted {
-            let r = r_noise + (s.free_rolling_slip_std * z).powi(2);
-            self.update(z, r);
+            let held = Pending {
+                time_s: self.time_s,
+                speed_mps: z,
+                variance_mps2: r_noise + (s.free_rolling_slip_std * z).powi(2),
+                accel_integral_mps: self.accel_integral_mps,
+            };
+            let evicted = self.wheels.get_mut(index).and_then(|w| w.push(held));
+            if let Some(m) = evicted {
+                self.fuse_held(m);
+            }
+            self.fuse_due(index);
         } else if z - self.x[0] > BOUND_SIGMAS * r_noise.sqrt() {
             // A braked wheel cannot be faster than the body. Only a clear violation counts:
             // applying every noisy sample above v̂ would pull the estimate up by the noise.
             self.update(z, r_noise);
         }
+    }
+
+    /// Fuses wheel `index`'s held measurements that have waited `trust_delay_s`.
+    fn fuse_due(&mut self, index: usize) {
+        let due = self.time_s - self.settings.trust_delay_s;
+        while let Some(m) = self
+            .wheels
+            .get_mut(index)
+            .filter(|w| w.oldest().is_some_and(|m| m.time_s <= due + 1e-9))
+            .and_then(WheelState::pop)
+        {
+            self.fuse_held(m);
+        }
+    }
+
+    /// A held measurement, carried to now by the accelerometer's motion since it was taken
+    /// (plus that motion's noise).
+    fn fuse_held(&mut self, m: Pending) {
+        let s = &self.settings;
+        let age_s = (self.time_s - m.time_s).max(0.0);
+        let z = m.speed_mps + (self.accel_integral_mps - m.accel_integral_mps);
+        let r = m.variance_mps2 + s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s;
+        self.update(z.max(0.0), r);
     }
 
     fn update(&mut self, z: f64, r: f64) {
@@ -285,6 +373,49 @@ mod tests {
         }
         let e = f.estimate();
         assert!((e.speed_mps - v).abs() < 0.06, "{} vs {v}", e.speed_mps);
+    }
+
+    #[test]
+    fn a_wheel_that_brakes_soon_after_is_not_trusted_before_it() {
+        // 2 s of cruising at 30 m/s; then one sample already 0.3 m/s slow (the wheel slips)
+        // while the pressure still reads below the threshold, and the brake shows next cycle.
+        let run = |trust_delay_s: f64| {
+            let mut f = SpeedFusion::new(FusionSettings {
+                trust_delay_s,
+                ..FusionSettings::default()
+            });
+            for _ in 0..200 {
+                f.predict(0.01, Some(0.0));
+                f.update_wheel(0, 30.0 / 0.25, 0.0);
+            }
+            f.predict(0.01, Some(0.0));
+            f.update_wheel(0, 29.7 / 0.25, 20.0);
+            f.predict(0.01, Some(0.0));
+            f.update_wheel(0, 29.0 / 0.25, 900.0);
+            f.estimate().speed_mps
+        };
+        let at_once = run(0.0);
+        let held = run(0.03);
+        assert!(at_once < 30.0 - 0.005, "fused at once: {at_once}");
+        assert!((held - 30.0).abs() < 1e-3, "held back and dropped: {held}");
+    }
+
+    #[test]
+    fn held_measurements_are_carried_by_the_accelerometer() {
+        // A trusted wheel during a gentle 1 m/s² deceleration: fused 30 ms late, each
+        // measurement is shifted by the motion since, so the estimate does not lag.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        let mut v = 30.0;
+        for _ in 0..300 {
+            v -= 0.01;
+            f.predict(0.01, Some(-1.0));
+            f.update_wheel(0, v / 0.25, 0.0);
+        }
+        assert!(
+            (f.estimate().speed_mps - v).abs() < 0.01,
+            "{} vs {v}",
+            f.estimate().speed_mps
+        );
     }
 
     #[test]
