@@ -7,6 +7,8 @@ INPUT_LOG holds the input frames the daemon was given (one candump line each), O
 frames it sent, RSS_FILE one VmRSS sample (kB) per line, SUMMARY_LINE the daemon's final
 counters log line. Exit status 1 on any mismatch.
 
+Wheel timeouts are checked against the gaps longer than SOAK_WHEEL_TIMEOUT_MS (default 50) in
+INPUT_LOG's wheel-speed frames: the injected dropouts, plus any stall of a live sender.
 The daemon is assumed to run with the default `[estimator] max_counter_delta = 2`; set
 MAX_COUNTER_DELTA in the environment when its config says otherwise. SOAK_END_TIMEOUTS: wheel
 timeouts expected after the last frame (a live daemon outlives its input; 0 for a replay).
@@ -62,7 +64,21 @@ skipped = sum(k for step, k in steps if step > max_delta)
 c = dict(re.findall(r"(\w+)=(\d+)", summary))
 c = {k: int(v) for k, v in c.items()}
 wheel_timeouts = int(re.search(r"timeouts wheel=(\d+)", summary).group(1))
-log_frames = sum(1 for _ in open(log))
+log_frames = 0
+# Gaps on the bus longer than the wheel timeout, per wheel-speed message (two wheels each):
+# the scenario's dropouts, plus, on a live bus, any stall of the sender or of the machine.
+timeout_us = int(os.environ.get("SOAK_WHEEL_TIMEOUT_MS", "50")) * 1000
+last_us, gaps = {}, {"1A0": 0, "1A1": 0}
+for line in open(log):
+    log_frames += 1
+    parts = line.split()
+    ident = parts[2].split("#", 1)[0] if len(parts) > 2 else ""
+    if ident in gaps:
+        t_us = round(float(parts[0].strip("()")) * 1e6)
+        if ident in last_us and t_us - last_us[ident] > timeout_us:
+            gaps[ident] += 1
+        last_us[ident] = t_us
+stalls = gaps["1A0"]
 out_frames = sum(1 for _ in open(out))
 rss = [int(x) for x in open(rss_file) if x.strip()]
 
@@ -87,8 +103,10 @@ checks = [
      c["counter_lost"], lost),
     ("sna: FR speed + pressure frame per sna cycle", c["sna"], 2 * len(n["sna"])),
     ("dlc / range", c["dlc"] + c["range"], 0),
-    (f"wheel timeouts: RL + RR per dropout (+ {end_timeouts} after the last frame)",
-     wheel_timeouts, 2 * dropout_events + end_timeouts),
+    ("bus gaps of the rear wheel speeds > timeout = dropouts + stalls", gaps["1A1"],
+     dropout_events + stalls),
+    (f"wheel timeouts: RL + RR per dropout, all four per stall (+ {end_timeouts} after the "
+     "last frame)", wheel_timeouts, 2 * dropout_events + 4 * stalls + end_timeouts),
     ("wheel resumes = timeouts during the run", c["resumes"], wheel_timeouts - end_timeouts),
     ("estimator resets", c["resets"], 0),
 ]
@@ -97,6 +115,8 @@ print(f"faults injected (active cycles): bad-checksum {len(n['bad-checksum'])}, 
       f"{len(n['counter-jump'])}, burst {len(n['burst'])} x{copies}, dropout {len(n['dropout'])} "
       f"cycles in {dropout_events} events, sna {len(n['sna'])}")
 print(f"daemon: {summary.split('INFO', 1)[1].strip()}")
+print(f"stalls: {stalls} gaps > {timeout_us // 1000} ms in the front wheel speeds (none are "
+      f"injected: on a live bus, the sender or the machine paused)")
 ok = True
 for name, got, want in checks:
     good = got == want
