@@ -269,6 +269,33 @@ enum Rejection {
     Signal(DecodeError, usize),
 }
 
+/// A rejection's log text, written when the line is formatted.
+struct RejectionDetail<'a> {
+    rejection: Rejection,
+    /// The signal's name, for `Rejection::Signal`.
+    field: &'a str,
+}
+
+impl std::fmt::Display for RejectionDetail<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.rejection {
+            Rejection::Dlc { expected, found } => {
+                write!(f, "wrong DLC: expected {expected} bytes, found {found}")
+            }
+            Rejection::Checksum(e) => write!(f, "{e}"),
+            Rejection::Counter(CounterStatus::Repeated) => f.write_str("alive counter repeated"),
+            Rejection::Counter(CounterStatus::Skipped { expected, found }) => {
+                write!(
+                    f,
+                    "alive counter skipped: expected {expected}, found {found}"
+                )
+            }
+            Rejection::Counter(s) => write!(f, "alive counter {s:?}"),
+            Rejection::Signal(e, _) => write!(f, "{}: {e}", self.field),
+        }
+    }
+}
+
 impl Rejection {
     fn reason(&self) -> RejectReason {
         match self {
@@ -698,21 +725,13 @@ impl Pipeline {
             let Some(input) = self.inputs.get(index) else {
                 return;
             };
-            let detail = match rejection {
-                Rejection::Dlc { expected, found } => {
-                    format!("wrong DLC: expected {expected} bytes, found {found}")
-                }
-                Rejection::Checksum(e) => e.to_string(),
-                Rejection::Counter(CounterStatus::Repeated) => "alive counter repeated".into(),
-                Rejection::Counter(CounterStatus::Skipped { expected, found }) => {
-                    format!("alive counter skipped: expected {expected}, found {found}")
-                }
-                Rejection::Counter(s) => format!("alive counter {s:?}"),
-                Rejection::Signal(e, i) => {
-                    let name = input.fields.get(i).map_or("?", |(s, _, _)| s.name());
-                    format!("{name}: {e}")
-                }
+            let field = match rejection {
+                Rejection::Signal(_, i) => input.fields.get(i).map_or("?", |(s, _, _)| s.name()),
+                _ => "",
             };
+            // Formatted by the subscriber only if it takes the line: the pipeline itself
+            // allocates nothing, even for the line it logs.
+            let detail = RejectionDetail { rejection, field };
             tracing::warn!(
                 message = %input.name,
                 id = %format_args!("{:#05x}", input.id & 0x1FFF_FFFF),
