@@ -56,6 +56,20 @@ fn fusion(c: &mut Criterion) {
             f.estimate()
         })
     });
+    // Cruising: every wheel trusted, so each update is held back and fused 30 ms later.
+    let mut f = SpeedFusion::new(FusionSettings::default());
+    let mut t = 0u64;
+    c.bench_function("fusion_cycle_4_wheels_cruise", |b| {
+        b.iter(|| {
+            t += 1;
+            let omega = 100.0 + 0.01 * (t % 7) as f64;
+            f.predict(black_box(0.01), black_box(Some(0.05)));
+            for wheel in 0..4 {
+                f.update_wheel(wheel, black_box(omega), black_box(0.0));
+            }
+            f.estimate()
+        })
+    });
 }
 
 criterion_group!(benches, steps, fusion);
