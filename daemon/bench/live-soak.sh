@@ -15,9 +15,8 @@ E2E_CONFIG=${E2E_CONFIG:-systemd/estimatord.toml}
 e2e_setup live-soak
 secs=${LIVE_SOAK_S:-3600}
 sed "s/^max_duration_s = .*/max_duration_s = $secs/" daemon/bench/soak.toml > "$work/soak.toml"
-record_spec="$iface,1A0:7FF,1A1:7FF,1B0:7FF,1B1:7FF,1C0:7FF,300:7FF,301:7FF,302:7FF,303:7FF,304:7FF,310:7FF"
 
-start_candump "$work/raw.log" -d -r 8388608 "$record_spec"
+start_dbc_recorder "$work/raw.log"
 RUST_LOG=info start_daemon "$work/estimatord.stderr"
 : > "$work/rss.txt"
 ( while kill -0 "$daemon_pid" 2>/dev/null; do
@@ -32,10 +31,7 @@ sleep 0.5
 stop_daemon
 stop_candump
 
-if grep -q DROPCOUNT "$work/raw.log"; then
-    echo "$0: the recorder (candump) itself dropped frames: $(grep DROPCOUNT "$work/raw.log" | tail -n 1)" >&2
-    exit 1
-fi
+no_recorder_drops "$work/raw.log"
 # Split by id: the recorder only took vehicle.dbc's ids, and 0x1A0-0x1C0 are the inputs.
 awk -v in_log="$work/in.log" -v out_log="$work/out.log" '{
     if ($3 ~ /^(1A0|1A1|1B0|1B1|1C0)#/) print > in_log; else print > out_log

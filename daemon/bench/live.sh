@@ -24,8 +24,6 @@ E2E_CONFIG=${E2E_CONFIG:-systemd/estimatord.toml}
 e2e_setup live-bench
 live_s=${LIVE_S:-40}
 phases=${LIVE_PHASES:-quiet busload flood}
-# Only the ids of vehicle.dbc, so the recorder is not itself flooded.
-record_spec="$iface,1A0:7FF,1A1:7FF,1B0:7FF,1B1:7FF,1C0:7FF,300:7FF,301:7FF,302:7FF,303:7FF,304:7FF,310:7FF"
 tck=$(getconf CLK_TCK)
 
 sed "s/^max_duration_s = .*/max_duration_s = $live_s/" daemon/bench/live.toml > "$work/live.toml"
@@ -59,8 +57,7 @@ stop_flood() {
 
 for phase in $phases; do
     echo "== $phase: $live_s s of 4 wheels at 100 Hz"
-    # -d: candump reports what its own socket dropped (DROPCOUNT lines), -r: an 8 MiB buffer.
-    start_candump "$work/$phase.raw.log" -d -r 8388608 "$record_spec"
+    start_dbc_recorder "$work/$phase.log"
     start_daemon "$work/$phase.estimatord.stderr"
     start_flood "$phase"
     tx0=$(tx_packets)
@@ -75,8 +72,7 @@ for phase in $phases; do
     sleep 0.3
     stop_daemon
     stop_candump
-    grep -v DROPCOUNT "$work/$phase.raw.log" > "$work/$phase.log" || true
-    echo "$phase: recorder drops: $(grep -c DROPCOUNT "$work/$phase.raw.log" || true) DROPCOUNT lines $(grep DROPCOUNT "$work/$phase.raw.log" | tail -n 1)"
+    no_recorder_drops "$work/$phase.log"
     own=$(wc -l < "$work/$phase.log")
     awk -v c0="$cpu0" -v c1="$cpu1" -v t0="$t0" -v t1="$t1" -v tck="$tck" -v tx0="$tx0" \
         -v tx1="$tx1" -v own="$own" -v hwm="$hwm" 'BEGIN {

@@ -11,9 +11,7 @@ e2e_setup flood
 
 "$bin/sim-bus" run --scenario four-wheel --bus "log:$work/sim.log" --log-interface "$iface" \
     2> "$work/sim-bus-log.stderr"
-# Record only vehicle.dbc's ids (-d: report the recorder's own drops; -r: an 8 MiB buffer).
-start_candump "$work/raw.log" -d -r 8388608 \
-    "$iface,1A0:7FF,1A1:7FF,1B0:7FF,1B1:7FF,1C0:7FF,300:7FF,301:7FF,302:7FF,303:7FF,304:7FF,310:7FF"
+start_dbc_recorder "$work/raw.log"
 start_daemon "$work/estimatord.stderr"
 tx0=$(cat "/sys/class/net/$iface/statistics/tx_packets")
 t0=$(date +%s.%N)
@@ -31,10 +29,7 @@ sleep 0.3
 stop_daemon
 stop_candump
 
-if grep -q DROPCOUNT "$work/raw.log"; then
-    echo "$0: the recorder (candump) itself dropped frames: $(grep DROPCOUNT "$work/raw.log" | tail -n 1)" >&2
-    exit 1
-fi
+no_recorder_drops "$work/raw.log"
 cp "$work/raw.log" "$work/recorded.log"
 own=$(wc -l < "$work/recorded.log")
 rate=$(awk -v a="$tx0" -v b="$tx1" -v own="$own" -v t0="$t0" -v t1="$t1" \

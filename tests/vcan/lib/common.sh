@@ -71,6 +71,21 @@ start_candump() {
     wait_for "candump to bind" receivers_above "$before"
 }
 
+# start_dbc_recorder FILE: candump -L of vehicle.dbc's ids only (so a flood of foreign ids
+# does not swamp the recorder itself), with an 8 MiB buffer, reporting its own drops (-d).
+start_dbc_recorder() {
+    start_candump "$1" -d -r 8388608 \
+        "$iface,1A0:7FF,1A1:7FF,1B0:7FF,1B1:7FF,1C0:7FF,300:7FF,301:7FF,302:7FF,303:7FF,304:7FF,310:7FF"
+}
+
+# no_recorder_drops FILE: fail if the recorder reported dropping frames (its DROPCOUNT lines).
+no_recorder_drops() {
+    if grep -q DROPCOUNT "$1"; then
+        echo "$0: the recorder (candump) itself dropped frames: $(grep DROPCOUNT "$1" | tail -n 1)" >&2
+        exit 1
+    fi
+}
+
 # stop_candump: stop the recorder and let it flush.
 stop_candump() {
     kill -INT "$dump_pid"
