@@ -4,16 +4,19 @@
 # the daemon does the work of a live run (a read per frame, decode, estimate, encode, write)
 # with pipe syscalls in place of socket ones. GNU time gives its user + system CPU.
 #
-#   daemon/bench/cpu.sh        # CPU_S=40 simulated (and wall) seconds by default
+#   daemon/bench/cpu.sh        # LIVE_S=40 simulated (and wall) seconds by default
+#   LIVE_NO_BUILD=1 cargo xtask vcan-run -- daemon/bench/cpu.sh   # the same inside the VM, to
+#                              # compare the VM's CPU time with the host's for the same work
 set -euo pipefail
 # As the systemd unit sets it: OpenBLAS (linked for `estimatord design`) otherwise starts a
 # worker per core that spins for ~0.1 s of CPU at start.
 export OPENBLAS_NUM_THREADS=1
 cd "$(dirname "$0")/../.."
-dir=${CPU_DIR:-target/cpu-bench}
-secs=${CPU_S:-40}
+dir=${LIVE_CPU_DIR:-target/cpu-bench}
+secs=${LIVE_S:-40}
 mkdir -p "$dir"
-cargo build --quiet --release -p estimatord -p sim-bus
+# LIVE_NO_BUILD=1: use the binaries as they are (in the vcan VM, where building is slow).
+[ "${LIVE_NO_BUILD:-0}" = 1 ] || cargo build --quiet --release -p estimatord -p sim-bus
 sed "s/^max_duration_s = .*/max_duration_s = $secs/" daemon/bench/live.toml > "$dir/live.toml"
 
 start=$(date +%s.%N)
