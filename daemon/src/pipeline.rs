@@ -793,11 +793,18 @@ impl Pipeline {
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
                 step_wheel(wheel, now_us, *omega, accel, &mut self.counters);
-                self.speed_fusion.update_wheel(
-                    *w,
-                    wheel.omega_radps,
-                    wheel.brake_gain_nm_per_bar * wheel.pressure_bar,
-                );
+                if wheel.last_pressure_us.is_none() || wheel.pressure_timed_out {
+                    // Taking an unknown pressure for zero would trust a wheel that may be
+                    // slipping (the daemon joined mid-stop, or the pressure went silent).
+                    self.speed_fusion
+                        .update_wheel_brake_unknown(*w, wheel.omega_radps);
+                } else {
+                    self.speed_fusion.update_wheel(
+                        *w,
+                        wheel.omega_radps,
+                        wheel.brake_gain_nm_per_bar * wheel.pressure_bar,
+                    );
+                }
             }
         }
         if self.accel_timed_out && self.wheels.iter().all(|w| !w.valid) {

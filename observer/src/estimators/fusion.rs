@@ -19,7 +19,11 @@
 //! - a trusted measurement waits `trust_delay_s` before it is fused (shifted by the
 //!   accelerometer's integral meanwhile), and is dropped if its wheel's brake comes on in that
 //!   time: the sensors report the onset a window late, and by then the wheel is already
-//!   slipping.
+//!   slipping;
+//! - with no anchor at all (joined mid-stop, so every wheel slips), a braked wheel whose slip
+//!   holds still, as an ABS holds it, still tells the speed: `R·ω = (1 − λ)(v₀ + ∫a)`, so a
+//!   least-squares fit of R·ω on the accelerometer's integral gives `1 − λ` as its slope and
+//!   `v₀` from its intercept. It is applied only while v̂ is far less certain than that fix.
 //!
 //! Its accuracy during a stop is set by how well the bias was learnt before it and by the
 //! accelerometer's noise integrated over the stop; with no unbraked phase at all it is only as
@@ -61,6 +65,14 @@ pub struct FusionSettings {
     /// How long a trusted wheel measurement is held back before it is fused, s. At most
     /// `PENDING` sensor periods; 0 fuses at once.
     pub trust_delay_s: f64,
+    /// Held-slip fix: time after brake onset before a braked wheel's samples enter the fit, s
+    /// (the slip is still rising).
+    pub held_slip_settle_s: f64,
+    /// Held-slip fix: shortest span of the fit, s.
+    pub held_slip_min_span_s: f64,
+    /// Held-slip fix: how far the ABS's mean slip may wander over the fit (1σ); it sets the
+    /// fix's model error, `v · wander / (1 − λ)`.
+    pub held_slip_wander: f64,
 }
 
 impl Default for FusionSettings {
@@ -79,6 +91,9 @@ impl Default for FusionSettings {
             slip_rate_tau_s: 0.3,
             max_accel_bias_mps2: 0.5,
             trust_delay_s: 0.03,
+            held_slip_settle_s: 0.05,
+            held_slip_min_span_s: 0.1,
+            held_slip_wander: 0.01,
         }
     }
 }
@@ -98,6 +113,111 @@ pub struct FusionEstimate {
 
 /// How many standard deviations a braked wheel must exceed v̂ by before it lifts it.
 const BOUND_SIGMAS: f64 = 3.0;
+
+/// Least squares of a braked wheel's R·ω on the accelerometer's integral A since the fit began:
+/// sums of 1, A, A², z, A·z, z².
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct HeldSlipFit {
+    n: f64,
+    a: f64,
+    aa: f64,
+    z: f64,
+    az: f64,
+    zz: f64,
+    /// Time and raw accelerometer integral of the first sample.
+    start: Option<(f64, f64)>,
+    /// Time of the last sample.
+    last_s: f64,
+}
+
+/// What a [`HeldSlipFit`] says: the speed now and its variance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct HeldSlipFix {
+    speed_mps: f64,
+    variance_mps2: f64,
+    /// The part of the variance the fit's own scatter contributes (shrinks as it grows).
+    fit_variance_mps2: f64,
+}
+
+impl HeldSlipFit {
+    fn add(&mut self, time_s: f64, raw_integral_mps: f64, z: f64) {
+        let (_, a0) = *self.start.get_or_insert((time_s, raw_integral_mps));
+        let a = raw_integral_mps - a0;
+        self.n += 1.0;
+        self.a += a;
+        self.aa += a * a;
+        self.z += z;
+        self.az += a * z;
+        self.zz += z * z;
+        self.last_s = time_s;
+    }
+
+    /// Whether the wheel has been holding its slip over the fit: its scatter about the line is
+    /// no more than four times `noise_var` (the sensor's noise plus the slip's wander). A slip
+    /// that rises and then holds, or an ABS cycling deeply, bends R·ω away from any line. A
+    /// slip drifting steadily does not: it looks like another held slip with another v₀, which
+    /// only the slope's range and the wander term guard against.
+    fn holds_slip(&self, noise_var: f64) -> bool {
+        let den = self.n * self.aa - self.a * self.a;
+        if self.n < 10.0 || den <= 0.0 {
+            return true;
+        }
+        let slope = (self.n * self.az - self.a * self.z) / den;
+        let intercept = (self.z - slope * self.a) / self.n;
+        let ssr = (self.zz - intercept * self.z - slope * self.az).max(0.0);
+        ssr / (self.n - 2.0) <= 4.0 * noise_var
+    }
+
+    /// The fix at the last sample, once the fit spans `min_span_s` and the accelerometer
+    /// moved enough to tell slope from intercept. `bias_var` is the accelerometer bias's
+    /// variance, `wander` the slip's.
+    fn fix(
+        &self,
+        raw_integral_mps: f64,
+        min_span_s: f64,
+        bias_var: f64,
+        wander: f64,
+    ) -> Option<HeldSlipFix> {
+        let (t0, a0) = self.start?;
+        let span_s = self.last_s - t0;
+        let den = self.n * self.aa - self.a * self.a;
+        if self.n < 10.0 || span_s < min_span_s || den <= 0.0 {
+            return None;
+        }
+        // The accelerometer must have moved by a metre per second or more over the fit.
+        let a_spread = (den / (self.n * self.n)).sqrt();
+        if a_spread < 0.3 {
+            return None;
+        }
+        let slope = (self.n * self.az - self.a * self.z) / den;
+        let intercept = (self.z - slope * self.a) / self.n;
+        // 1 − λ: a slip between −2 % and 50 %, or the wheel is not holding a slip.
+        if !(0.5..=1.02).contains(&slope) {
+            return None;
+        }
+        let ssr = (self.zz - intercept * self.z - slope * self.az).max(0.0);
+        let sigma2 = ssr / (self.n - 2.0);
+        let var_slope = self.n * sigma2 / den;
+        let var_intercept = self.aa * sigma2 / den;
+        let cov = -self.a * sigma2 / den;
+        let v0 = intercept / slope;
+        // Delta method for intercept / slope.
+        let var_v0 = var_intercept / slope.powi(2) + intercept.powi(2) * var_slope / slope.powi(4)
+            - 2.0 * intercept * cov / slope.powi(3);
+        let speed_mps = v0 + (raw_integral_mps - a0);
+        // An accelerometer bias b tilts A by b·t: v₀ is off by v₀·b/|mean a|, and v by b·span.
+        let mean_accel = (raw_integral_mps - a0).abs() / span_s.max(1e-3);
+        let bias_term = bias_var * ((v0 / mean_accel.max(0.1)).powi(2) + span_s.powi(2));
+        let wander_term = (speed_mps * wander / slope).powi(2);
+        let fit_variance_mps2 = var_v0.max(0.0);
+        let variance_mps2 = fit_variance_mps2 + bias_term + wander_term;
+        (speed_mps.is_finite() && variance_mps2.is_finite()).then_some(HeldSlipFix {
+            speed_mps,
+            variance_mps2,
+            fit_variance_mps2,
+        })
+    }
+}
 
 /// Trusted measurements a wheel can hold back at once (the oldest is fused when it is full).
 const PENDING: usize = 8;
@@ -123,6 +243,12 @@ struct WheelState {
     pending: [Pending; PENDING],
     pending_head: usize,
     pending_len: usize,
+    /// Time since the brake came on, through the ABS's short releases, s; `None` once the
+    /// wheel has been unbraked for `release_settle_s`.
+    stop_s: Option<f64>,
+    held_slip: HeldSlipFit,
+    /// The fit variance of the last held-slip fix applied from this wheel.
+    held_slip_applied: Option<f64>,
 }
 
 impl WheelState {
@@ -176,6 +302,18 @@ impl SlopeFit {
     }
 }
 
+/// What v̂ last rested on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Anchor {
+    /// Only the braked wheels' lower bounds (initialised from a braked wheel): their updates
+    /// shrink the covariance although they only say "not slower than this".
+    Bounds,
+    /// A held-slip fix.
+    HeldSlip,
+    /// A trusted, free-rolling wheel.
+    Wheel,
+}
+
 /// The vehicle-level fusion filter for up to four wheels.
 #[derive(Debug, Clone)]
 pub struct SpeedFusion {
@@ -186,6 +324,9 @@ pub struct SpeedFusion {
     time_s: f64,
     /// `∫(a − b̂) dt` since the start: v̂'s motion from the accelerometer alone.
     accel_integral_mps: f64,
+    /// `∫a dt` since the start, the raw accelerometer, for the held-slip fits.
+    raw_accel_integral_mps: f64,
+    anchor: Anchor,
     wheels: [WheelState; 4],
 }
 
@@ -199,6 +340,8 @@ impl SpeedFusion {
             initialised: false,
             time_s: 0.0,
             accel_integral_mps: 0.0,
+            raw_accel_integral_mps: 0.0,
+            anchor: Anchor::Bounds,
             wheels: [WheelState::default(); 4],
         }
     }
@@ -229,6 +372,7 @@ impl SpeedFusion {
         match long_accel_mps2.filter(|a| a.is_finite()) {
             Some(a) => {
                 self.accel_integral_mps += (a - self.x[1]) * dt;
+                self.raw_accel_integral_mps += a * dt;
                 self.x[0] = (self.x[0] + (a - self.x[1]) * dt).max(0.0);
                 let f = Matrix2::new(1.0, -dt, 0.0, 1.0);
                 // Accelerometer noise integrated over dt: a white sequence of variance σ² at
@@ -258,8 +402,33 @@ impl SpeedFusion {
             .last_time_s
             .map_or(0.0, |t| (self.time_s - t).max(0.0));
         wheel.last_time_s = Some(self.time_s);
-        if brake_torque_nm < s.unbraked_torque_nm {
+        let braked = brake_torque_nm >= s.unbraked_torque_nm;
+        if braked || wheel.stop_s.is_some() {
+            // An ABS holds the slip through its short releases; the fit runs on through them.
+            let stop_s = wheel.stop_s.map_or(0.0, |t| t + dt);
+            wheel.stop_s = Some(stop_s);
+            if stop_s >= s.held_slip_settle_s {
+                wheel
+                    .held_slip
+                    .add(self.time_s, self.raw_accel_integral_mps, z);
+                let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2)
+                    + (z * s.held_slip_wander).powi(2);
+                if !wheel.held_slip.holds_slip(noise_var) {
+                    // Start again from this sample: what came before did not hold one slip.
+                    wheel.held_slip = HeldSlipFit::default();
+                    wheel
+                        .held_slip
+                        .add(self.time_s, self.raw_accel_integral_mps, z);
+                }
+            }
+        }
+        if !braked {
             wheel.unbraked_for_s += dt;
+            if wheel.unbraked_for_s >= s.release_settle_s {
+                wheel.stop_s = None;
+                wheel.held_slip = HeldSlipFit::default();
+                wheel.held_slip_applied = None;
+            }
             let forget = (-dt / s.slip_rate_tau_s.max(1e-3)).exp();
             wheel.slope.add(forget, wheel.unbraked_for_s, z - self.x[0]);
         } else {
@@ -277,14 +446,23 @@ impl SpeedFusion {
             && settled;
 
         if !self.initialised {
+            // An unbraked wheel rolls nearly free even before it has been seen to settle; a
+            // braked one may already hold any slip (joined mid-stop), so v̂ then starts on it as
+            // a lower bound.
+            let rolling = !braked;
             self.x = Vector2::new(z, 0.0);
             self.p = Matrix2::new(
-                if trusted { 0.1 } else { 25.0 },
+                if rolling { 0.1 } else { 25.0 },
                 0.0,
                 0.0,
                 s.initial_bias_std_mps2.powi(2),
             );
             self.initialised = true;
+            self.anchor = if rolling {
+                Anchor::Wheel
+            } else {
+                Anchor::Bounds
+            };
             return;
         }
         let r_noise = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
@@ -304,7 +482,53 @@ impl SpeedFusion {
             // A braked wheel cannot be faster than the body. Only a clear violation counts:
             // applying every noisy sample above v̂ would pull the estimate up by the noise.
             self.update(z, r_noise);
+        } else if let Some(fix) = self.wheels.get(index).and_then(|w| {
+            w.held_slip.fix(
+                self.raw_accel_integral_mps,
+                s.held_slip_min_span_s,
+                self.p[(1, 1)].max(0.0),
+                s.held_slip_wander,
+            )
+        }) {
+            // While v̂ rests on lower bounds alone, their updates have shrunk its variance
+            // without measuring it, so the first fix replaces v̂. Later fixes of the same fit
+            // share its data and the accelerometer's bias, so they are not stacked: while v̂
+            // rests on the fixes, a fit that has become four times tighter replaces v̂ again.
+            // Anchored by a trusted wheel, a fix is fused only if v̂ knows less than it does.
+            let applied = self.wheels.get(index).and_then(|w| w.held_slip_applied);
+            let replace = match self.anchor {
+                Anchor::Bounds => true,
+                Anchor::HeldSlip => applied.is_none_or(|last| fix.fit_variance_mps2 < 0.25 * last),
+                Anchor::Wheel => false,
+            };
+            if replace {
+                if self.anchor == Anchor::Bounds {
+                    // The bounds also moved the bias, which they never measured: back to the
+                    // prior.
+                    self.x[1] = 0.0;
+                    self.p[(1, 1)] = s.initial_bias_std_mps2.powi(2);
+                }
+                self.x[0] = fix.speed_mps.max(0.0);
+                self.p[(0, 0)] = fix.variance_mps2;
+                self.p[(0, 1)] = 0.0;
+                self.p[(1, 0)] = 0.0;
+                self.anchor = Anchor::HeldSlip;
+            } else if applied.is_none() && self.p[(0, 0)] > fix.variance_mps2 {
+                self.update(fix.speed_mps.max(0.0), fix.variance_mps2);
+            } else {
+                return;
+            }
+            if let Some(w) = self.wheels.get_mut(index) {
+                w.held_slip_applied = Some(fix.fit_variance_mps2);
+            }
         }
+    }
+
+    /// Fuses wheel `index`'s speed when its brake state is not known: as a braked wheel's,
+    /// a lower bound that is never trusted.
+    pub fn update_wheel_brake_unknown(&mut self, index: usize, wheel_speed_radps: f64) {
+        let braked_nm = self.settings.unbraked_torque_nm.max(0.0);
+        self.update_wheel(index, wheel_speed_radps, braked_nm);
     }
 
     /// Fuses wheel `index`'s held measurements that have waited `trust_delay_s`.
@@ -328,6 +552,7 @@ impl SpeedFusion {
         let z = m.speed_mps + (self.accel_integral_mps - m.accel_integral_mps);
         let r = m.variance_mps2 + s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s;
         self.update(z.max(0.0), r);
+        self.anchor = Anchor::Wheel;
     }
 
     fn update(&mut self, z: f64, r: f64) {
@@ -430,6 +655,60 @@ mod tests {
         // Faster wheel: the estimate rises to it.
         f.update_wheel(0, 100.0, 500.0);
         assert!(f.estimate().speed_mps > v0);
+    }
+
+    #[test]
+    fn joined_mid_stop_a_held_slip_gives_the_speed() {
+        // No unbraked sample at all: the first wheel speed already carries 20 % slip, so v̂
+        // starts 6 m/s low, and the accelerometer's 0.05 m/s² bias was never learnt.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        let (mut v, dt, bias) = (30.0, 0.01, 0.05);
+        f.update_wheel(0, 0.8 * v / 0.25, 900.0);
+        assert!((f.estimate().speed_mps - v).abs() > 5.0);
+        for _ in 0..150 {
+            v -= 9.0 * dt;
+            f.predict(dt, Some(-9.0 + bias));
+            f.update_wheel(0, 0.8 * v / 0.25, 900.0);
+        }
+        // The bias tilts the fit: v₀·b/|a| ≈ 0.17 m/s, plus b·t since.
+        let e = f.estimate();
+        assert!((e.speed_mps - v).abs() < 0.4, "{} vs {v}", e.speed_mps);
+        assert!(e.speed_std_mps > 0.1, "claims {} m/s", e.speed_std_mps);
+    }
+
+    #[test]
+    fn a_slip_still_rising_is_not_held() {
+        let line = |t: f64| 0.8 * (30.0 - 9.0 * t);
+        // The slip rises from 0 to 20 % in the first 0.3 s, then holds (a stop's onset): R·ω
+        // bends away from any line by about a metre per second.
+        let rising = |t: f64| (1.0 - 0.2 * (t / 0.3).min(1.0)) * (30.0 - 9.0 * t);
+        let noise_var = 0.03f64.powi(2) + (0.01 * 24.0f64).powi(2);
+        for (z, holds) in [(&line as &dyn Fn(f64) -> f64, true), (&rising, false)] {
+            let mut fit = HeldSlipFit::default();
+            for k in 0..100 {
+                let t = f64::from(k) * 0.01;
+                fit.add(t, -9.0 * t, z(t));
+            }
+            assert_eq!(fit.holds_slip(noise_var), holds);
+        }
+    }
+
+    #[test]
+    fn an_unbraked_first_sample_is_not_displaced_by_a_fix() {
+        // The stop begins with the first sample (no cruise): that sample rolls free, so v̂ is
+        // right from the start, and the held-slip fit, tilted by the unlearnt bias, must not
+        // replace it.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        let (mut v, dt, bias) = (30.0, 0.01, 0.3);
+        f.update_wheel(0, v / 0.25, 0.0);
+        for _ in 0..150 {
+            v -= 9.0 * dt;
+            f.predict(dt, Some(-9.0 + bias));
+            f.update_wheel(0, 0.8 * v / 0.25, 900.0);
+        }
+        // Integrating the bias alone: 0.3 · 1.5 = 0.45 m/s. A fix would add v₀·b/|a| ≈ 1 m/s.
+        let e = f.estimate();
+        assert!((e.speed_mps - v).abs() < 0.5, "{} vs {v}", e.speed_mps);
     }
 
     proptest! {
