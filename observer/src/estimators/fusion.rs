@@ -23,7 +23,7 @@
 //! - with no anchor at all (joined mid-stop, so every wheel slips), a braked wheel whose slip
 //!   holds still, as an ABS holds it, still tells the speed: `R·ω = (1 − λ)(v₀ + ∫a)`, so a
 //!   least-squares fit of R·ω on the accelerometer's integral gives `1 − λ` as its slope and
-//!   `v₀` from its intercept. It is applied only while v̂ is far less certain than that fix.
+//!   `v₀` from its intercept. It is applied only while no trusted wheel has anchored v̂.
 //!
 //! Its accuracy during a stop is set by how well the bias was learnt before it and by the
 //! accelerometer's noise integrated over the stop; with no unbraked phase at all it is only as
@@ -482,42 +482,39 @@ impl SpeedFusion {
             // A braked wheel cannot be faster than the body. Only a clear violation counts:
             // applying every noisy sample above v̂ would pull the estimate up by the noise.
             self.update(z, r_noise);
-        } else if let Some(fix) = self.wheels.get(index).and_then(|w| {
-            w.held_slip.fix(
-                self.raw_accel_integral_mps,
-                s.held_slip_min_span_s,
-                self.p[(1, 1)].max(0.0),
-                s.held_slip_wander,
-            )
-        }) {
+        } else if self.anchor != Anchor::Wheel {
+            // Anchored by a trusted wheel, v̂ is left alone: a fix carries the slip's wander and
+            // the bias's tilt, and measured over the sweep it only added error there.
+            let Some(fix) = self.wheels.get(index).and_then(|w| {
+                w.held_slip.fix(
+                    self.raw_accel_integral_mps,
+                    s.held_slip_min_span_s,
+                    self.p[(1, 1)].max(0.0),
+                    s.held_slip_wander,
+                )
+            }) else {
+                return;
+            };
             // While v̂ rests on lower bounds alone, their updates have shrunk its variance
             // without measuring it, so the first fix replaces v̂. Later fixes of the same fit
             // share its data and the accelerometer's bias, so they are not stacked: while v̂
             // rests on the fixes, a fit that has become four times tighter replaces v̂ again.
-            // Anchored by a trusted wheel, a fix is fused only if v̂ knows less than it does.
             let applied = self.wheels.get(index).and_then(|w| w.held_slip_applied);
-            let replace = match self.anchor {
-                Anchor::Bounds => true,
-                Anchor::HeldSlip => applied.is_none_or(|last| fix.fit_variance_mps2 < 0.25 * last),
-                Anchor::Wheel => false,
-            };
-            if replace {
-                if self.anchor == Anchor::Bounds {
-                    // The bounds also moved the bias, which they never measured: back to the
-                    // prior.
-                    self.x[1] = 0.0;
-                    self.p[(1, 1)] = s.initial_bias_std_mps2.powi(2);
-                }
-                self.x[0] = fix.speed_mps.max(0.0);
-                self.p[(0, 0)] = fix.variance_mps2;
-                self.p[(0, 1)] = 0.0;
-                self.p[(1, 0)] = 0.0;
-                self.anchor = Anchor::HeldSlip;
-            } else if applied.is_none() && self.p[(0, 0)] > fix.variance_mps2 {
-                self.update(fix.speed_mps.max(0.0), fix.variance_mps2);
-            } else {
+            if self.anchor == Anchor::HeldSlip
+                && applied.is_some_and(|last| fix.fit_variance_mps2 >= 0.25 * last)
+            {
                 return;
             }
+            if self.anchor == Anchor::Bounds {
+                // The bounds also moved the bias, which they never measured: back to the prior.
+                self.x[1] = 0.0;
+                self.p[(1, 1)] = s.initial_bias_std_mps2.powi(2);
+            }
+            self.x[0] = fix.speed_mps.max(0.0);
+            self.p[(0, 0)] = fix.variance_mps2;
+            self.p[(0, 1)] = 0.0;
+            self.p[(1, 0)] = 0.0;
+            self.anchor = Anchor::HeldSlip;
             if let Some(w) = self.wheels.get_mut(index) {
                 w.held_slip_applied = Some(fix.fit_variance_mps2);
             }
