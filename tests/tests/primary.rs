@@ -4,8 +4,12 @@
 //! The goals (issue 6) are RMSE ≤ 0.05 m/s on a high-friction stop and ≤ 0.15 m/s on a
 //! low-friction one, with the road unknown to the daemon and the sensor biases of the
 //! simulator's defaults. Measured (`report sweep --seeds 5`): 0.013 m/s mean (0.020 worst
-//! seed) on dry asphalt, 0.041 (0.070) on wet cobblestone. The bounds here are the goals
-//! themselves, which leaves a margin of 2.5× and 2× over the worst seed seen.
+//! seed) on dry asphalt, 0.036 (0.045) on wet cobblestone. The bounds here are the goals
+//! themselves, which leaves a margin of 2.5× and 3× over the worst seed seen.
+//!
+//! `late-join` (no wheel ever rolls free) misses the absolute goal; it is pinned to what the
+//! held-slip fix gives, 1.23 m/s (worst seed 1.235), with a bound of 2 m/s that a start-error
+//! carried through the stop (3.64 m/s without the fix) cannot meet.
 
 use e2e_tests::checks;
 use e2e_tests::logs::read_log;
@@ -50,5 +54,13 @@ fn wet_cobblestone_within_fifteen_centimetres_per_second() {
             e <= 0.15,
             "wet-cobblestone seed {seed}: RMSE {e:.4} m/s > 0.15"
         );
+    }
+}
+
+#[test]
+fn late_join_is_recovered_by_the_held_slip_fix() {
+    for seed in 1..=2 {
+        let e = rmse("late-join", seed);
+        assert!(e <= 2.0, "late-join seed {seed}: RMSE {e:.4} m/s > 2.0");
     }
 }
