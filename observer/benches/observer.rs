@@ -56,6 +56,21 @@ fn fusion(c: &mut Criterion) {
             f.estimate()
         })
     });
+    // Joined mid-stop: no wheel ever trusted, so every braked update also solves its wheel's
+    // held-slip fit (the costliest path).
+    let mut f = SpeedFusion::new(FusionSettings::default());
+    f.update_wheel(0, 80.0, 700.0);
+    let mut omega = 80.0;
+    c.bench_function("fusion_cycle_4_wheels_joined_mid_stop", |b| {
+        b.iter(|| {
+            omega = if omega < 20.0 { 80.0 } else { omega - 0.29 };
+            f.predict(black_box(0.01), black_box(Some(-9.0)));
+            for wheel in 0..4 {
+                f.update_wheel(wheel, black_box(omega), black_box(700.0));
+            }
+            f.estimate()
+        })
+    });
     // Cruising: every wheel trusted, so each update is held back and fused 30 ms later.
     let mut f = SpeedFusion::new(FusionSettings::default());
     let mut t = 0u64;
