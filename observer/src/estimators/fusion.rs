@@ -130,6 +130,17 @@ struct HeldSlipFit {
     last_s: f64,
 }
 
+/// A [`HeldSlipFit`]'s line: `z = intercept + slope · A`.
+#[derive(Debug, Clone, Copy)]
+struct Line {
+    slope: f64,
+    intercept: f64,
+    /// `n·ΣA² − (ΣA)²`.
+    den: f64,
+    /// The scatter about the line, per sample.
+    residual_var: f64,
+}
+
 /// What a [`HeldSlipFit`] says: the speed now and its variance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct HeldSlipFix {
@@ -158,14 +169,25 @@ impl HeldSlipFit {
     /// slip drifting steadily does not: it looks like another held slip with another v₀, which
     /// only the slope's range and the wander term guard against.
     fn holds_slip(&self, noise_var: f64) -> bool {
+        self.line()
+            .is_none_or(|line| line.residual_var <= 4.0 * noise_var)
+    }
+
+    /// The least-squares line, once it has 10 samples and A has moved.
+    fn line(&self) -> Option<Line> {
         let den = self.n * self.aa - self.a * self.a;
         if self.n < 10.0 || den <= 0.0 {
-            return true;
+            return None;
         }
         let slope = (self.n * self.az - self.a * self.z) / den;
         let intercept = (self.z - slope * self.a) / self.n;
         let ssr = (self.zz - intercept * self.z - slope * self.az).max(0.0);
-        ssr / (self.n - 2.0) <= 4.0 * noise_var
+        Some(Line {
+            slope,
+            intercept,
+            den,
+            residual_var: ssr / (self.n - 2.0),
+        })
     }
 
     /// The fix at the last sample, once the fit spans `min_span_s` and the accelerometer
@@ -180,23 +202,19 @@ impl HeldSlipFit {
     ) -> Option<HeldSlipFix> {
         let (t0, a0) = self.start?;
         let span_s = self.last_s - t0;
-        let den = self.n * self.aa - self.a * self.a;
-        if self.n < 10.0 || span_s < min_span_s || den <= 0.0 {
-            return None;
-        }
-        // The accelerometer must have moved by a metre per second or more over the fit.
+        let Line {
+            slope,
+            intercept,
+            den,
+            residual_var: sigma2,
+        } = self.line()?;
+        // The accelerometer's integral must spread by 0.3 m/s (1σ) or more over the fit, or
+        // slope and intercept cannot be told apart.
         let a_spread = (den / (self.n * self.n)).sqrt();
-        if a_spread < 0.3 {
-            return None;
-        }
-        let slope = (self.n * self.az - self.a * self.z) / den;
-        let intercept = (self.z - slope * self.a) / self.n;
         // 1 − λ: a slip between −2 % and 50 %, or the wheel is not holding a slip.
-        if !(0.5..=1.02).contains(&slope) {
+        if span_s < min_span_s || a_spread < 0.3 || !(0.5..=1.02).contains(&slope) {
             return None;
         }
-        let ssr = (self.zz - intercept * self.z - slope * self.az).max(0.0);
-        let sigma2 = ssr / (self.n - 2.0);
         let var_slope = self.n * sigma2 / den;
         let var_intercept = self.aa * sigma2 / den;
         let cov = -self.a * sigma2 / den;
