@@ -368,7 +368,11 @@ where
             }
             armed = deadline;
         }
-        // One item from the stream (waiting), then up to BATCH more that are ready now.
+        // One item from the stream (waiting), then up to BATCH more that are ready now. A due
+        // timer also first takes what is ready: the tick's clock is the last frame's time plus
+        // the time since, so after this process was paused (a loaded or virtual machine) the
+        // frames queued meanwhile, which arrived on time, must be handled before it, or their
+        // wheels would be timed out for the pause.
         let first = tokio::select! {
             biased;
             () = &mut shutdown => {
@@ -376,38 +380,20 @@ where
                 break 'outer;
             }
             () = &mut timer, if armed.is_some() => {
-                let now = Instant::now();
-                if next_tick.is_some_and(|t| t <= now) {
-                    next_tick = Some(now + options.tick);
-                    shell.tick().await?;
-                }
-                if let Some(d) = options.summary_interval {
-                    if next_summary.is_some_and(|t| t <= now) {
-                        next_summary = Some(now + d);
-                        let line = summary_line(shell.pipeline.counters(), &shell.stats);
-                        tracing::info!("{line}");
-                        notifier.status(&line);
-                    }
-                }
-                if let Some(d) = watchdog_every {
-                    if next_watchdog.is_some_and(|t| t <= now) {
-                        next_watchdog = Some(now + d);
-                        notifier.watchdog();
-                    }
-                }
                 armed = None;
-                continue 'outer;
+                None
             }
-            item = frames.next() => item,
+            item = frames.next() => Some(item),
         };
-        let mut item = first;
-        for n in 0..BATCH {
-            if n > 0 {
-                match frames.next().now_or_never() {
-                    Some(next) => item = next,
+        let mut waiting = first;
+        for _ in 0..BATCH {
+            let item = match waiting.take() {
+                Some(item) => item,
+                None => match frames.next().now_or_never() {
+                    Some(next) => next,
                     None => break,
-                }
-            }
+                },
+            };
             match item {
                 None | Some(Ok(None)) => {
                     input_ended = true;
@@ -440,9 +426,28 @@ where
                         }
                         () = tokio::time::sleep(delay) => {}
                     }
-                    continue 'outer;
+                    break;
                 }
                 Some(Err(e)) => return Err(RunError::Receive(e)),
+            }
+        }
+        let now = Instant::now();
+        if next_tick.is_some_and(|t| t <= now) {
+            next_tick = Some(now + options.tick);
+            shell.tick().await?;
+        }
+        if let Some(d) = options.summary_interval {
+            if next_summary.is_some_and(|t| t <= now) {
+                next_summary = Some(now + d);
+                let line = summary_line(shell.pipeline.counters(), &shell.stats);
+                tracing::info!("{line}");
+                notifier.status(&line);
+            }
+        }
+        if let Some(d) = watchdog_every {
+            if next_watchdog.is_some_and(|t| t <= now) {
+                next_watchdog = Some(now + d);
+                notifier.watchdog();
             }
         }
     }

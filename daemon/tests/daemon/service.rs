@@ -79,6 +79,35 @@ async fn runs_in_process_and_reports_a_timeout_on_its_own() {
     assert_eq!(report.stats.frames_sent, 82);
 }
 
+#[tokio::test(start_paused = true)]
+async fn frames_queued_during_a_pause_are_handled_before_the_tick() {
+    // The daemon is paused for 100 ms (a loaded or virtual machine) while the wheels keep
+    // sending on time: when it wakes, its tick is due and the queued frames are waiting. Taken
+    // tick first, its clock (last frame + time since) would time out every wheel.
+    let setup = four_wheels();
+    let (mut ecu_end, daemon_end) = ChannelBus::pair(256);
+    let (src, sink) = daemon_end.split();
+    let (stop, shutdown) = stop_pair();
+    let daemon =
+        tokio::spawn(async move { run(src, sink, &setup, RunOptions::live(None), shutdown).await });
+    let mut ecu = Ecu::new();
+    for k in 0..4 {
+        send_cycle(&mut ecu_end, &mut ecu, T0 + k * 10_000, [80.0; 4]).await;
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    // Ten cycles queue up without the daemon running (no await point yields to it), then the
+    // clock jumps past them.
+    for k in 4..14 {
+        send_cycle(&mut ecu_end, &mut ecu, T0 + k * 10_000, [80.0; 4]).await;
+    }
+    tokio::time::advance(Duration::from_millis(100)).await;
+    tokio::time::sleep(Duration::from_millis(5)).await;
+    stop.send(()).unwrap();
+    let report = daemon.await.unwrap().unwrap();
+    assert_eq!(report.counters.frames_in, 70);
+    assert_eq!(report.counters.wheel_timeouts, 0);
+}
+
 /// A sink that fails with ENOBUFS until `fail_until`, recording each attempt.
 struct FlakySink {
     inner: ChannelSink,
