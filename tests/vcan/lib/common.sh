@@ -86,8 +86,20 @@ no_recorder_drops() {
     fi
 }
 
-# stop_candump: stop the recorder and let it flush.
+# stop_candump: stop the recorder once it has caught up, and let it flush. SIGINT ends candump
+# at once, dropping whatever still waits in its socket's receive queue; on a starved machine
+# that was the last second of a run (seen in the VM: 3,212 of 3,915 input frames recorded). So
+# wait until its file has not grown for 0.6 s (at most 15 s) first.
 stop_candump() {
+    dump_out=/proc/$dump_pid/fd/1
+    last=-1 still=0 n=0
+    while [ "$still" -lt 2 ] && [ "$n" -lt 50 ]; do
+        size=$(stat -L -c %s "$dump_out" 2>/dev/null || echo gone)
+        [ "$size" = gone ] && break
+        if [ "$size" = "$last" ]; then still=$((still + 1)); else still=0; fi
+        last=$size n=$((n + 1))
+        sleep 0.3
+    done
     kill -INT "$dump_pid"
     wait "$dump_pid" 2>/dev/null
 }
