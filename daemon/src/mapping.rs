@@ -69,6 +69,21 @@ pub enum MappingError {
         /// The name.
         message: String,
     },
+    /// `estimator.max_counter_delta` is not below an input's counter modulus, so it could not
+    /// mean what it says: a step of the modulus is a repeat.
+    #[error(
+        "estimator.max_counter_delta = {max_counter_delta}: {message}'s alive counter has \
+         {modulus} values, so at most {} (every step but a repeat)",
+        modulus - 1
+    )]
+    CounterDelta {
+        /// The input message.
+        message: String,
+        /// Its counter's number of values.
+        modulus: u16,
+        /// The configured delta.
+        max_counter_delta: u8,
+    },
     /// An `[e2e.NAME]` table naming unusable counter/checksum signals.
     #[error("e2e.{message}: {source}")]
     E2e {
@@ -444,6 +459,16 @@ impl Mapping {
                 continue;
             };
             let e2e = e2e_of(config, message)?;
+            if let Some(modulus) = e2e.map(|e| e.counter_modulus()) {
+                let max_counter_delta = config.estimator.max_counter_delta;
+                if u16::from(max_counter_delta) >= modulus {
+                    return Err(MappingError::CounterDelta {
+                        message: message.name().to_owned(),
+                        modulus,
+                        max_counter_delta,
+                    });
+                }
+            }
             let is_speed = fields
                 .iter()
                 .any(|f| matches!(f.role, InputRole::WheelSpeed(_)));

@@ -387,21 +387,10 @@ impl Pipeline {
                 name: p.message.name().to_owned(),
                 size: p.message.size(),
                 e2e: p.e2e,
+                // The mapping rejected a delta that does not fit the counter.
                 tracker: p.e2e.map(|e| {
-                    let t = e
-                        .counter_tracker()
-                        .with_max_delta(config.estimator.max_counter_delta);
-                    if t.max_delta() < config.estimator.max_counter_delta {
-                        tracing::warn!(
-                            message = p.message.name(),
-                            modulus = t.modulus(),
-                            max_counter_delta = config.estimator.max_counter_delta,
-                            "max_counter_delta is not below the alive counter's modulus; \
-                             using {} (only a repeated counter is rejected)",
-                            t.max_delta()
-                        );
-                    }
-                    t
+                    e.counter_tracker()
+                        .with_max_delta(config.estimator.max_counter_delta)
                 }),
                 timeout_us: micros(p.timeout),
                 last_seen_us: None,

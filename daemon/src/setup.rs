@@ -140,6 +140,12 @@ impl Setup {
         );
         let _ = writeln!(
             s,
+            "counters:  alive counter steps of 1 to {} accepted (max_counter_delta); a step of k \
+             counts k - 1 frames lost",
+            c.estimator.max_counter_delta
+        );
+        let _ = writeln!(
+            s,
             "bus:       in {}, out {}",
             c.bus,
             c.output_bus.as_ref().unwrap_or(&c.bus)

@@ -202,6 +202,29 @@ fn with_max_counter_delta_1_the_good_frame_after_a_corrupted_one_is_rejected() {
 }
 
 #[test]
+fn a_counter_delta_the_counter_cannot_hold_is_a_setup_error() {
+    // vehicle.dbc's alive counters have 4 bits: 15 accepts every step but a repeat, 16 is
+    // meaningless.
+    let text = |d: u8| {
+        config_text(
+            &["FL", "FR", "RL", "RR"],
+            "",
+            &format!("[estimator]\nmax_counter_delta = {d}\n"),
+        )
+    };
+    let path = systemd_dir().join("test.toml");
+    let config = |d| estimatord::config::Config::from_toml_str(&text(d), &path).unwrap();
+    assert!(estimatord::Setup::from_config(config(15)).is_ok());
+    let err = estimatord::Setup::from_config(config(16))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("max_counter_delta = 16") && err.contains("16 values, so at most 15"),
+        "{err}"
+    );
+}
+
+#[test]
 fn counter_gaps_up_to_the_maximum_are_accepted_and_counted() {
     let tolerant = setup_from(&config_text(
         &["FL", "FR", "RL", "RR"],
