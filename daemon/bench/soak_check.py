@@ -8,7 +8,8 @@ frames it sent, RSS_FILE one VmRSS sample (kB) per line, SUMMARY_LINE the daemon
 counters log line. Exit status 1 on any mismatch.
 
 Wheel timeouts are checked against the gaps longer than SOAK_WHEEL_TIMEOUT_MS (default 50) in
-INPUT_LOG's wheel-speed frames: the injected dropouts, plus any stall of a live sender.
+INPUT_LOG's wheel-speed frames, two wheels per message: the injected dropouts, plus any stall of
+a live sender (which merges with a dropout it falls into).
 The daemon is assumed to run with the default `[estimator] max_counter_delta = 2`; set
 MAX_COUNTER_DELTA in the environment when its config says otherwise. SOAK_END_TIMEOUTS: wheel
 timeouts expected after the last frame (a live daemon outlives its input; 0 for a replay).
@@ -103,10 +104,14 @@ checks = [
      c["counter_lost"], lost),
     ("sna: FR speed + pressure frame per sna cycle", c["sna"], 2 * len(n["sna"])),
     ("dlc / range", c["dlc"] + c["range"], 0),
-    ("bus gaps of the rear wheel speeds > timeout = dropouts + stalls", gaps["1A1"],
-     dropout_events + stalls),
-    (f"wheel timeouts: RL + RR per dropout, all four per stall (+ {end_timeouts} after the "
-     "last frame)", wheel_timeouts, 2 * dropout_events + 4 * stalls + end_timeouts),
+    # A stall during a dropout merges with it into one gap, so the rear gaps lie between the
+    # dropouts and the dropouts plus the stalls; each is checked as a range below.
+    ("bus gaps of the rear wheel speeds > timeout, at least the dropouts", min(gaps["1A1"], dropout_events),
+     dropout_events),
+    ("bus gaps of the rear wheel speeds > timeout, at most dropouts + stalls",
+     min(gaps["1A1"], dropout_events + stalls), gaps["1A1"]),
+    (f"wheel timeouts: two per gap of a wheel-speed message on the bus (+ {end_timeouts} after "
+     "the last frame)", wheel_timeouts, 2 * (gaps["1A0"] + gaps["1A1"]) + end_timeouts),
     ("wheel resumes = timeouts during the run", c["resumes"], wheel_timeouts - end_timeouts),
     ("estimator resets", c["resets"], 0),
 ]
