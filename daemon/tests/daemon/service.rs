@@ -27,6 +27,22 @@ fn stop_pair() -> (
     })
 }
 
+/// The live daemon on four wheels over an in-memory bus: the ECU's end, the stop switch and
+/// the task.
+fn spawn_live_four_wheels() -> (
+    ChannelBus,
+    oneshot::Sender<()>,
+    tokio::task::JoinHandle<Result<estimatord::RunReport, RunError>>,
+) {
+    let setup = four_wheels();
+    let (ecu_end, daemon_end) = ChannelBus::pair(256);
+    let (src, sink) = daemon_end.split();
+    let (stop, shutdown) = stop_pair();
+    let daemon =
+        tokio::spawn(async move { run(src, sink, &setup, RunOptions::live(None), shutdown).await });
+    (ecu_end, stop, daemon)
+}
+
 async fn send_cycle(bus: &mut impl FrameSink, ecu: &mut Ecu, t_us: u64, omega: [f64; 4]) {
     for f in ecu.cycle(omega, [0.0; 4], 0.0) {
         bus.send(Timestamp::from_micros(t_us), &f).await.unwrap();
@@ -35,13 +51,8 @@ async fn send_cycle(bus: &mut impl FrameSink, ecu: &mut Ecu, t_us: u64, omega: [
 
 #[tokio::test(start_paused = true)]
 async fn runs_in_process_and_reports_a_timeout_on_its_own() {
-    let setup = four_wheels();
     let db = db();
-    let (mut ecu_end, daemon_end) = ChannelBus::pair(256);
-    let (src, sink) = daemon_end.split();
-    let (stop, shutdown) = stop_pair();
-    let daemon =
-        tokio::spawn(async move { run(src, sink, &setup, RunOptions::live(None), shutdown).await });
+    let (mut ecu_end, stop, daemon) = spawn_live_four_wheels();
     let mut ecu = Ecu::new();
     for k in 0..10 {
         send_cycle(&mut ecu_end, &mut ecu, T0 + k * 10_000, [80.0; 4]).await;
@@ -84,12 +95,7 @@ async fn frames_queued_during_a_pause_are_handled_before_the_tick() {
     // The daemon is paused for 100 ms (a loaded or virtual machine) while the wheels keep
     // sending on time: when it wakes, its tick is due and the queued frames are waiting. Taken
     // tick first, its clock (last frame + time since) would time out every wheel.
-    let setup = four_wheels();
-    let (mut ecu_end, daemon_end) = ChannelBus::pair(256);
-    let (src, sink) = daemon_end.split();
-    let (stop, shutdown) = stop_pair();
-    let daemon =
-        tokio::spawn(async move { run(src, sink, &setup, RunOptions::live(None), shutdown).await });
+    let (mut ecu_end, stop, daemon) = spawn_live_four_wheels();
     let mut ecu = Ecu::new();
     for k in 0..4 {
         send_cycle(&mut ecu_end, &mut ecu, T0 + k * 10_000, [80.0; 4]).await;

@@ -408,11 +408,25 @@ impl SpeedFusion {
 
     /// Fuses wheel `index`'s speed, given whether its brake is applied (`brake_torque_nm`).
     pub fn update_wheel(&mut self, index: usize, wheel_speed_radps: f64, brake_torque_nm: f64) {
-        if !wheel_speed_radps.is_finite() || !brake_torque_nm.is_finite() {
+        if brake_torque_nm.is_finite() {
+            let braked = brake_torque_nm >= self.settings.unbraked_torque_nm;
+            self.fuse_wheel(index, wheel_speed_radps, braked);
+        }
+    }
+
+    /// Fuses wheel `index`'s speed when its brake state is not known: as a braked wheel's,
+    /// a lower bound that is never trusted.
+    pub fn update_wheel_brake_unknown(&mut self, index: usize, wheel_speed_radps: f64) {
+        self.fuse_wheel(index, wheel_speed_radps, true);
+    }
+
+    fn fuse_wheel(&mut self, index: usize, wheel_speed_radps: f64, braked: bool) {
+        if !wheel_speed_radps.is_finite() {
             return;
         }
         let s = self.settings;
         let z = (wheel_speed_radps * s.wheel_radius_m).max(0.0);
+        let r_noise = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
         let Some(wheel) = self.wheels.get_mut(index) else {
             return;
         };
@@ -420,7 +434,6 @@ impl SpeedFusion {
             .last_time_s
             .map_or(0.0, |t| (self.time_s - t).max(0.0));
         wheel.last_time_s = Some(self.time_s);
-        let braked = brake_torque_nm >= s.unbraked_torque_nm;
         if braked || wheel.stop_s.is_some() {
             // An ABS holds the slip through its short releases; the fit runs on through them.
             let stop_s = wheel.stop_s.map_or(0.0, |t| t + dt);
@@ -429,8 +442,7 @@ impl SpeedFusion {
                 wheel
                     .held_slip
                     .add(self.time_s, self.raw_accel_integral_mps, z);
-                let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2)
-                    + (z * s.held_slip_wander).powi(2);
+                let noise_var = r_noise + (z * s.held_slip_wander).powi(2);
                 if !wheel.held_slip.holds_slip(noise_var) {
                     // Start again from this sample: what came before did not hold one slip.
                     wheel.held_slip = HeldSlipFit::default();
@@ -459,31 +471,27 @@ impl SpeedFusion {
             .slope
             .slope()
             .is_some_and(|rate| rate.abs() < s.max_slip_rate_mps2);
-        let trusted = brake_torque_nm < s.unbraked_torque_nm
-            && wheel.unbraked_for_s >= s.release_settle_s
-            && settled;
+        let trusted = !braked && wheel.unbraked_for_s >= s.release_settle_s && settled;
 
         if !self.initialised {
             // An unbraked wheel rolls nearly free even before it has been seen to settle; a
             // braked one may already hold any slip (joined mid-stop), so v̂ then starts on it as
             // a lower bound.
-            let rolling = !braked;
             self.x = Vector2::new(z, 0.0);
             self.p = Matrix2::new(
-                if rolling { 0.1 } else { 25.0 },
+                if braked { 25.0 } else { 0.1 },
                 0.0,
                 0.0,
                 s.initial_bias_std_mps2.powi(2),
             );
             self.initialised = true;
-            self.anchor = if rolling {
-                Anchor::Wheel
-            } else {
+            self.anchor = if braked {
                 Anchor::Bounds
+            } else {
+                Anchor::Wheel
             };
             return;
         }
-        let r_noise = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
         if trusted {
             let held = Pending {
                 time_s: self.time_s,
@@ -537,13 +545,6 @@ impl SpeedFusion {
                 w.held_slip_applied = Some(fix.fit_variance_mps2);
             }
         }
-    }
-
-    /// Fuses wheel `index`'s speed when its brake state is not known: as a braked wheel's,
-    /// a lower bound that is never trusted.
-    pub fn update_wheel_brake_unknown(&mut self, index: usize, wheel_speed_radps: f64) {
-        let braked_nm = self.settings.unbraked_torque_nm.max(0.0);
-        self.update_wheel(index, wheel_speed_radps, braked_nm);
     }
 
     /// Fuses wheel `index`'s held measurements that have waited `trust_delay_s`.
