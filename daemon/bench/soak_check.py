@@ -70,16 +70,28 @@ log_frames = 0
 # the scenario's dropouts, plus, on a live bus, any stall of the sender or of the machine.
 timeout_us = int(os.environ.get("SOAK_WHEEL_TIMEOUT_MS", "50")) * 1000
 last_us, gaps = {}, {"1A0": 0, "1A1": 0}
+# Every cycle sends the front message once, so the n-th one is cycle n, and a rear frame belongs
+# to the cycle of the front frame before it. A rear gap that ends right after a dropout is that
+# dropout (a stall inside it merges with it); any other is a stall. A stall can cross the timeout
+# on the rear message only, when the pause falls between the two sends of a cycle (live soak run
+# 4: front 48.7 ms, rear 52.1 ms), so the rear stalls are counted on their own.
+dropout_cycles = set(n["dropout"])
+front_cycle, rear_dropout_gaps = 0, 0
 for line in open(log):
     log_frames += 1
     parts = line.split()
     ident = parts[2].split("#", 1)[0] if len(parts) > 2 else ""
     if ident in gaps:
         t_us = round(float(parts[0].strip("()")) * 1e6)
+        if ident == "1A0":
+            front_cycle += 1
         if ident in last_us and t_us - last_us[ident] > timeout_us:
             gaps[ident] += 1
+            if ident == "1A1" and front_cycle - 1 in dropout_cycles:
+                rear_dropout_gaps += 1
         last_us[ident] = t_us
 stalls = gaps["1A0"]
+rear_stalls = gaps["1A1"] - rear_dropout_gaps
 out_frames = sum(1 for _ in open(out))
 rss = [int(x) for x in open(rss_file) if x.strip()]
 
@@ -104,12 +116,8 @@ checks = [
      c["counter_lost"], lost),
     ("sna: FR speed + pressure frame per sna cycle", c["sna"], 2 * len(n["sna"])),
     ("dlc / range", c["dlc"] + c["range"], 0),
-    # A stall during a dropout merges with it into one gap, so the rear gaps lie between the
-    # dropouts and the dropouts plus the stalls; each is checked as a range below.
-    ("bus gaps of the rear wheel speeds > timeout, at least the dropouts", min(gaps["1A1"], dropout_events),
-     dropout_events),
-    ("bus gaps of the rear wheel speeds > timeout, at most dropouts + stalls",
-     min(gaps["1A1"], dropout_events + stalls), gaps["1A1"]),
+    ("bus gaps of the rear wheel speeds > timeout that end a dropout: one per dropout",
+     rear_dropout_gaps, dropout_events),
     (f"wheel timeouts: two per gap of a wheel-speed message on the bus (+ {end_timeouts} after "
      "the last frame)", wheel_timeouts, 2 * (gaps["1A0"] + gaps["1A1"]) + end_timeouts),
     ("wheel resumes = timeouts during the run", c["resumes"], wheel_timeouts - end_timeouts),
@@ -120,8 +128,9 @@ print(f"faults injected (active cycles): bad-checksum {len(n['bad-checksum'])}, 
       f"{len(n['counter-jump'])}, burst {len(n['burst'])} x{copies}, dropout {len(n['dropout'])} "
       f"cycles in {dropout_events} events, sna {len(n['sna'])}")
 print(f"daemon: {summary.split('INFO', 1)[1].strip()}")
-print(f"stalls: {stalls} gaps > {timeout_us // 1000} ms in the front wheel speeds (none are "
-      f"injected: on a live bus, the sender or the machine paused)")
+print(f"stalls (none are injected: on a live bus, the sender or the machine paused): {stalls} "
+      f"gaps > {timeout_us // 1000} ms in the front wheel speeds, {rear_stalls} in the rear ones "
+      f"outside the dropouts")
 ok = True
 for name, got, want in checks:
     good = got == want
