@@ -58,9 +58,6 @@ def runs(hit):
 # the counter, so a run of L bad-checksum cycles makes the next good frame step by L + 1; each
 # counter-jump cycle steps by jump + 1 (and the sequence continues from there).
 jump = faults["counter-jump"].get("jump", 5)
-steps = [(L + 1, 1) for L in runs(n["bad-checksum"])] + [(jump + 1, len(n["counter-jump"]))]
-lost = sum((step - 1) * k for step, k in steps if step <= max_delta)
-skipped = sum(k for step, k in steps if step > max_delta)
 
 c = dict(re.findall(r"(\w+)=(\d+)", summary))
 c = {k: int(v) for k, v in c.items()}
@@ -77,20 +74,51 @@ last_us, gaps = {}, {"1A0": 0, "1A1": 0}
 # 4: front 48.7 ms, rear 52.1 ms), so the rear stalls are counted on their own.
 dropout_cycles = set(n["dropout"])
 front_cycle, rear_dropout_gaps = 0, 0
+# After a message is silent for the input timeout the daemon forgets its counter, so the next
+# frame resyncs whatever it holds. On a live bus a stall can do that just before a counter
+# fault (live soak run 5: a 218 ms pause ahead of a jump), so the step is taken from the log.
+input_timeout_us = int(os.environ.get("SOAK_INPUT_TIMEOUT_MS", "50")) * 1000
+jump_cycles, bad_cycles = set(n["counter-jump"]), set(n["bad-checksum"])
+bad_run_ends = {k for k in bad_cycles if k + 1 not in bad_cycles}
+last_good_front_us, last_pressure_us, run_len = None, None, 0
+steps = []  # (counter step, frames) of every fault frame the daemon classifies
+resyncs = 0
 for line in open(log):
     log_frames += 1
     parts = line.split()
     ident = parts[2].split("#", 1)[0] if len(parts) > 2 else ""
-    if ident in gaps:
+    if ident in ("1A0", "1A1", "1B0"):
         t_us = round(float(parts[0].strip("()")) * 1e6)
         if ident == "1A0":
             front_cycle += 1
+            if front_cycle in bad_cycles:
+                run_len += 1
+            else:
+                if run_len and front_cycle - 1 in bad_run_ends:
+                    silent = (last_good_front_us is not None
+                              and t_us - last_good_front_us > input_timeout_us)
+                    if silent:
+                        resyncs += 1
+                    else:
+                        steps.append((run_len + 1, 1))
+                run_len = 0
+                last_good_front_us = t_us
+        elif ident == "1B0":
+            if front_cycle in jump_cycles:
+                if last_pressure_us is not None and t_us - last_pressure_us > input_timeout_us:
+                    resyncs += 1
+                else:
+                    steps.append((jump + 1, 1))
+            last_pressure_us = t_us
+            continue
         if ident in last_us and t_us - last_us[ident] > timeout_us:
             gaps[ident] += 1
             if ident == "1A1" and front_cycle - 1 in dropout_cycles:
                 rear_dropout_gaps += 1
         last_us[ident] = t_us
 stalls = gaps["1A0"]
+lost = sum((step - 1) * k for step, k in steps if step <= max_delta)
+skipped = sum(k for step, k in steps if step > max_delta)
 rear_stalls = gaps["1A1"] - rear_dropout_gaps
 out_frames = sum(1 for _ in open(out))
 rss = [int(x) for x in open(rss_file) if x.strip()]
@@ -128,6 +156,8 @@ print(f"faults injected (active cycles): bad-checksum {len(n['bad-checksum'])}, 
       f"{len(n['counter-jump'])}, burst {len(n['burst'])} x{copies}, dropout {len(n['dropout'])} "
       f"cycles in {dropout_events} events, sna {len(n['sna'])}")
 print(f"daemon: {summary.split('INFO', 1)[1].strip()}")
+print(f"counter faults after a silence > {input_timeout_us // 1000} ms (resynced, not "
+      f"classified): {resyncs}")
 print(f"stalls (none are injected: on a live bus, the sender or the machine paused): {stalls} "
       f"gaps > {timeout_us // 1000} ms in the front wheel speeds, {rear_stalls} in the rear ones "
       f"outside the dropouts")
