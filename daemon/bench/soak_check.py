@@ -9,7 +9,8 @@ counters log line. Exit status 1 on any mismatch.
 
 Wheel timeouts are checked against the gaps longer than SOAK_WHEEL_TIMEOUT_MS (default 50) in
 INPUT_LOG's wheel-speed frames, two wheels per message: the injected dropouts, plus any stall of
-a live sender (which merges with a dropout it falls into).
+a live sender (which merges with a dropout it falls into). A counter fault that follows a
+silence of its message longer than SOAK_INPUT_TIMEOUT_MS (default 50) is expected to resync.
 The daemon is assumed to run with the default `[estimator] max_counter_delta = 2`; set
 MAX_COUNTER_DELTA in the environment when its config says otherwise. SOAK_END_TIMEOUTS: wheel
 timeouts expected after the last frame (a live daemon outlives its input; 0 for a replay).
