@@ -44,16 +44,6 @@ max_delta = int(os.environ.get("MAX_COUNTER_DELTA", "2"))
 # A live daemon outlives its input: every wheel times out once after the last frame.
 end_timeouts = int(os.environ.get("SOAK_END_TIMEOUTS", "0"))
 
-def runs(hit):
-    """Lengths of the runs of consecutive cycles in a sorted cycle list."""
-    out = []
-    for i, k in enumerate(hit):
-        if i > 0 and hit[i - 1] == k - 1:
-            out[-1] += 1
-        else:
-            out.append(1)
-    return out
-
 # The daemon accepts an alive-counter step up to max_delta (the frames in between count as
 # counter_lost) and rejects a larger one as counter_skipped. A corrupted frame does not advance
 # the counter, so a run of L bad-checksum cycles makes the next good frame step by L + 1; each
@@ -80,46 +70,47 @@ front_cycle, rear_dropout_gaps = 0, 0
 # fault (live soak run 5: a 218 ms pause ahead of a jump), so the step is taken from the log.
 input_timeout_us = int(os.environ.get("SOAK_INPUT_TIMEOUT_MS", "50")) * 1000
 jump_cycles, bad_cycles = set(n["counter-jump"]), set(n["bad-checksum"])
-bad_run_ends = {k for k in bad_cycles if k + 1 not in bad_cycles}
-last_good_front_us, last_pressure_us, run_len = None, None, 0
-steps = []  # (counter step, frames) of every fault frame the daemon classifies
+last_good_front_us, last_pressure_us, bad_run = None, None, 0
+steps = []  # the counter step of every fault frame the daemon classifies
 resyncs = 0
+
+def step_or_resync(step, last_seen_us, t_us):
+    """Records a counter fault's step, or a resync when its message was silent before it."""
+    global resyncs
+    if last_seen_us is not None and t_us - last_seen_us > input_timeout_us:
+        resyncs += 1
+    else:
+        steps.append(step)
+
 for line in open(log):
     log_frames += 1
     parts = line.split()
     ident = parts[2].split("#", 1)[0] if len(parts) > 2 else ""
     if ident in ("1A0", "1A1", "1B0"):
         t_us = round(float(parts[0].strip("()")) * 1e6)
+        if ident == "1B0":
+            if front_cycle in jump_cycles:
+                step_or_resync(jump + 1, last_pressure_us, t_us)
+            last_pressure_us = t_us
+            continue
         if ident == "1A0":
             front_cycle += 1
             if front_cycle in bad_cycles:
-                run_len += 1
+                bad_run += 1
             else:
-                if run_len and front_cycle - 1 in bad_run_ends:
-                    silent = (last_good_front_us is not None
-                              and t_us - last_good_front_us > input_timeout_us)
-                    if silent:
-                        resyncs += 1
-                    else:
-                        steps.append((run_len + 1, 1))
-                run_len = 0
+                # The first good frame after a run of bad ones carries the counter step.
+                if bad_run:
+                    step_or_resync(bad_run + 1, last_good_front_us, t_us)
+                bad_run = 0
                 last_good_front_us = t_us
-        elif ident == "1B0":
-            if front_cycle in jump_cycles:
-                if last_pressure_us is not None and t_us - last_pressure_us > input_timeout_us:
-                    resyncs += 1
-                else:
-                    steps.append((jump + 1, 1))
-            last_pressure_us = t_us
-            continue
         if ident in last_us and t_us - last_us[ident] > timeout_us:
             gaps[ident] += 1
             if ident == "1A1" and front_cycle - 1 in dropout_cycles:
                 rear_dropout_gaps += 1
         last_us[ident] = t_us
 stalls = gaps["1A0"]
-lost = sum((step - 1) * k for step, k in steps if step <= max_delta)
-skipped = sum(k for step, k in steps if step > max_delta)
+lost = sum(step - 1 for step in steps if step <= max_delta)
+skipped = sum(1 for step in steps if step > max_delta)
 rear_stalls = gaps["1A1"] - rear_dropout_gaps
 out_frames = sum(1 for _ in open(out))
 rss = [int(x) for x in open(rss_file) if x.strip()]
