@@ -44,8 +44,8 @@ use canbus::{CanId, Frame, Timestamp};
 use dbc::{CounterStatus, DecodeError, E2e, E2eError, Signal};
 use observer::Gains;
 use observer::estimators::{
-    AnyEstimator, BrakeArmed, Estimate, Estimator, EstimatorKind, FusionSettings, Measurement,
-    Mode, SpeedFusion,
+    AnyEstimator, Brake, BrakeArmed, Estimate, Estimator, EstimatorKind, FusionSettings,
+    Measurement, Mode, SpeedFusion,
 };
 use observer::slip::slip;
 
@@ -330,6 +330,8 @@ pub struct Pipeline {
     /// The accelerometer is configured (else the filter runs on the wheels alone).
     has_accel: bool,
     wheel_radius_m: f64,
+    /// Brake torque at or above which a wheel counts as braked, N·m.
+    braked_torque_nm: f64,
     min_speed_mps: f64,
     primary: EstimatorKind,
     counters: Counters,
@@ -448,6 +450,7 @@ impl Pipeline {
             clock_us: 0,
             has_accel: mapping.accel.is_some(),
             wheel_radius_m: config.vehicle.wheel_radius_m,
+            braked_torque_nm: config.estimator.braked_torque_nm,
             min_speed_mps: gains.envelope.speed_min_mps,
             primary: config.estimator.primary,
             counters: Counters::default(),
@@ -782,18 +785,17 @@ impl Pipeline {
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
                 step_wheel(wheel, now_us, *omega, accel, &mut self.counters);
-                if wheel.last_pressure_us.is_none() || wheel.pressure_timed_out {
-                    // Taking an unknown pressure for zero would trust a wheel that may be
-                    // slipping (the daemon joined mid-stop, or the pressure went silent).
-                    self.speed_fusion
-                        .update_wheel_brake_unknown(*w, wheel.omega_radps);
+                // Taking an unknown pressure for zero would trust a wheel that may be
+                // slipping (the daemon joined mid-stop, or the pressure went silent).
+                let brake = if wheel.last_pressure_us.is_none() || wheel.pressure_timed_out {
+                    Brake::Unknown
+                } else if wheel.brake_gain_nm_per_bar * wheel.pressure_bar >= self.braked_torque_nm
+                {
+                    Brake::Applied
                 } else {
-                    self.speed_fusion.update_wheel(
-                        *w,
-                        wheel.omega_radps,
-                        wheel.brake_gain_nm_per_bar * wheel.pressure_bar,
-                    );
-                }
+                    Brake::Released
+                };
+                self.speed_fusion.update_wheel(*w, wheel.omega_radps, brake);
             }
         }
         if self.accel_timed_out && self.wheels.iter().all(|w| !w.valid) {

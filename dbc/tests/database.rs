@@ -24,6 +24,7 @@ const REQUIRED: &[(&str, &str)] = &[
     ("LongAccel", "m/s2"),
     ("VehicleSpeed", "m/s"),
     ("VehicleSpeedValid", ""),
+    ("VehicleSpeedStdDev", "m/s"),
     ("CornerSpeed_FL", "m/s"),
     ("CornerSpeed_FR", "m/s"),
     ("CornerSpeed_RL", "m/s"),

@@ -41,9 +41,9 @@ fn steps(c: &mut Criterion) {
 }
 
 fn fusion(c: &mut Criterion) {
-    use observer::estimators::{FusionSettings, SpeedFusion};
+    use observer::estimators::{Brake, FusionSettings, SpeedFusion};
     let mut f = SpeedFusion::new(FusionSettings::default());
-    f.update_wheel(0, 100.0, 0.0);
+    f.update_wheel(0, 100.0, Brake::Released);
     let mut omega = 100.0;
     // One sample of a four-wheel car: a prediction and four wheel updates.
     c.bench_function("fusion_cycle_4_wheels", |b| {
@@ -51,7 +51,7 @@ fn fusion(c: &mut Criterion) {
             omega = if omega < 20.0 { 100.0 } else { omega - 0.3 };
             f.predict(black_box(0.01), black_box(Some(-9.0)));
             for wheel in 0..4 {
-                f.update_wheel(wheel, black_box(omega), black_box(700.0));
+                f.update_wheel(wheel, black_box(omega), Brake::Applied);
             }
             f.estimate()
         })
@@ -59,14 +59,14 @@ fn fusion(c: &mut Criterion) {
     // Joined mid-stop: no wheel ever trusted, so every braked update also solves its wheel's
     // held-slip fit (the costliest path).
     let mut f = SpeedFusion::new(FusionSettings::default());
-    f.update_wheel(0, 80.0, 700.0);
+    f.update_wheel(0, 80.0, Brake::Applied);
     let mut omega = 80.0;
     c.bench_function("fusion_cycle_4_wheels_joined_mid_stop", |b| {
         b.iter(|| {
             omega = if omega < 20.0 { 80.0 } else { omega - 0.29 };
             f.predict(black_box(0.01), black_box(Some(-9.0)));
             for wheel in 0..4 {
-                f.update_wheel(wheel, black_box(omega), black_box(700.0));
+                f.update_wheel(wheel, black_box(omega), Brake::Applied);
             }
             f.estimate()
         })
@@ -80,7 +80,7 @@ fn fusion(c: &mut Criterion) {
             let omega = 100.0 + 0.01 * (t % 7) as f64;
             f.predict(black_box(0.01), black_box(Some(0.05)));
             for wheel in 0..4 {
-                f.update_wheel(wheel, black_box(omega), black_box(0.0));
+                f.update_wheel(wheel, black_box(omega), Brake::Released);
             }
             f.estimate()
         })

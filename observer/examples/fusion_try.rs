@@ -22,11 +22,12 @@ fn main() {
                 for x in &s {
                     f.predict(x.time_s - last, x.measurement.long_accel_mps2);
                     last = x.time_s;
-                    f.update_wheel(
-                        0,
-                        x.measurement.wheel_speed_radps,
-                        x.measurement.brake_torque_nm,
-                    );
+                    let brake = if x.measurement.brake_torque_nm >= 30.0 {
+                        Brake::Applied
+                    } else {
+                        Brake::Released
+                    };
+                    f.update_wheel(0, x.measurement.wheel_speed_radps, brake);
                     if x.time_s >= 0.0
                         && !printed
                         && cruise > 0.0

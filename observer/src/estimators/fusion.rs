@@ -73,6 +73,78 @@ pub struct FusionSettings {
     /// Held-slip fix: how far the ABS's mean slip may wander over the fit (1σ); it sets the
     /// fix's model error, `v · wander / (1 − λ)`.
     pub held_slip_wander: f64,
+    /// `VehicleSpeedValid` needs the speed's 1σ at or below this, m/s.
+    pub valid_max_stddev_mps: f64,
+}
+
+/// What the fusion knows of one wheel's brake.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Brake {
+    /// Not braked: the wheel may roll freely.
+    Released,
+    /// Braked: the wheel may slip, so it only bounds the speed from below.
+    Applied,
+    /// Not known (pressure not yet seen, or timed out): treated as applied, since taking an
+    /// unknown brake for released would trust a wheel that may slip.
+    Unknown,
+}
+
+/// A setting outside its meaningful range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("fusion setting {name} = {value}: {expected}")]
+pub struct FusionSettingsError {
+    /// The setting's field name.
+    pub name: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// What it must be.
+    pub expected: &'static str,
+}
+
+impl FusionSettings {
+    /// Checks every setting's range.
+    pub fn validate(&self) -> Result<(), FusionSettingsError> {
+        let positive = [
+            ("wheel_radius_m", self.wheel_radius_m),
+            ("accel_sample_period_s", self.accel_sample_period_s),
+            ("initial_bias_std_mps2", self.initial_bias_std_mps2),
+            ("wheel_speed_std_radps", self.wheel_speed_std_radps),
+            ("max_slip_rate_mps2", self.max_slip_rate_mps2),
+            ("slip_rate_tau_s", self.slip_rate_tau_s),
+            ("max_accel_bias_mps2", self.max_accel_bias_mps2),
+            ("held_slip_min_span_s", self.held_slip_min_span_s),
+            ("valid_max_stddev_mps", self.valid_max_stddev_mps),
+        ];
+        let non_negative = [
+            ("accel_noise_std_mps2", self.accel_noise_std_mps2),
+            ("bias_walk_mps2_per_sqrt_s", self.bias_walk_mps2_per_sqrt_s),
+            ("free_rolling_slip_std", self.free_rolling_slip_std),
+            ("unbraked_torque_nm", self.unbraked_torque_nm),
+            ("release_settle_s", self.release_settle_s),
+            ("trust_delay_s", self.trust_delay_s),
+            ("held_slip_settle_s", self.held_slip_settle_s),
+            ("held_slip_wander", self.held_slip_wander),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(FusionSettingsError {
+                    name,
+                    value,
+                    expected: "a finite number > 0",
+                });
+            }
+        }
+        for (name, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(FusionSettingsError {
+                    name,
+                    value,
+                    expected: "a finite number ≥ 0",
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for FusionSettings {
@@ -94,6 +166,7 @@ impl Default for FusionSettings {
             held_slip_settle_s: 0.05,
             held_slip_min_span_s: 0.1,
             held_slip_wander: 0.01,
+            valid_max_stddev_mps: 0.3,
         }
     }
 }
@@ -109,6 +182,9 @@ pub struct FusionEstimate {
     pub accel_bias_mps2: f64,
     /// False until the first wheel measurement initialised the filter.
     pub initialised: bool,
+    /// Whether the speed may be trusted: initialised, σ within `valid_max_stddev_mps`, and the
+    /// filter's consistency checks pass.
+    pub valid: bool,
 }
 
 /// How many standard deviations a braked wheel must exceed v̂ by before it lifts it.
@@ -376,6 +452,8 @@ impl SpeedFusion {
             speed_std_mps: self.p[(0, 0)].max(0.0).sqrt(),
             accel_bias_mps2: self.x[1],
             initialised: self.initialised,
+            valid: self.initialised
+                && self.p[(0, 0)].max(0.0).sqrt() <= self.settings.valid_max_stddev_mps,
         }
     }
 
@@ -406,18 +484,9 @@ impl SpeedFusion {
         }
     }
 
-    /// Fuses wheel `index`'s speed, given whether its brake is applied (`brake_torque_nm`).
-    pub fn update_wheel(&mut self, index: usize, wheel_speed_radps: f64, brake_torque_nm: f64) {
-        if brake_torque_nm.is_finite() {
-            let braked = brake_torque_nm >= self.settings.unbraked_torque_nm;
-            self.fuse_wheel(index, wheel_speed_radps, braked);
-        }
-    }
-
-    /// Fuses wheel `index`'s speed when its brake state is not known: as a braked wheel's,
-    /// a lower bound that is never trusted.
-    pub fn update_wheel_brake_unknown(&mut self, index: usize, wheel_speed_radps: f64) {
-        self.fuse_wheel(index, wheel_speed_radps, true);
+    /// Fuses wheel `index`'s speed, given what is known of its brake.
+    pub fn update_wheel(&mut self, index: usize, wheel_speed_radps: f64, brake: Brake) {
+        self.fuse_wheel(index, wheel_speed_radps, brake != Brake::Released);
     }
 
     fn fuse_wheel(&mut self, index: usize, wheel_speed_radps: f64, braked: bool) {
@@ -595,6 +664,15 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    /// The brake state a torque stands for, at the default threshold.
+    fn brake(torque_nm: f64) -> Brake {
+        if torque_nm >= FusionSettings::default().unbraked_torque_nm {
+            Brake::Applied
+        } else {
+            Brake::Released
+        }
+    }
+
     #[test]
     fn learns_the_bias_while_cruising_then_integrates_through_a_stop() {
         let mut f = SpeedFusion::new(FusionSettings::default());
@@ -603,14 +681,14 @@ mod tests {
         // 2 s of cruising, unbraked wheels at ω = v/R, accelerometer reads only its bias.
         for _ in 0..200 {
             f.predict(dt, Some(bias));
-            f.update_wheel(0, v / 0.25, 0.0);
+            f.update_wheel(0, v / 0.25, brake(0.0));
         }
         assert!((f.estimate().accel_bias_mps2 - bias).abs() < 0.02);
         // A 3 s stop at −9 m/s² with the wheel at 20 % slip: only the accelerometer counts.
         for _ in 0..300 {
             v -= 9.0 * dt;
             f.predict(dt, Some(-9.0 + bias));
-            f.update_wheel(0, 0.8 * v / 0.25, 800.0);
+            f.update_wheel(0, 0.8 * v / 0.25, brake(800.0));
         }
         let e = f.estimate();
         assert!((e.speed_mps - v).abs() < 0.06, "{} vs {v}", e.speed_mps);
@@ -627,12 +705,12 @@ mod tests {
             });
             for _ in 0..200 {
                 f.predict(0.01, Some(0.0));
-                f.update_wheel(0, 30.0 / 0.25, 0.0);
+                f.update_wheel(0, 30.0 / 0.25, brake(0.0));
             }
             f.predict(0.01, Some(0.0));
-            f.update_wheel(0, 29.7 / 0.25, 20.0);
+            f.update_wheel(0, 29.7 / 0.25, brake(20.0));
             f.predict(0.01, Some(0.0));
-            f.update_wheel(0, 29.0 / 0.25, 900.0);
+            f.update_wheel(0, 29.0 / 0.25, brake(900.0));
             f.estimate().speed_mps
         };
         let at_once = run(0.0);
@@ -650,7 +728,7 @@ mod tests {
         for _ in 0..300 {
             v -= 0.01;
             f.predict(0.01, Some(-1.0));
-            f.update_wheel(0, v / 0.25, 0.0);
+            f.update_wheel(0, v / 0.25, brake(0.0));
         }
         assert!(
             (f.estimate().speed_mps - v).abs() < 0.01,
@@ -662,14 +740,14 @@ mod tests {
     #[test]
     fn a_braked_wheel_is_a_lower_bound_only() {
         let mut f = SpeedFusion::new(FusionSettings::default());
-        f.update_wheel(0, 80.0, 500.0);
+        f.update_wheel(0, 80.0, brake(500.0));
         let v0 = f.estimate().speed_mps;
         // Slower braked wheel: no pull down.
         f.predict(0.01, Some(0.0));
-        f.update_wheel(0, 60.0, 500.0);
+        f.update_wheel(0, 60.0, brake(500.0));
         assert_eq!(f.estimate().speed_mps, v0);
         // Faster wheel: the estimate rises to it.
-        f.update_wheel(0, 100.0, 500.0);
+        f.update_wheel(0, 100.0, brake(500.0));
         assert!(f.estimate().speed_mps > v0);
     }
 
@@ -679,12 +757,12 @@ mod tests {
         // starts 6 m/s low, and the accelerometer's 0.05 m/s² bias was never learnt.
         let mut f = SpeedFusion::new(FusionSettings::default());
         let (mut v, dt, bias) = (30.0, 0.01, 0.05);
-        f.update_wheel(0, 0.8 * v / 0.25, 900.0);
+        f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
         assert!((f.estimate().speed_mps - v).abs() > 5.0);
         for _ in 0..150 {
             v -= 9.0 * dt;
             f.predict(dt, Some(-9.0 + bias));
-            f.update_wheel(0, 0.8 * v / 0.25, 900.0);
+            f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
         }
         // The bias tilts the fit: v₀·b/|a| ≈ 0.17 m/s, plus b·t since.
         let e = f.estimate();
@@ -716,11 +794,11 @@ mod tests {
         // replace it.
         let mut f = SpeedFusion::new(FusionSettings::default());
         let (mut v, dt, bias) = (30.0, 0.01, 0.3);
-        f.update_wheel(0, v / 0.25, 0.0);
+        f.update_wheel(0, v / 0.25, brake(0.0));
         for _ in 0..150 {
             v -= 9.0 * dt;
             f.predict(dt, Some(-9.0 + bias));
-            f.update_wheel(0, 0.8 * v / 0.25, 900.0);
+            f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
         }
         // Integrating the bias alone: 0.3 · 1.5 = 0.45 m/s. A fix would add v₀·b/|a| ≈ 1 m/s.
         let e = f.estimate();
@@ -736,7 +814,7 @@ mod tests {
             let mut f = SpeedFusion::new(FusionSettings::default());
             for (dt, a, wheel, omega, torque) in steps {
                 f.predict(dt, a);
-                f.update_wheel(wheel, omega, torque);
+                f.update_wheel(wheel, omega, brake(torque));
                 let e = f.estimate();
                 prop_assert!(e.speed_mps.is_finite() && e.speed_std_mps.is_finite() && e.accel_bias_mps2.is_finite());
                 prop_assert!(e.speed_mps >= 0.0);

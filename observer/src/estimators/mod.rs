@@ -59,7 +59,7 @@ use serde::{Deserialize, Serialize};
 
 pub use armed::BrakeArmed;
 pub use ekf::{Ekf, EkfNoise};
-pub use fusion::{FusionEstimate, FusionSettings, SpeedFusion};
+pub use fusion::{Brake, FusionEstimate, FusionSettings, FusionSettingsError, SpeedFusion};
 pub use fuzzy::FuzzyObserver;
 pub use linear::LinearObserver;
 pub use nonlinear::{NonlinearObserver, NonlinearSchedule};
