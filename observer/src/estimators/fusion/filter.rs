@@ -1,0 +1,185 @@
+//! The Kalman filter on `x = [v, b]`: body speed and accelerometer bias, `v' = a_m − b`.
+//!
+//! It knows nothing of wheels or brakes: it is propagated with an acceleration and takes
+//! measurements of v, each with its variance, through one gated update, plus the one-sided
+//! update of a lower bound.
+
+use nalgebra::{Matrix2, Vector2};
+
+/// What a gated update did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Gate {
+    /// Fused.
+    Applied,
+    /// Its normalised innovation squared exceeded the gate: not fused.
+    Rejected,
+}
+
+/// The filter's state and covariance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Filter {
+    pub x: Vector2<f64>,
+    pub p: Matrix2<f64>,
+}
+
+impl Filter {
+    /// Starts at `speed_mps` (variance `speed_var`) with a zero bias of variance `bias_var`.
+    pub fn new(speed_mps: f64, speed_var: f64, bias_var: f64) -> Self {
+        Self {
+            x: Vector2::new(speed_mps, 0.0),
+            p: Matrix2::new(speed_var, 0.0, 0.0, bias_var),
+        }
+    }
+
+    pub fn speed(&self) -> f64 {
+        self.x[0]
+    }
+
+    pub fn speed_var(&self) -> f64 {
+        self.p[(0, 0)].max(0.0)
+    }
+
+    pub fn bias(&self) -> f64 {
+        self.x[1]
+    }
+
+    pub fn bias_var(&self) -> f64 {
+        self.p[(1, 1)].max(0.0)
+    }
+
+    /// Propagates by `dt` with acceleration `accel` (bias-corrected by the state when
+    /// `through_bias`), adding `q_v` to v's variance and `q_b` to b's.
+    pub fn predict(&mut self, dt: f64, accel: f64, through_bias: bool, q_v: f64, q_b: f64) {
+        if through_bias {
+            self.x[0] += (accel - self.x[1]) * dt;
+            let f = Matrix2::new(1.0, -dt, 0.0, 1.0);
+            self.p = f * self.p * f.transpose();
+        } else {
+            self.x[0] += accel * dt;
+        }
+        self.x[0] = self.x[0].max(0.0);
+        self.p[(0, 0)] += q_v;
+        self.p[(1, 1)] += q_b;
+    }
+
+    /// Adds `var` to the bias's variance (its uncertainty grew).
+    pub fn widen_bias(&mut self, var: f64) {
+        self.p[(1, 1)] += var;
+    }
+
+    /// Adds `var` to the speed's variance.
+    pub fn widen_speed(&mut self, var: f64) {
+        self.p[(0, 0)] += var;
+    }
+
+    /// The normalised innovation squared of a measurement `z` of v with variance `r`.
+    pub fn nis(&self, z: f64, r: f64) -> f64 {
+        let s = self.speed_var() + r;
+        (z - self.x[0]).powi(2) / s.max(f64::MIN_POSITIVE)
+    }
+
+    /// Fuses a measurement `z` of v with variance `r` if its NIS is within `gate`.
+    pub fn update(&mut self, z: f64, r: f64, gate: f64, max_bias: f64) -> Gate {
+        if !(self.nis(z, r) <= gate) {
+            return Gate::Rejected;
+        }
+        self.apply(z, r, max_bias);
+        Gate::Applied
+    }
+
+    fn apply(&mut self, z: f64, r: f64, max_bias: f64) {
+        let s = self.p[(0, 0)] + r;
+        if !(s.is_finite() && s > 0.0) {
+            return;
+        }
+        let k = Vector2::new(self.p[(0, 0)], self.p[(1, 0)]) / s;
+        self.x += k * (z - self.x[0]);
+        self.x[1] = self.x[1].clamp(-max_bias, max_bias);
+        // Joseph form: stays symmetric and positive.
+        let i_kh = Matrix2::new(1.0 - k[0], 0.0, -k[1], 1.0);
+        self.p = i_kh * self.p * i_kh.transpose() + k * k.transpose() * r;
+        self.p = 0.5 * (self.p + self.p.transpose());
+    }
+
+    /// A lower bound: `v ≥ z`, the bound read with noise of variance `r`. Applied only when
+    /// violated (`v̂ < z`), as the moments of the prior truncated at the bound: the mean
+    /// moves above it by about 0.8σ and the variance shrinks, without claiming that v *is*
+    /// the bound. A bound v̂ already satisfies says nothing new: every braked sample bounds
+    /// the same slip, and applying them all would count one fact a hundred times a second.
+    /// Returns whether it applied.
+    pub fn bound(&mut self, z: f64, r: f64, max_bias: f64) -> bool {
+        let s = self.p[(0, 0)] + r;
+        if !(s.is_finite() && s > 0.0) || z <= self.x[0] {
+            return false;
+        }
+        let sd = s.sqrt();
+        let alpha = (z - self.x[0]) / sd;
+        let lambda = inverse_mills(alpha);
+        let delta = (lambda * (lambda - alpha)).clamp(0.0, 1.0);
+        let g = Vector2::new(self.p[(0, 0)], self.p[(1, 0)]) / sd;
+        self.x += g * lambda;
+        self.x[1] = self.x[1].clamp(-max_bias, max_bias);
+        self.p -= g * g.transpose() * delta;
+        self.p = 0.5 * (self.p + self.p.transpose());
+        self.p[(0, 0)] = self.p[(0, 0)].max(1e-9);
+        self.p[(1, 1)] = self.p[(1, 1)].max(1e-12);
+        true
+    }
+
+    /// The posterior of v if `z` (variance `r`) were fused, without fusing it.
+    pub fn fused_with(&self, z: f64, r: f64) -> (f64, f64) {
+        let p = self.speed_var();
+        let s = p + r;
+        if !(s.is_finite() && s > 0.0) {
+            return (self.x[0], p);
+        }
+        (self.x[0] + p / s * (z - self.x[0]), p * r / s)
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.x.iter().chain(self.p.iter()).all(|v| v.is_finite())
+    }
+}
+
+/// φ(α)/(1 − Φ(α)) for the standard normal: the mean of a unit Gaussian truncated below α.
+fn inverse_mills(alpha: f64) -> f64 {
+    // For large α the ratio tends to α (+1/α); the erfc form loses precision there.
+    if alpha > 8.0 {
+        return alpha + 1.0 / alpha;
+    }
+    let pdf = (-0.5 * alpha * alpha).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    let tail = 0.5 * libm::erfc(alpha / std::f64::consts::SQRT_2);
+    pdf / tail.max(f64::MIN_POSITIVE)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_truncated_mean_matches_the_normal_tables() {
+        // E[X | X > 0] = φ(0)/0.5 = 0.7979; E[X | X > 1] = 1.5251.
+        assert!((inverse_mills(0.0) - 0.797_885).abs() < 1e-5);
+        assert!((inverse_mills(1.0) - 1.525_135).abs() < 1e-5);
+        assert!((inverse_mills(10.0) - 10.1).abs() < 0.01);
+    }
+
+    #[test]
+    fn a_violated_bound_lifts_the_mean_above_it_and_a_met_one_does_nothing() {
+        let mut f = Filter::new(20.0, 1.0, 0.01);
+        assert!(!f.bound(19.0, 0.01, 1.0));
+        assert_eq!(f.speed(), 20.0);
+        assert!(f.bound(22.0, 0.01, 1.0));
+        assert!(f.speed() > 22.0 && f.speed() < 23.0, "{}", f.speed());
+        assert!(f.speed_var() < 1.0 && f.speed_var() > 0.0);
+    }
+
+    #[test]
+    fn the_gate_rejects_an_outlier() {
+        let mut f = Filter::new(20.0, 0.01, 0.01);
+        assert_eq!(f.update(25.0, 0.01, 16.0, 1.0), Gate::Rejected);
+        assert_eq!(f.speed(), 20.0);
+        assert_eq!(f.update(20.1, 0.01, 16.0, 1.0), Gate::Applied);
+        assert!((f.speed() - 20.05).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,213 @@
+//! The held-slip fit: the speed from a braked wheel whose slip an ABS holds still.
+//!
+//! While the slip holds, `R·ω = (1 − λ)·(v₀ + A)`, with `A` the bias-corrected accelerometer
+//! integral since the fit began. A least-squares line of R·ω on A has slope `s = 1 − λ`, and
+//! the speed now is `z̄/s + (A − Ā)` (the line's mean point carried to now). Its variance is
+//! what the fit can honestly claim:
+//! - the scatter about the line, per independent sample (the ABS's cycle correlates the
+//!   residuals, so a sample counts for `correlation / period` of one);
+//! - the slope's error, which reaches the speed as `v̄·Δs/s`: the regression's own, and the
+//!   tilt a drifting slip gives, `drift·v̄/ΔA`, which no sample count removes (at a small slip
+//!   and a short fit, this is metres per second);
+//! - the accelerometer bias not yet known, `Δb`, which tilts the line so that the speed is off
+//!   by `Δb·v/|ā|`.
+
+/// Sums of a braked wheel's R·ω (z) on the accelerometer integral A, from the fit's start.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct HeldSlipFit {
+    n: f64,
+    a: f64,
+    aa: f64,
+    z: f64,
+    az: f64,
+    zz: f64,
+    /// Time and integral of the first sample.
+    start: Option<(f64, f64)>,
+    /// Time of the last sample.
+    last_s: f64,
+}
+
+/// The least-squares line about its mean point.
+#[derive(Debug, Clone, Copy)]
+struct Line {
+    slope: f64,
+    mean_a: f64,
+    mean_z: f64,
+    /// `Σ(A − Ā)²`.
+    sxx: f64,
+    /// The scatter about the line, per sample.
+    residual_var: f64,
+}
+
+/// What the fit says of the speed now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct HeldSlipFix {
+    /// The speed at the last sample's integral, m/s.
+    pub speed_mps: f64,
+    /// Its variance, m²/s².
+    pub variance_mps2: f64,
+}
+
+/// What the fix's variance is built from, beyond the fit's own data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct FixTerms {
+    /// Shortest span of the fit, s.
+    pub min_span_s: f64,
+    /// Smallest 1σ spread of A over the fit, m/s.
+    pub min_spread_mps: f64,
+    /// The accelerometer bias's variance now.
+    pub bias_var: f64,
+    /// 1σ drift of the slip over the fit.
+    pub wander: f64,
+    /// Samples per independent residual.
+    pub correlation_samples: f64,
+}
+
+impl HeldSlipFit {
+    pub(super) fn add(&mut self, time_s: f64, integral_mps: f64, z: f64) {
+        let (_, a0) = *self.start.get_or_insert((time_s, integral_mps));
+        let a = integral_mps - a0;
+        self.n += 1.0;
+        self.a += a;
+        self.aa += a * a;
+        self.z += z;
+        self.az += a * z;
+        self.zz += z * z;
+        self.last_s = time_s;
+    }
+
+    /// Whether the wheel has been holding its slip: its scatter about the line is at most four
+    /// times `noise_var` (the sensor's noise plus the slip's wander). A slip that rises and
+    /// then holds, or an ABS cycling deeply, bends R·ω away from any line.
+    pub(super) fn holds_slip(&self, noise_var: f64) -> bool {
+        self.line()
+            .is_none_or(|line| line.residual_var <= 4.0 * noise_var)
+    }
+
+    fn line(&self) -> Option<Line> {
+        if self.n < 10.0 {
+            return None;
+        }
+        let mean_a = self.a / self.n;
+        let mean_z = self.z / self.n;
+        let sxx = self.aa - self.n * mean_a * mean_a;
+        if sxx <= 0.0 {
+            return None;
+        }
+        let sxz = self.az - self.n * mean_a * mean_z;
+        let szz = self.zz - self.n * mean_z * mean_z;
+        let slope = sxz / sxx;
+        let ssr = (szz - slope * sxz).max(0.0);
+        Some(Line {
+            slope,
+            mean_a,
+            mean_z,
+            sxx,
+            residual_var: ssr / (self.n - 2.0),
+        })
+    }
+
+    /// The fix at `integral_mps` (the integral now), once the fit spans `min_span_s`, A has
+    /// spread enough to tell slope from intercept, and the slope is a slip's (−2 % to 50 %).
+    pub(super) fn fix(&self, integral_mps: f64, terms: &FixTerms) -> Option<HeldSlipFix> {
+        let (t0, a0) = self.start?;
+        let span_s = self.last_s - t0;
+        let line = self.line()?;
+        let spread = (line.sxx / self.n).sqrt();
+        if span_s < terms.min_span_s
+            || spread < terms.min_spread_mps
+            || !(0.5..=1.02).contains(&line.slope)
+        {
+            return None;
+        }
+        let s = line.slope;
+        let a_now = integral_mps - a0;
+        let mean_speed = line.mean_z / s;
+        let speed_mps = mean_speed + (a_now - line.mean_a);
+        let sigma2 = line.residual_var * terms.correlation_samples.max(1.0);
+        let mean_var = sigma2 / self.n / (s * s);
+        let delta_a = 12.0f64.sqrt() * spread;
+        let slope_var = sigma2 / line.sxx + (terms.wander * mean_speed / delta_a).powi(2);
+        let slope_term = (mean_speed / s).powi(2) * slope_var;
+        let mean_decel = (a_now.abs() / span_s.max(1e-3)).max(0.1);
+        let bias_term = terms.bias_var * (speed_mps / mean_decel).powi(2);
+        let variance_mps2 = mean_var + slope_term + bias_term;
+        (speed_mps.is_finite() && variance_mps2.is_finite()).then_some(HeldSlipFix {
+            speed_mps,
+            variance_mps2,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn terms() -> FixTerms {
+        FixTerms {
+            min_span_s: 0.1,
+            min_spread_mps: 0.3,
+            bias_var: 0.0,
+            wander: 0.0,
+            correlation_samples: 1.0,
+        }
+    }
+
+    #[test]
+    fn a_held_slip_gives_the_speed() {
+        let mut fit = HeldSlipFit::default();
+        let v = |t: f64| 30.0 - 9.0 * t;
+        for k in 0..100 {
+            let t = f64::from(k) * 0.01;
+            fit.add(t, -9.0 * t, 0.8 * v(t));
+        }
+        let fix = fit.fix(-9.0 * 0.99, &terms()).expect("a fix");
+        assert!((fix.speed_mps - v(0.99)).abs() < 1e-9, "{fix:?}");
+    }
+
+    #[test]
+    fn a_slip_still_rising_is_not_held() {
+        let line = |t: f64| 0.8 * (30.0 - 9.0 * t);
+        let rising = |t: f64| (1.0 - 0.2 * (t / 0.3).min(1.0)) * (30.0 - 9.0 * t);
+        let noise_var = 0.03f64.powi(2) + (0.01 * 24.0f64).powi(2);
+        for (z, holds) in [(&line as &dyn Fn(f64) -> f64, true), (&rising, false)] {
+            let mut fit = HeldSlipFit::default();
+            for k in 0..100 {
+                let t = f64::from(k) * 0.01;
+                fit.add(t, -9.0 * t, z(t));
+            }
+            assert_eq!(fit.holds_slip(noise_var), holds);
+        }
+    }
+
+    #[test]
+    fn a_drifting_slip_is_covered_by_the_wander_term() {
+        // The slip drifts from 0.10 to 0.11 over a 0.5 s fit: the fitted line is tilted and
+        // the fix is off by about v̄²·δ/(s·ΔA) ≈ 28²·0.01/(0.9·4.5) ≈ 1.9 m/s. A wander of
+        // 0.01 must say so.
+        let v = |t: f64| 30.0 - 9.0 * t;
+        let mut fit = HeldSlipFit::default();
+        for k in 0..50 {
+            let t = f64::from(k) * 0.01;
+            let slip = 0.10 + 0.01 * t / 0.5;
+            fit.add(t, -9.0 * t, (1.0 - slip) * v(t));
+        }
+        let now = -9.0 * 0.49;
+        let error = fit.fix(now, &terms()).expect("a fix").speed_mps - v(0.49);
+        assert!(error.abs() > 1.0, "the drift tilts the fix: {error}");
+        let covered = fit
+            .fix(
+                now,
+                &FixTerms {
+                    wander: 0.01,
+                    ..terms()
+                },
+            )
+            .expect("a fix");
+        assert!(
+            error.abs() <= 3.0 * covered.variance_mps2.sqrt(),
+            "error {error} against σ {}",
+            covered.variance_mps2.sqrt()
+        );
+    }
+}

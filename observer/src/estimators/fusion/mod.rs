@@ -1,0 +1,533 @@
+//! The primary vehicle-speed estimator: the accelerometer integrated with an online bias
+//! estimate, anchored by the wheels whenever they can be trusted, and honest about how well it
+//! knows the speed.
+//!
+//! The paper's observers (and the EKF) infer speed from the brake torque and a friction model.
+//! Measured on the simulator, both are dominated by what they cannot know: a 5 N·m torque
+//! bias drifts them by 0.07 m/s per second of braking, a 5 % torque gain error by more than a
+//! metre per second, and a wrong road by 5–20 times their nominal error. This estimator uses
+//! neither torque magnitudes nor a friction model.
+//!
+//! - [`filter`]: a Kalman filter on `x = [v, b]`, body speed and accelerometer bias,
+//!   `v' = a_m − b`, b a slow random walk (it also absorbs road grade). Its bias variance also
+//!   grows with the deceleration itself (`accel_scale_std`: scale error, pitch under braking).
+//! - [`reading`]: what a wheel's reading means. An unbraked wheel that has settled (its gap to
+//!   v̂ no longer moving) rolls free: `R·ω` measures v (held back `trust_delay_s`, then fused
+//!   through the NIS gate). A braked wheel, or one whose brake is unknown, has slip ≥ 0: it
+//!   bounds v from below, and only a violated bound moves the filter.
+//! - [`held_slip`]: a braked wheel whose slip an ABS holds still also tells the speed, from a
+//!   least-squares line of R·ω on the accelerometer's integral, with a variance that includes
+//!   the slope's uncertainty. It summarises all its samples, so it is fused with the filter's
+//!   prior at every output (gated), never stacked into the state.
+//! - Without an accelerometer the filter follows the fastest wheel's trend (the ABS reference
+//!   speed) and its variance grows like a persistent deceleration error, so it soon says it
+//!   does not know. Every wheel near 0 rad/s for `standstill_s`, with no deceleration, is a
+//!   standstill: v = 0.
+//! - The rolling radius's error is systematic: it does not average out over samples, so it is
+//!   added to the reported σ apart from the filter.
+//!
+//! [`FusionEstimate::valid`] is the speed's σ within `valid_max_stddev_mps` and no trusted
+//! wheel rejected by the gate in the last `inconsistency_hold_s`: a slip controller may trust
+//! v̂ then, and must not otherwise.
+
+mod filter;
+mod held_slip;
+mod reading;
+mod settings;
+
+pub use settings::{FusionSettings, FusionSettingsError};
+
+use filter::{Filter, Gate};
+use held_slip::HeldSlipFix;
+use reading::{Context, Reading, WheelReader};
+
+use super::finite_dt;
+
+/// Trusted measurements a wheel can hold back at once.
+const PENDING: usize = 8;
+
+/// Variance of v at a standstill, m²/s²: the wheels say exactly 0.
+const STANDSTILL_VAR: f64 = 1e-4;
+
+/// How long a wheel's reading or fix counts as current, s.
+const FRESH_S: f64 = 0.1;
+
+/// What the fusion knows of one wheel's brake.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Brake {
+    /// Not braked: the wheel may roll freely.
+    Released,
+    /// Braked: the wheel may slip, so it only bounds the speed from below.
+    Applied,
+    /// Not known (pressure not yet seen, or timed out): treated as applied, since taking an
+    /// unknown brake for released would trust a wheel that may slip.
+    Unknown,
+}
+
+/// What the fusion filter knows after an update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionEstimate {
+    /// Body speed, m/s.
+    pub speed_mps: f64,
+    /// 1σ uncertainty of the speed, m/s.
+    pub speed_std_mps: f64,
+    /// Estimated accelerometer bias, m/s².
+    pub accel_bias_mps2: f64,
+    /// False until the first wheel measurement initialised the filter.
+    pub initialised: bool,
+    /// Whether the speed may be trusted: initialised, σ within `valid_max_stddev_mps`, and no
+    /// trusted wheel rejected by the gate lately.
+    pub valid: bool,
+}
+
+/// The wheels' trend, for a filter without an accelerometer: a least-squares slope of the
+/// fastest wheel's speed over a short memory.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Trend {
+    n: f64,
+    t: f64,
+    tt: f64,
+    v: f64,
+    tv: f64,
+    t0: Option<f64>,
+    last_s: f64,
+}
+
+impl Trend {
+    const TAU_S: f64 = 0.2;
+
+    fn add(&mut self, time_s: f64, speed_mps: f64) {
+        let t0 = *self.t0.get_or_insert(time_s);
+        let t = time_s - t0;
+        let forget = (-(time_s - self.last_s).max(0.0) / Self::TAU_S).exp();
+        self.last_s = time_s;
+        self.n = forget * self.n + 1.0;
+        self.t = forget * self.t + t;
+        self.tt = forget * self.tt + t * t;
+        self.v = forget * self.v + speed_mps;
+        self.tv = forget * self.tv + t * speed_mps;
+    }
+
+    fn slope(&self) -> f64 {
+        let den = self.n * self.tt - self.t * self.t;
+        if self.n >= 3.0 && den > 1e-12 {
+            (self.n * self.tv - self.t * self.v) / den
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The vehicle-level fusion filter for up to four wheels.
+#[derive(Debug, Clone)]
+pub struct SpeedFusion {
+    settings: FusionSettings,
+    filter: Filter,
+    initialised: bool,
+    time_s: f64,
+    /// `∫(a − b̂) dt` since the start: v̂'s motion from the accelerometer alone.
+    integral_mps: f64,
+    /// |a − b̂| of the latest accelerometer sample; 0 without one.
+    accel_abs_mps2: f64,
+    /// The largest |a − b̂| since a free wheel last anchored v̂.
+    max_accel_abs_mps2: f64,
+    /// Whether the latest prediction had an accelerometer sample.
+    has_accel: bool,
+    /// Variance of the rolling radius's systematic error at the last anchor, m²/s².
+    systematic_var: f64,
+    /// Time the filter has run on the wheels alone since a free wheel anchored it, s.
+    unanchored_s: f64,
+    /// When a trusted wheel was last rejected by the gate.
+    last_inconsistent_s: Option<f64>,
+    standstill_for_s: f64,
+    trend: Trend,
+    wheels: [WheelReader; 4],
+}
+
+impl SpeedFusion {
+    /// A filter waiting for its first wheel measurement. The settings should have passed
+    /// [`FusionSettings::validate`].
+    pub fn new(settings: FusionSettings) -> Self {
+        Self {
+            settings,
+            filter: Filter::new(0.0, 1.0, settings.initial_bias_std_mps2.powi(2)),
+            initialised: false,
+            time_s: 0.0,
+            integral_mps: 0.0,
+            accel_abs_mps2: 0.0,
+            max_accel_abs_mps2: 0.0,
+            has_accel: false,
+            systematic_var: 0.0,
+            unanchored_s: 0.0,
+            last_inconsistent_s: None,
+            standstill_for_s: 0.0,
+            trend: Trend::default(),
+            wheels: [WheelReader::default(); 4],
+        }
+    }
+
+    /// The settings it runs with.
+    pub fn settings(&self) -> &FusionSettings {
+        &self.settings
+    }
+
+    /// Forgets everything (for example after every input went stale).
+    pub fn reset(&mut self) {
+        *self = Self::new(self.settings);
+    }
+
+    /// The current estimate: the filter, fused with the best current held-slip fix.
+    pub fn estimate(&self) -> FusionEstimate {
+        let s = &self.settings;
+        let (speed, var) = match self.best_fix() {
+            Some(fix) if self.filter.nis(fix.speed_mps, fix.variance_mps2) <= s.nis_gate => {
+                self.filter.fused_with(fix.speed_mps, fix.variance_mps2)
+            }
+            _ => (self.filter.speed(), self.filter.speed_var()),
+        };
+        let speed_std_mps = (var + self.systematic_var).sqrt();
+        let consistent = self
+            .last_inconsistent_s
+            .is_none_or(|t| self.time_s - t >= s.inconsistency_hold_s);
+        FusionEstimate {
+            speed_mps: speed.max(0.0),
+            speed_std_mps,
+            accel_bias_mps2: self.filter.bias(),
+            initialised: self.initialised,
+            valid: self.initialised
+                && consistent
+                && speed_std_mps.is_finite()
+                && speed_std_mps <= s.valid_max_stddev_mps,
+        }
+    }
+
+    /// The tightest held-slip fix among the wheels, carried to now.
+    fn best_fix(&self) -> Option<HeldSlipFix> {
+        if !self.has_accel {
+            return None;
+        }
+        self.wheels
+            .iter()
+            .filter(|w| w.fix_time_s.is_some_and(|t| self.time_s - t <= FRESH_S))
+            .filter_map(|w| w.fix)
+            .map(|(fix, integral)| HeldSlipFix {
+                speed_mps: fix.speed_mps + (self.integral_mps - integral),
+                ..fix
+            })
+            .min_by(|a, b| a.variance_mps2.total_cmp(&b.variance_mps2))
+    }
+
+    /// Propagates by `dt_s` with a measured acceleration (None: no accelerometer).
+    pub fn predict(&mut self, dt_s: f64, long_accel_mps2: Option<f64>) {
+        let dt = finite_dt(dt_s).min(1.0);
+        self.time_s += dt;
+        if !self.initialised || dt == 0.0 {
+            return;
+        }
+        let s = self.settings;
+        let accel = long_accel_mps2.filter(|a| a.is_finite() && a.abs() <= s.max_plausible_accel_mps2);
+        self.has_accel = accel.is_some();
+        match accel {
+            Some(a) => {
+                let corrected = a - self.filter.bias();
+                self.integral_mps += corrected * dt;
+                // Accelerometer noise integrated over dt: a white sequence of variance σ² at
+                // the sample period T has intensity σ²·T.
+                let q_v = s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * dt;
+                let q_b = s.bias_walk_mps2_per_sqrt_s.powi(2) * dt;
+                self.filter.predict(dt, a, true, q_v, q_b);
+                // A scale error or the body's pitch reads as a bias that grows with |a|.
+                self.accel_abs_mps2 = corrected.abs();
+                if self.accel_abs_mps2 > self.max_accel_abs_mps2 {
+                    let grown = self.accel_abs_mps2 - self.max_accel_abs_mps2;
+                    self.filter.widen_bias((s.accel_scale_std * grown).powi(2));
+                    self.max_accel_abs_mps2 = self.accel_abs_mps2;
+                }
+            }
+            None => {
+                // The wheels' trend, with an error that persists: σ_v grows like σ_a·t.
+                self.accel_abs_mps2 = 0.0;
+                self.unanchored_s += dt;
+                let q_v = s.wheel_decel_std_mps2.powi(2) * (2.0 * self.unanchored_s * dt + dt * dt);
+                self.filter.predict(dt, self.trend.slope(), false, q_v, 0.0);
+            }
+        }
+    }
+
+    /// Fuses wheel `index`'s speed, given what is known of its brake.
+    pub fn update_wheel(&mut self, index: usize, wheel_speed_radps: f64, brake: Brake) {
+        if !wheel_speed_radps.is_finite() {
+            return;
+        }
+        let s = self.settings;
+        let speed_mps = (wheel_speed_radps * s.wheel_radius_m).max(0.0);
+        let ctx = Context {
+            time_s: self.time_s,
+            speed_mps: self.filter.speed(),
+            integral_mps: self.integral_mps,
+            accel_abs_mps2: self.accel_abs_mps2,
+            has_accel: self.has_accel,
+        };
+        let bias_var = self.filter.bias_var();
+        let Some(wheel) = self.wheels.get_mut(index) else {
+            return;
+        };
+        let reading = wheel.read(&s, &ctx, speed_mps, brake, bias_var);
+        let fastest = self.fastest_fresh_wheel();
+        self.trend.add(self.time_s, fastest);
+        if !self.initialised {
+            self.start(speed_mps, brake);
+            return;
+        }
+        match reading {
+            Reading::Trusted => self.fuse_due(index),
+            Reading::LowerBound(m) => {
+                self.filter
+                    .bound(m.speed_mps, m.variance_mps2, s.max_accel_bias_mps2);
+            }
+        }
+        self.check_standstill(fastest);
+        if !self.filter.is_finite() {
+            self.reset();
+        }
+    }
+
+    /// The filter's start on its first reading.
+    fn start(&mut self, speed_mps: f64, brake: Brake) {
+        let s = &self.settings;
+        let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        let speed_var = if brake == Brake::Released {
+            // An unbraked wheel rolls nearly free even before it has been seen to settle.
+            noise_var + (s.free_rolling_slip_std * speed_mps).powi(2)
+        } else {
+            // A braked wheel may already hold any slip (the stop began before the daemon):
+            // its reading is only a lower bound, and v̂ starts on it knowing little.
+            noise_var + (s.braked_start_slip_std * speed_mps).powi(2)
+        };
+        self.filter = Filter::new(speed_mps, speed_var, s.initial_bias_std_mps2.powi(2));
+        self.initialised = true;
+        if brake == Brake::Released {
+            self.anchored(speed_mps);
+        }
+    }
+
+    /// A free wheel (or a standstill) anchored v̂ at `speed_mps`.
+    fn anchored(&mut self, speed_mps: f64) {
+        self.systematic_var = (self.settings.rolling_radius_std * speed_mps).powi(2);
+        self.max_accel_abs_mps2 = self.accel_abs_mps2;
+        self.unanchored_s = 0.0;
+    }
+
+    fn fastest_fresh_wheel(&self) -> f64 {
+        self.wheels
+            .iter()
+            .filter(|w| w.last_time_s.is_some_and(|t| self.time_s - t <= FRESH_S))
+            .filter_map(|w| w.last_speed_mps)
+            .fold(0.0, f64::max)
+    }
+
+    /// Every current wheel at rest, and no deceleration: v = 0.
+    fn check_standstill(&mut self, fastest_mps: f64) {
+        let s = self.settings;
+        let dt = (self.time_s - self.trend.last_s).max(0.0);
+        let still = fastest_mps < s.standstill_speed_mps && self.accel_abs_mps2 < 0.5;
+        self.standstill_for_s = if still { self.standstill_for_s + dt } else { 0.0 };
+        if still && self.standstill_for_s >= s.standstill_s {
+            self.filter.widen_speed(self.filter.speed().powi(2));
+            self.filter
+                .update(0.0, STANDSTILL_VAR, f64::INFINITY, s.max_accel_bias_mps2);
+            self.anchored(0.0);
+        }
+    }
+
+    /// Fuses wheel `index`'s held measurements that have waited `trust_delay_s`.
+    fn fuse_due(&mut self, index: usize) {
+        let s = self.settings;
+        let due = self.time_s - s.trust_delay_s;
+        while let Some(m) = self.wheels.get_mut(index).and_then(|w| w.pop_due(due)) {
+            // Carried to now by the accelerometer's motion since (plus that motion's noise).
+            let age_s = (self.time_s - m.time_s).max(0.0);
+            let z = (m.speed_mps + (self.integral_mps - m.integral_mps)).max(0.0);
+            let r = m.variance_mps2
+                + s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s;
+            let gate = self.filter.update(z, r, s.nis_gate, s.max_accel_bias_mps2);
+            let Some(wheel) = self.wheels.get_mut(index) else {
+                return;
+            };
+            match gate {
+                Gate::Applied => {
+                    wheel.rejected_since_s = None;
+                    self.anchored(z);
+                }
+                Gate::Rejected => {
+                    self.last_inconsistent_s = Some(self.time_s);
+                    let since = *wheel.rejected_since_s.get_or_insert(m.time_s);
+                    if m.time_s - since >= s.reanchor_after_s {
+                        // The wheel has disagreed for too long: the filter, not the free
+                        // wheel, is wrong. Widen v̂ to the disagreement and take the wheel.
+                        wheel.rejected_since_s = None;
+                        self.filter.widen_speed((z - self.filter.speed()).powi(2));
+                        self.filter
+                            .update(z, r, f64::INFINITY, s.max_accel_bias_mps2);
+                        self.anchored(z);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The brake state a torque stands for, at a 30 N·m threshold.
+    fn brake(torque_nm: f64) -> Brake {
+        if torque_nm >= 30.0 {
+            Brake::Applied
+        } else {
+            Brake::Released
+        }
+    }
+
+    #[test]
+    fn learns_the_bias_while_cruising_then_integrates_through_a_stop() {
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        let bias = 0.05;
+        let (mut v, dt) = (30.0, 0.01);
+        // 2 s of cruising, unbraked wheels at ω = v/R, accelerometer reads only its bias.
+        for _ in 0..200 {
+            f.predict(dt, Some(bias));
+            f.update_wheel(0, v / 0.25, brake(0.0));
+        }
+        assert!((f.estimate().accel_bias_mps2 - bias).abs() < 0.02);
+        // A 3 s stop at −9 m/s² with the wheel at 20 % slip: only the accelerometer counts.
+        for _ in 0..300 {
+            v -= 9.0 * dt;
+            f.predict(dt, Some(-9.0 + bias));
+            f.update_wheel(0, 0.8 * v / 0.25, brake(800.0));
+        }
+        let e = f.estimate();
+        assert!((e.speed_mps - v).abs() < 0.06, "{} vs {v}", e.speed_mps);
+    }
+
+    #[test]
+    fn a_wheel_that_brakes_soon_after_is_not_trusted_before_it() {
+        // 2 s of cruising at 30 m/s; then one sample already 0.3 m/s slow (the wheel slips)
+        // while the pressure still reads below the threshold, and the brake shows next cycle.
+        let run = |trust_delay_s: f64| {
+            let mut f = SpeedFusion::new(FusionSettings {
+                trust_delay_s,
+                ..FusionSettings::default()
+            });
+            for _ in 0..200 {
+                f.predict(0.01, Some(0.0));
+                f.update_wheel(0, 30.0 / 0.25, brake(0.0));
+            }
+            f.predict(0.01, Some(0.0));
+            f.update_wheel(0, 29.7 / 0.25, brake(20.0));
+            f.predict(0.01, Some(0.0));
+            f.update_wheel(0, 29.0 / 0.25, brake(900.0));
+            (f.estimate().speed_mps, f.estimate().valid)
+        };
+        // Fused at once, the slipping sample is caught by the gate (0.3 m/s is 5σ off), and
+        // the estimate says it is not to be trusted for a while.
+        let (at_once, valid) = run(0.0);
+        assert!((at_once - 30.0).abs() < 1e-3, "gated: {at_once}");
+        assert!(!valid, "a rejected trusted wheel makes the estimate invalid");
+        // Held back, it is dropped when the brake shows, and nothing was inconsistent.
+        let (held, valid) = run(0.03);
+        assert!((held - 30.0).abs() < 1e-3, "held back and dropped: {held}");
+        assert!(valid);
+    }
+
+    #[test]
+    fn held_measurements_are_carried_by_the_accelerometer() {
+        // A trusted wheel during a gentle 1 m/s² deceleration: fused 30 ms late, each
+        // measurement is shifted by the motion since, so the estimate does not lag.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        let mut v = 30.0;
+        for _ in 0..300 {
+            v -= 0.01;
+            f.predict(0.01, Some(-1.0));
+            f.update_wheel(0, v / 0.25, brake(0.0));
+        }
+        assert!(
+            (f.estimate().speed_mps - v).abs() < 0.01,
+            "{} vs {v}",
+            f.estimate().speed_mps
+        );
+    }
+
+    #[test]
+    fn a_braked_wheel_is_a_lower_bound_only() {
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        f.update_wheel(0, 80.0, brake(500.0));
+        let v0 = f.estimate().speed_mps;
+        // Slower braked wheel: no pull down.
+        f.predict(0.01, Some(0.0));
+        f.update_wheel(0, 60.0, brake(500.0));
+        assert_eq!(f.estimate().speed_mps, v0);
+        // Faster wheel: the estimate rises to it.
+        f.update_wheel(0, 100.0, brake(500.0));
+        assert!(f.estimate().speed_mps > v0);
+    }
+
+    #[test]
+    fn joined_mid_stop_a_held_slip_gives_the_speed() {
+        // No unbraked sample at all: the first wheel speed already carries 20 % slip, so v̂
+        // starts 6 m/s low, and the accelerometer's 0.05 m/s² bias was never learnt.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        let (mut v, dt, bias) = (30.0, 0.01, 0.05);
+        f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
+        assert!((f.estimate().speed_mps - v).abs() > 5.0);
+        for _ in 0..150 {
+            v -= 9.0 * dt;
+            f.predict(dt, Some(-9.0 + bias));
+            f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
+        }
+        // The fit gives the speed to within what the filter claims, and the start's 6 m/s
+        // error is gone; the unlearnt bias keeps it from claiming a trustworthy speed.
+        let e = f.estimate();
+        let error = (e.speed_mps - v).abs();
+        assert!(error < 1.0, "{} vs {v}", e.speed_mps);
+        assert!(error <= 3.0 * e.speed_std_mps, "{error} against σ {}", e.speed_std_mps);
+        assert!(!e.valid || error <= 0.5);
+    }
+
+    #[test]
+    fn an_unbraked_first_sample_is_not_displaced_by_a_fix() {
+        // The stop begins with the first sample (no cruise): that sample rolls free, so v̂ is
+        // right from the start, and the held-slip fit, tilted by the unlearnt bias, must not
+        // replace it.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        let (mut v, dt, bias) = (30.0, 0.01, 0.3);
+        f.update_wheel(0, v / 0.25, brake(0.0));
+        for _ in 0..150 {
+            v -= 9.0 * dt;
+            f.predict(dt, Some(-9.0 + bias));
+            f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
+        }
+        // Integrating the bias alone: 0.3 · 1.5 = 0.45 m/s. A fix would add v₀·b/|a| ≈ 1 m/s.
+        let e = f.estimate();
+        assert!((e.speed_mps - v).abs() < 0.5, "{} vs {v}", e.speed_mps);
+    }
+
+    proptest! {
+        #[test]
+        fn never_non_finite(steps in prop::collection::vec(
+            (0.0f64..0.2, prop::option::of(-50.0f64..50.0), 0usize..6, -10.0f64..400.0, -100.0f64..3000.0),
+            1..80))
+        {
+            let mut f = SpeedFusion::new(FusionSettings::default());
+            for (dt, a, wheel, omega, torque) in steps {
+                f.predict(dt, a);
+                f.update_wheel(wheel, omega, brake(torque));
+                let e = f.estimate();
+                prop_assert!(e.speed_mps.is_finite() && e.speed_std_mps.is_finite() && e.accel_bias_mps2.is_finite());
+                prop_assert!(e.speed_mps >= 0.0);
+            }
+        }
+    }
+}

@@ -1,0 +1,219 @@
+//! What one wheel's speed reading means to the fusion: a free-rolling wheel's measurement of
+//! v, only a lower bound (braked, brake unknown, or still spinning up), or nothing yet; and
+//! the held-slip fit of a braked wheel. Deciding this is kept apart from the filter, which
+//! only sees measurements with their variances.
+
+use super::held_slip::{FixTerms, HeldSlipFit, HeldSlipFix};
+use super::{Brake, FusionSettings, PENDING};
+
+/// A measurement of v taken from a wheel, with what is needed to carry it to a later time.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct Measured {
+    pub time_s: f64,
+    pub speed_mps: f64,
+    pub variance_mps2: f64,
+    /// The bias-corrected accelerometer integral when it was taken.
+    pub integral_mps: f64,
+}
+
+/// What a reading is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Reading {
+    /// A free-rolling wheel: queued, fused once it has waited `trust_delay_s` without the
+    /// brake coming on.
+    Trusted,
+    /// `v ≥ speed` only.
+    LowerBound(Measured),
+}
+
+/// What the fusion knows at the time of a reading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Context {
+    pub time_s: f64,
+    /// The filter's speed now.
+    pub speed_mps: f64,
+    /// `∫(a − b̂) dt` now.
+    pub integral_mps: f64,
+    /// |a| now, m/s² (0 without an accelerometer).
+    pub accel_abs_mps2: f64,
+    /// Whether an accelerometer drives the integral (the held-slip fit needs one).
+    pub has_accel: bool,
+}
+
+/// One wheel's bookkeeping.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct WheelReader {
+    unbraked_for_s: f64,
+    /// When the last reading was taken.
+    pub last_time_s: Option<f64>,
+    /// The last reading, m/s.
+    pub last_speed_mps: Option<f64>,
+    /// Exponentially weighted regression of the gap R·ω − v̂ on time since the brake released.
+    slip_rate: SlopeFit,
+    /// Ring buffer of trusted measurements, oldest at `head`.
+    pending: [Measured; PENDING],
+    head: usize,
+    len: usize,
+    /// Time since the brake came on, through the ABS's short releases, s; `None` once the
+    /// wheel has been unbraked for `release_settle_s`.
+    stop_s: Option<f64>,
+    held_slip: HeldSlipFit,
+    /// The latest fix of the held-slip fit, with the integral it was taken at.
+    pub fix: Option<(HeldSlipFix, f64)>,
+    /// When that fix was taken.
+    pub fix_time_s: Option<f64>,
+    /// Since when a trusted measurement of this wheel has been rejected by the gate.
+    pub rejected_since_s: Option<f64>,
+}
+
+impl WheelReader {
+    /// Reads `speed_mps` (R·ω) with what is known of the brake.
+    pub fn read(
+        &mut self,
+        s: &FusionSettings,
+        ctx: &Context,
+        speed_mps: f64,
+        brake: Brake,
+        bias_var: f64,
+    ) -> Reading {
+        let braked = brake != Brake::Released;
+        let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        let dt = self
+            .last_time_s
+            .map_or(0.0, |t| (ctx.time_s - t).max(0.0));
+        self.last_time_s = Some(ctx.time_s);
+        self.last_speed_mps = Some(speed_mps);
+        if (braked || self.stop_s.is_some()) && ctx.has_accel {
+            self.fit(s, ctx, speed_mps, dt, noise_var, bias_var);
+        }
+        if braked {
+            self.unbraked_for_s = 0.0;
+            self.slip_rate = SlopeFit::default();
+            // The brake came on: what this wheel measured just before was already slipping.
+            self.len = 0;
+            self.rejected_since_s = None;
+        } else {
+            self.unbraked_for_s += dt;
+            if self.unbraked_for_s >= s.release_settle_s {
+                self.stop_s = None;
+                self.held_slip = HeldSlipFit::default();
+                self.fix = None;
+            }
+            let forget = (-dt / s.slip_rate_tau_s).exp();
+            self.slip_rate
+                .add(forget, self.unbraked_for_s, speed_mps - ctx.speed_mps);
+        }
+        let settled = self
+            .slip_rate
+            .slope()
+            .is_some_and(|rate| rate.abs() < s.max_slip_rate_mps2);
+        let measured = Measured {
+            time_s: ctx.time_s,
+            speed_mps,
+            variance_mps2: noise_var,
+            integral_mps: ctx.integral_mps,
+        };
+        if !braked && self.unbraked_for_s >= s.release_settle_s && settled {
+            // A driven or loaded tyre needs slip to carry its force: the more the body
+            // accelerates, the less a free wheel is exactly free.
+            let slip_std = s.free_rolling_slip_std + s.traction_slip_per_mps2 * ctx.accel_abs_mps2;
+            self.push(Measured {
+                variance_mps2: noise_var + (slip_std * speed_mps).powi(2),
+                ..measured
+            });
+            Reading::Trusted
+        } else {
+            Reading::LowerBound(measured)
+        }
+    }
+
+    fn fit(
+        &mut self,
+        s: &FusionSettings,
+        ctx: &Context,
+        speed_mps: f64,
+        dt: f64,
+        noise_var: f64,
+        bias_var: f64,
+    ) {
+        // An ABS holds the slip through its short releases; the fit runs on through them.
+        let stop_s = self.stop_s.map_or(0.0, |t| t + dt);
+        self.stop_s = Some(stop_s);
+        if stop_s < s.held_slip_settle_s {
+            return;
+        }
+        self.held_slip.add(ctx.time_s, ctx.integral_mps, speed_mps);
+        let scatter_var = noise_var + (speed_mps * s.held_slip_wander).powi(2);
+        if !self.held_slip.holds_slip(scatter_var) {
+            // Start again from this sample: what came before did not hold one slip.
+            self.held_slip = HeldSlipFit::default();
+            self.held_slip.add(ctx.time_s, ctx.integral_mps, speed_mps);
+        }
+        let terms = FixTerms {
+            min_span_s: s.held_slip_min_span_s,
+            min_spread_mps: s.held_slip_min_spread_mps,
+            bias_var,
+            wander: s.held_slip_wander,
+            correlation_samples: s.held_slip_correlation_s / s.accel_sample_period_s,
+        };
+        self.fix = self
+            .held_slip
+            .fix(ctx.integral_mps, &terms)
+            .map(|f| (f, ctx.integral_mps));
+        self.fix_time_s = self.fix.map(|_| ctx.time_s);
+    }
+
+    fn push(&mut self, m: Measured) {
+        if self.len == PENDING {
+            // Full: the oldest is dropped (only reachable with a delay longer than the
+            // buffer, which the settings' validation refuses).
+            self.pop();
+        }
+        let slot = (self.head + self.len) % PENDING;
+        if let Some(p) = self.pending.get_mut(slot) {
+            *p = m;
+            self.len += 1;
+        }
+    }
+
+    /// The oldest held measurement if it was taken at or before `due_s`.
+    pub fn pop_due(&mut self, due_s: f64) -> Option<Measured> {
+        let oldest = *self.pending.get(self.head).filter(|_| self.len > 0)?;
+        (oldest.time_s <= due_s + 1e-9).then(|| self.pop()).flatten()
+    }
+
+    fn pop(&mut self) -> Option<Measured> {
+        if self.len == 0 {
+            return None;
+        }
+        let m = self.pending.get(self.head).copied();
+        self.head = (self.head + 1) % PENDING;
+        self.len -= 1;
+        m
+    }
+}
+/// Least-squares slope with exponential forgetting: sums of w, w·t, w·t², w·g, w·t·g.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct SlopeFit {
+    n: f64,
+    t: f64,
+    tt: f64,
+    g: f64,
+    tg: f64,
+}
+
+impl SlopeFit {
+    fn add(&mut self, forget: f64, t: f64, g: f64) {
+        self.n = forget * self.n + 1.0;
+        self.t = forget * self.t + t;
+        self.tt = forget * self.tt + t * t;
+        self.g = forget * self.g + g;
+        self.tg = forget * self.tg + t * g;
+    }
+
+    /// The slope, or None until the points span time.
+    fn slope(&self) -> Option<f64> {
+        let den = self.n * self.tt - self.t * self.t;
+        (self.n >= 3.0 && den > 1e-12).then(|| (self.n * self.tg - self.t * self.g) / den)
+    }
+}

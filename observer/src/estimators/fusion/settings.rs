@@ -1,0 +1,216 @@
+//! Every threshold and noise figure of the fusion filter, in the units of what it describes.
+
+/// Settings of the fusion filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionSettings {
+    /// Nominal wheel radius R, m.
+    pub wheel_radius_m: f64,
+    /// Accelerometer white noise per sample, m/s².
+    pub accel_noise_std_mps2: f64,
+    /// Accelerometer sample period assumed for that noise, s.
+    pub accel_sample_period_s: f64,
+    /// Bias random walk, m/s² per √s.
+    pub bias_walk_mps2_per_sqrt_s: f64,
+    /// Prior uncertainty of the accelerometer's bias (offset, mounting tilt and grade), m/s².
+    pub initial_bias_std_mps2: f64,
+    /// Uncertainty of the accelerometer's reading that grows with the deceleration itself
+    /// (scale error, body pitch under braking), relative: a change of |a| by Δ adds
+    /// `(accel_scale_std · Δ)²` to the bias variance.
+    pub accel_scale_std: f64,
+    /// Largest accelerometer bias believed, m/s² (sensor offset plus a 5 % grade).
+    pub max_accel_bias_mps2: f64,
+    /// Largest plausible |acceleration| of the body, m/s²; a reading beyond it is not used.
+    pub max_plausible_accel_mps2: f64,
+    /// Wheel-speed noise per sample, rad/s.
+    pub wheel_speed_std_radps: f64,
+    /// Slip of an unbraked, free-rolling wheel (rolling resistance), relative, per sample.
+    pub free_rolling_slip_std: f64,
+    /// Slip a free (undriven or lightly driven) wheel may carry per m/s² of body
+    /// acceleration, relative: the tyre's force needs slip (1/(g·μ'(0)), μ'(0) ≥ 15).
+    pub traction_slip_per_mps2: f64,
+    /// Systematic error of the configured rolling radius, relative (tyre wear, pressure, load).
+    /// It does not average out over samples, so it is carried apart from the filter.
+    pub rolling_radius_std: f64,
+    /// Time after the brake is released before the wheel is trusted again, s (spin-up).
+    pub release_settle_s: f64,
+    /// Largest slip rate `d(R·ω − v̂)/dt` of a trusted wheel, m/s². An unbraked wheel that is
+    /// still spinning back up from slip (slowly, on ice) exceeds it.
+    pub max_slip_rate_mps2: f64,
+    /// Memory of the slip-rate regression (exponential forgetting), s.
+    pub slip_rate_tau_s: f64,
+    /// How long a trusted wheel measurement is held back before it is fused, s. At most
+    /// [`super::PENDING`] sensor periods; 0 fuses at once.
+    pub trust_delay_s: f64,
+    /// Innovation gate of a trusted wheel: its squared innovation over its variance (NIS).
+    /// 16 is 4σ: a χ²₁ variable exceeds it once in 15,000 samples.
+    pub nis_gate: f64,
+    /// A trusted wheel rejected by the gate for this long re-anchors the filter on the
+    /// wheels, s: the filter, not the wheel, was wrong.
+    pub reanchor_after_s: f64,
+    /// After a trusted wheel was rejected, `valid` stays false for this long, s.
+    pub inconsistency_hold_s: f64,
+    /// Slip a first braked wheel reading may already carry, 1σ, relative: the prior of v
+    /// when the filter starts on a braked wheel.
+    pub braked_start_slip_std: f64,
+    /// Held-slip fit: time after brake onset before a braked wheel's samples enter the fit, s
+    /// (the slip is still rising).
+    pub held_slip_settle_s: f64,
+    /// Held-slip fit: shortest span of the fit, s.
+    pub held_slip_min_span_s: f64,
+    /// Held-slip fit: spread of the accelerometer's integral over the fit below which slope
+    /// and intercept cannot be told apart, m/s (1σ of the integral's samples).
+    pub held_slip_min_spread_mps: f64,
+    /// Held-slip fit: how far the ABS's slip may drift over the fit (1σ), relative. A drift
+    /// tilts the fitted slope by `drift·v̄/ΔA`, which no amount of samples removes.
+    pub held_slip_wander: f64,
+    /// Held-slip fit: the fit's residuals are correlated over this time (the ABS cycle), s;
+    /// the regression's variance is scaled by `correlation / sample period`.
+    pub held_slip_correlation_s: f64,
+    /// Without an accelerometer: the uncertainty of the deceleration taken from the wheels,
+    /// m/s². It grows the speed's variance like a persistent error, `(σ·t)²`.
+    pub wheel_decel_std_mps2: f64,
+    /// Standstill: every wheel slower than this, m/s, ...
+    pub standstill_speed_mps: f64,
+    /// ... for this long, s (and the accelerometer, if any, reads no deceleration).
+    pub standstill_s: f64,
+    /// `valid` needs the speed's 1σ at or below this, m/s.
+    pub valid_max_stddev_mps: f64,
+}
+
+impl Default for FusionSettings {
+    fn default() -> Self {
+        Self {
+            wheel_radius_m: 0.25,
+            accel_noise_std_mps2: 0.1,
+            accel_sample_period_s: 0.01,
+            bias_walk_mps2_per_sqrt_s: 0.002,
+            initial_bias_std_mps2: 0.3,
+            accel_scale_std: 0.005,
+            max_accel_bias_mps2: 0.8,
+            max_plausible_accel_mps2: 20.0,
+            wheel_speed_std_radps: 0.1,
+            free_rolling_slip_std: 0.002,
+            traction_slip_per_mps2: 0.007,
+            rolling_radius_std: 0.002,
+            release_settle_s: 0.2,
+            max_slip_rate_mps2: 0.3,
+            slip_rate_tau_s: 0.3,
+            trust_delay_s: 0.03,
+            nis_gate: 16.0,
+            reanchor_after_s: 0.1,
+            inconsistency_hold_s: 0.5,
+            braked_start_slip_std: 0.1,
+            held_slip_settle_s: 0.05,
+            held_slip_min_span_s: 0.1,
+            held_slip_min_spread_mps: 0.3,
+            held_slip_wander: 0.005,
+            held_slip_correlation_s: 0.05,
+            wheel_decel_std_mps2: 1.0,
+            standstill_speed_mps: 0.05,
+            standstill_s: 0.3,
+            valid_max_stddev_mps: 0.3,
+        }
+    }
+}
+
+/// A setting outside its meaningful range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("fusion setting {name} = {value}: {expected}")]
+pub struct FusionSettingsError {
+    /// The setting's field name.
+    pub name: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// What it must be.
+    pub expected: &'static str,
+}
+
+impl FusionSettings {
+    /// Checks every setting's range.
+    pub fn validate(&self) -> Result<(), FusionSettingsError> {
+        let positive = [
+            ("wheel_radius_m", self.wheel_radius_m),
+            ("accel_sample_period_s", self.accel_sample_period_s),
+            ("initial_bias_std_mps2", self.initial_bias_std_mps2),
+            ("max_accel_bias_mps2", self.max_accel_bias_mps2),
+            ("max_plausible_accel_mps2", self.max_plausible_accel_mps2),
+            ("wheel_speed_std_radps", self.wheel_speed_std_radps),
+            ("max_slip_rate_mps2", self.max_slip_rate_mps2),
+            ("slip_rate_tau_s", self.slip_rate_tau_s),
+            ("nis_gate", self.nis_gate),
+            ("braked_start_slip_std", self.braked_start_slip_std),
+            ("held_slip_min_span_s", self.held_slip_min_span_s),
+            ("held_slip_min_spread_mps", self.held_slip_min_spread_mps),
+            ("wheel_decel_std_mps2", self.wheel_decel_std_mps2),
+            ("standstill_speed_mps", self.standstill_speed_mps),
+            ("valid_max_stddev_mps", self.valid_max_stddev_mps),
+        ];
+        let non_negative = [
+            ("accel_noise_std_mps2", self.accel_noise_std_mps2),
+            ("bias_walk_mps2_per_sqrt_s", self.bias_walk_mps2_per_sqrt_s),
+            ("accel_scale_std", self.accel_scale_std),
+            ("free_rolling_slip_std", self.free_rolling_slip_std),
+            ("traction_slip_per_mps2", self.traction_slip_per_mps2),
+            ("rolling_radius_std", self.rolling_radius_std),
+            ("release_settle_s", self.release_settle_s),
+            ("reanchor_after_s", self.reanchor_after_s),
+            ("inconsistency_hold_s", self.inconsistency_hold_s),
+            ("held_slip_settle_s", self.held_slip_settle_s),
+            ("held_slip_wander", self.held_slip_wander),
+            ("held_slip_correlation_s", self.held_slip_correlation_s),
+            ("standstill_s", self.standstill_s),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(FusionSettingsError {
+                    name,
+                    value,
+                    expected: "a finite number > 0",
+                });
+            }
+        }
+        for (name, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(FusionSettingsError {
+                    name,
+                    value,
+                    expected: "a finite number ≥ 0",
+                });
+            }
+        }
+        let max_delay = super::PENDING as f64 * self.accel_sample_period_s;
+        if !(self.trust_delay_s.is_finite() && (0.0..=max_delay).contains(&self.trust_delay_s)) {
+            return Err(FusionSettingsError {
+                name: "trust_delay_s",
+                value: self.trust_delay_s,
+                expected: "between 0 and 8 sensor periods",
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_are_valid_and_bad_values_are_named() {
+        assert_eq!(FusionSettings::default().validate(), Ok(()));
+        let bad = FusionSettings {
+            valid_max_stddev_mps: 0.0,
+            ..FusionSettings::default()
+        };
+        assert_eq!(bad.validate().map_err(|e| e.name), Err("valid_max_stddev_mps"));
+        let bad = FusionSettings {
+            accel_noise_std_mps2: f64::NAN,
+            ..FusionSettings::default()
+        };
+        assert_eq!(bad.validate().map_err(|e| e.name), Err("accel_noise_std_mps2"));
+        let bad = FusionSettings {
+            trust_delay_s: 1.0,
+            ..FusionSettings::default()
+        };
+        assert_eq!(bad.validate().map_err(|e| e.name), Err("trust_delay_s"));
+    }
+}
