@@ -101,28 +101,22 @@ impl Filter {
         self.p = 0.5 * (self.p + self.p.transpose());
     }
 
-    /// A lower bound: `v ≥ z`, the bound read with noise of variance `r`. Applied only when
-    /// violated (`v̂ < z`), as the moments of the prior truncated at the bound: the mean
-    /// moves above it by about 0.8σ and the variance shrinks, without claiming that v *is*
-    /// the bound. A bound v̂ already satisfies says nothing new: every braked sample bounds
-    /// the same slip, and applying them all would count one fact a hundred times a second.
+    /// A lower bound: `v ≥ z`, the bound read with noise of variance `r`. Only a clear
+    /// violation counts (v̂ below `z − k·√r`): the estimate is then projected onto the bound
+    /// (`z − k·√r`, the state moved along its covariance, so the bias moves with v), and its
+    /// covariance is kept, since a bound says how slow the vehicle is not, never how fast it
+    /// is. A bound v̂ already meets says nothing new: every braked sample bounds the same slip.
     /// Returns whether it applied.
-    pub fn bound(&mut self, z: f64, r: f64, max_bias: f64) -> bool {
-        let s = self.p[(0, 0)] + r;
-        if !(s.is_finite() && s > 0.0) || z <= self.x[0] {
+    pub fn bound(&mut self, z: f64, r: f64, k: f64, max_bias: f64) -> bool {
+        let floor = z - k * r.max(0.0).sqrt();
+        let p_vv = self.p[(0, 0)];
+        if !(floor > self.x[0] && p_vv.is_finite() && p_vv > 0.0) {
             return false;
         }
-        let sd = s.sqrt();
-        let alpha = (z - self.x[0]) / sd;
-        let lambda = inverse_mills(alpha);
-        let delta = (lambda * (lambda - alpha)).clamp(0.0, 1.0);
-        let g = Vector2::new(self.p[(0, 0)], self.p[(1, 0)]) / sd;
-        self.x += g * lambda;
+        let step = floor - self.x[0];
+        self.x[1] += self.p[(1, 0)] / p_vv * step;
         self.x[1] = self.x[1].clamp(-max_bias, max_bias);
-        self.p -= g * g.transpose() * delta;
-        self.p = 0.5 * (self.p + self.p.transpose());
-        self.p[(0, 0)] = self.p[(0, 0)].max(1e-9);
-        self.p[(1, 1)] = self.p[(1, 1)].max(1e-12);
+        self.x[0] = floor;
         true
     }
 
@@ -141,37 +135,19 @@ impl Filter {
     }
 }
 
-/// φ(α)/(1 − Φ(α)) for the standard normal: the mean of a unit Gaussian truncated below α.
-fn inverse_mills(alpha: f64) -> f64 {
-    // For large α the ratio tends to α (+1/α); the erfc form loses precision there.
-    if alpha > 8.0 {
-        return alpha + 1.0 / alpha;
-    }
-    let pdf = (-0.5 * alpha * alpha).exp() / (2.0 * std::f64::consts::PI).sqrt();
-    let tail = 0.5 * libm::erfc(alpha / std::f64::consts::SQRT_2);
-    pdf / tail.max(f64::MIN_POSITIVE)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn the_truncated_mean_matches_the_normal_tables() {
-        // E[X | X > 0] = φ(0)/0.5 = 0.7979; E[X | X > 1] = 1.5251.
-        assert!((inverse_mills(0.0) - 0.797_885).abs() < 1e-5);
-        assert!((inverse_mills(1.0) - 1.525_135).abs() < 1e-5);
-        assert!((inverse_mills(10.0) - 10.1).abs() < 0.01);
-    }
-
-    #[test]
-    fn a_violated_bound_lifts_the_mean_above_it_and_a_met_one_does_nothing() {
+    fn a_clearly_violated_bound_lifts_the_mean_and_a_met_one_does_nothing() {
         let mut f = Filter::new(20.0, 1.0, 0.01);
-        assert!(!f.bound(19.0, 0.01, 1.0));
+        assert!(!f.bound(19.0, 0.01, 3.0, 1.0));
+        assert!(!f.bound(20.2, 0.01, 3.0, 1.0), "within the reading's noise");
         assert_eq!(f.speed(), 20.0);
-        assert!(f.bound(22.0, 0.01, 1.0));
-        assert!(f.speed() > 22.0 && f.speed() < 23.0, "{}", f.speed());
-        assert!(f.speed_var() < 1.0 && f.speed_var() > 0.0);
+        assert!(f.bound(22.0, 0.01, 3.0, 1.0));
+        assert!((f.speed() - 21.7).abs() < 1e-9, "{}", f.speed());
+        assert_eq!(f.speed_var(), 1.0, "a bound does not say how fast");
     }
 
     #[test]

@@ -14,7 +14,7 @@
 //! - [`reading`]: what a wheel's reading means. An unbraked wheel that has settled (its gap to
 //!   v̂ no longer moving) rolls free: `R·ω` measures v (held back `trust_delay_s`, then fused
 //!   through the NIS gate). A braked wheel, or one whose brake is unknown, has slip ≥ 0: it
-//!   bounds v from below, and only a violated bound moves the filter.
+//!   bounds v from below, and only a clearly violated bound moves the filter.
 //! - [`held_slip`]: a braked wheel whose slip an ABS holds still also tells the speed, from a
 //!   least-squares line of R·ω on the accelerometer's integral, with a variance that includes
 //!   the slope's uncertainty. It summarises all its samples, so it is fused with the filter's
@@ -48,6 +48,10 @@ const PENDING: usize = 8;
 
 /// Variance of v at a standstill, m²/s²: the wheels say exactly 0.
 const STANDSTILL_VAR: f64 = 1e-4;
+
+/// How far, in its noise's σ, a braked wheel must be above v̂ before it lifts it: applying
+/// every noisy sample above v̂ would ratchet the estimate up by the noise.
+const BOUND_SIGMAS: f64 = 3.0;
 
 /// How long a wheel's reading or fix counts as current, s.
 const FRESH_S: f64 = 0.1;
@@ -135,6 +139,9 @@ pub struct SpeedFusion {
     has_accel: bool,
     /// Variance of the rolling radius's systematic error at the last anchor, m²/s².
     systematic_var: f64,
+    /// How much of v's variance is the braked start's wide prior beyond an onset's, m²/s²;
+    /// 0 once a free wheel anchored v̂.
+    start_excess_var: f64,
     /// Time the filter has run on the wheels alone since a free wheel anchored it, s.
     unanchored_s: f64,
     /// When a trusted wheel was last rejected by the gate.
@@ -158,6 +165,7 @@ impl SpeedFusion {
             max_accel_abs_mps2: 0.0,
             has_accel: false,
             systematic_var: 0.0,
+            start_excess_var: 0.0,
             unanchored_s: 0.0,
             last_inconsistent_s: None,
             standstill_for_s: 0.0,
@@ -177,13 +185,30 @@ impl SpeedFusion {
     }
 
     /// The current estimate: the filter, fused with the best current held-slip fix.
+    ///
+    /// A filter started on a braked wheel knows v only from below, and its prior spans every
+    /// slip that reading may carry. Most often, though, such a start is a brake onset, where
+    /// the first reading carries almost no slip yet (`onset_slip_std`). While the fix agrees
+    /// with that narrower prior (NIS within the gate), the speed is the fusion under it, which
+    /// keeps the fix's scatter out; the variance is still the wide prior's, plus the distance
+    /// between the two answers, so the claim covers either being the truth.
     pub fn estimate(&self) -> FusionEstimate {
         let s = &self.settings;
+        let (prior, prior_var) = (self.filter.speed(), self.filter.speed_var());
         let (speed, var) = match self.best_fix() {
             Some(fix) if self.filter.nis(fix.speed_mps, fix.variance_mps2) <= s.nis_gate => {
-                self.filter.fused_with(fix.speed_mps, fix.variance_mps2)
+                let (wide, wide_var) = self.filter.fused_with(fix.speed_mps, fix.variance_mps2);
+                let onset_var = (prior_var - self.start_excess_var).max(1e-6);
+                let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + fix.variance_mps2);
+                if self.start_excess_var > 0.0 && onset_nis <= s.nis_gate {
+                    let k = onset_var / (onset_var + fix.variance_mps2);
+                    let onset = prior + k * (fix.speed_mps - prior);
+                    (onset, wide_var + (onset - wide).powi(2))
+                } else {
+                    (wide, wide_var)
+                }
             }
-            _ => (self.filter.speed(), self.filter.speed_var()),
+            _ => (prior, prior_var),
         };
         let speed_std_mps = (var + self.systematic_var).sqrt();
         let consistent = self
@@ -282,8 +307,12 @@ impl SpeedFusion {
         match reading {
             Reading::Trusted => self.fuse_due(index),
             Reading::LowerBound(m) => {
-                self.filter
-                    .bound(m.speed_mps, m.variance_mps2, s.max_accel_bias_mps2);
+                self.filter.bound(
+                    m.speed_mps,
+                    m.variance_mps2,
+                    BOUND_SIGMAS,
+                    s.max_accel_bias_mps2,
+                );
             }
         }
         self.check_standstill(fastest);
@@ -306,6 +335,12 @@ impl SpeedFusion {
         };
         self.filter = Filter::new(speed_mps, speed_var, s.initial_bias_std_mps2.powi(2));
         self.initialised = true;
+        if brake != Brake::Released {
+            self.start_excess_var = ((s.braked_start_slip_std.powi(2)
+                - s.onset_slip_std.powi(2))
+                * speed_mps.powi(2))
+            .max(0.0);
+        }
         if brake == Brake::Released {
             self.anchored(speed_mps);
         }
@@ -314,6 +349,7 @@ impl SpeedFusion {
     /// A free wheel (or a standstill) anchored v̂ at `speed_mps`.
     fn anchored(&mut self, speed_mps: f64) {
         self.systematic_var = (self.settings.rolling_radius_std * speed_mps).powi(2);
+        self.start_excess_var = 0.0;
         self.max_accel_abs_mps2 = self.accel_abs_mps2;
         self.unanchored_s = 0.0;
     }

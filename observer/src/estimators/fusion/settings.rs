@@ -52,6 +52,10 @@ pub struct FusionSettings {
     /// Slip a first braked wheel reading may already carry, 1σ, relative: the prior of v
     /// when the filter starts on a braked wheel.
     pub braked_start_slip_std: f64,
+    /// Slip the first reading carries when the filter starts at a brake onset, 1σ, relative
+    /// (the brake has had one sensor period to build slip). Used for the speed's value while
+    /// the held-slip fit agrees with it; never for its claimed σ.
+    pub onset_slip_std: f64,
     /// Held-slip fit: time after brake onset before a braked wheel's samples enter the fit, s
     /// (the slip is still rising).
     pub held_slip_settle_s: f64,
@@ -100,6 +104,7 @@ impl Default for FusionSettings {
             reanchor_after_s: 0.1,
             inconsistency_hold_s: 0.5,
             braked_start_slip_std: 0.1,
+            onset_slip_std: 0.01,
             held_slip_settle_s: 0.05,
             held_slip_min_span_s: 0.1,
             held_slip_min_spread_mps: 0.3,
@@ -139,6 +144,7 @@ impl FusionSettings {
             ("slip_rate_tau_s", self.slip_rate_tau_s),
             ("nis_gate", self.nis_gate),
             ("braked_start_slip_std", self.braked_start_slip_std),
+            ("onset_slip_std", self.onset_slip_std),
             ("held_slip_min_span_s", self.held_slip_min_span_s),
             ("held_slip_min_spread_mps", self.held_slip_min_spread_mps),
             ("wheel_decel_std_mps2", self.wheel_decel_std_mps2),
