@@ -10,7 +10,9 @@
 //!   tilt a drifting slip gives, `drift·v̄/ΔA`, which no sample count removes (at a small slip
 //!   and a short fit, this is metres per second);
 //! - the accelerometer bias not yet known, `Δb`, which tilts the line so that the speed is off
-//!   by `Δb·v/|ā|`.
+//!   by `Δb·v/|ā|`;
+//! - the accelerometer's scale error ε (or the body's pitch), which the slope absorbs but
+//!   which scales the speed by `1 + ε`.
 
 /// Sums of a braked wheel's R·ω (z) on the accelerometer integral A, from the fit's start.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -57,6 +59,9 @@ pub(super) struct FixTerms {
     pub min_spread_mps: f64,
     /// The accelerometer bias's variance now.
     pub bias_var: f64,
+    /// The accelerometer's scale uncertainty (or pitch), relative: it scales the fix by
+    /// `1 + ε`, an error of `ε·v`.
+    pub scale_std: f64,
     /// 1σ drift of the slip over the fit.
     pub wander: f64,
     /// Samples per independent residual.
@@ -131,7 +136,8 @@ impl HeldSlipFit {
         let slope_term = (mean_speed / s).powi(2) * slope_var;
         let mean_decel = (a_now.abs() / span_s.max(1e-3)).max(0.1);
         let bias_term = terms.bias_var * (speed_mps / mean_decel).powi(2);
-        let variance_mps2 = mean_var + slope_term + bias_term;
+        let scale_term = (terms.scale_std * speed_mps).powi(2);
+        let variance_mps2 = mean_var + slope_term + bias_term + scale_term;
         (speed_mps.is_finite() && variance_mps2.is_finite()).then_some(HeldSlipFix {
             speed_mps,
             variance_mps2,
@@ -148,6 +154,7 @@ mod tests {
             min_span_s: 0.1,
             min_spread_mps: 0.3,
             bias_var: 0.0,
+            scale_std: 0.0,
             wander: 0.0,
             correlation_samples: 1.0,
         }

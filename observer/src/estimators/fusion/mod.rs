@@ -250,7 +250,8 @@ impl SpeedFusion {
             return;
         }
         let s = self.settings;
-        let accel = long_accel_mps2.filter(|a| a.is_finite() && a.abs() <= s.max_plausible_accel_mps2);
+        let accel =
+            long_accel_mps2.filter(|a| a.is_finite() && a.abs() <= s.max_plausible_accel_mps2);
         self.has_accel = accel.is_some();
         match accel {
             Some(a) => {
@@ -292,12 +293,16 @@ impl SpeedFusion {
             integral_mps: self.integral_mps,
             accel_abs_mps2: self.accel_abs_mps2,
             has_accel: self.has_accel,
+            free_spread_var: self.free_spread_var(),
         };
         let bias_var = self.filter.bias_var();
         let Some(wheel) = self.wheels.get_mut(index) else {
             return;
         };
         let reading = wheel.read(&s, &ctx, speed_mps, brake, bias_var);
+        if wheel.unsettled {
+            self.last_inconsistent_s = Some(self.time_s);
+        }
         let fastest = self.fastest_fresh_wheel();
         self.trend.add(self.time_s, fastest);
         if !self.initialised {
@@ -336,8 +341,7 @@ impl SpeedFusion {
         self.filter = Filter::new(speed_mps, speed_var, s.initial_bias_std_mps2.powi(2));
         self.initialised = true;
         if brake != Brake::Released {
-            self.start_excess_var = ((s.braked_start_slip_std.powi(2)
-                - s.onset_slip_std.powi(2))
+            self.start_excess_var = ((s.braked_start_slip_std.powi(2) - s.onset_slip_std.powi(2))
                 * speed_mps.powi(2))
             .max(0.0);
         }
@@ -348,10 +352,31 @@ impl SpeedFusion {
 
     /// A free wheel (or a standstill) anchored v̂ at `speed_mps`.
     fn anchored(&mut self, speed_mps: f64) {
-        self.systematic_var = (self.settings.rolling_radius_std * speed_mps).powi(2);
+        self.systematic_var =
+            (self.settings.rolling_radius_std * speed_mps).powi(2) + self.free_spread_var();
         self.start_excess_var = 0.0;
         self.max_accel_abs_mps2 = self.accel_abs_mps2;
         self.unanchored_s = 0.0;
+    }
+
+    /// The spread of the current unbraked wheels' readings, as a variance (half the range,
+    /// squared): radii and cornering make free wheels disagree, systematically.
+    fn free_spread_var(&self) -> f64 {
+        let (lo, hi) = self
+            .wheels
+            .iter()
+            .filter(|w| {
+                w.is_released() && w.last_time_s.is_some_and(|t| self.time_s - t <= FRESH_S)
+            })
+            .filter_map(|w| w.last_speed_mps)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        if hi > lo {
+            (0.5 * (hi - lo)).powi(2)
+        } else {
+            0.0
+        }
     }
 
     fn fastest_fresh_wheel(&self) -> f64 {
@@ -367,7 +392,11 @@ impl SpeedFusion {
         let s = self.settings;
         let dt = (self.time_s - self.trend.last_s).max(0.0);
         let still = fastest_mps < s.standstill_speed_mps && self.accel_abs_mps2 < 0.5;
-        self.standstill_for_s = if still { self.standstill_for_s + dt } else { 0.0 };
+        self.standstill_for_s = if still {
+            self.standstill_for_s + dt
+        } else {
+            0.0
+        };
         if still && self.standstill_for_s >= s.standstill_s {
             self.filter.widen_speed(self.filter.speed().powi(2));
             self.filter
@@ -384,8 +413,8 @@ impl SpeedFusion {
             // Carried to now by the accelerometer's motion since (plus that motion's noise).
             let age_s = (self.time_s - m.time_s).max(0.0);
             let z = (m.speed_mps + (self.integral_mps - m.integral_mps)).max(0.0);
-            let r = m.variance_mps2
-                + s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s;
+            let r =
+                m.variance_mps2 + s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s;
             let gate = self.filter.update(z, r, s.nis_gate, s.max_accel_bias_mps2);
             let Some(wheel) = self.wheels.get_mut(index) else {
                 return;
@@ -471,7 +500,10 @@ mod tests {
         // the estimate says it is not to be trusted for a while.
         let (at_once, valid) = run(0.0);
         assert!((at_once - 30.0).abs() < 1e-3, "gated: {at_once}");
-        assert!(!valid, "a rejected trusted wheel makes the estimate invalid");
+        assert!(
+            !valid,
+            "a rejected trusted wheel makes the estimate invalid"
+        );
         // Held back, it is dropped when the brake shows, and nothing was inconsistent.
         let (held, valid) = run(0.03);
         assert!((held - 30.0).abs() < 1e-3, "held back and dropped: {held}");
@@ -528,7 +560,11 @@ mod tests {
         let e = f.estimate();
         let error = (e.speed_mps - v).abs();
         assert!(error < 1.0, "{} vs {v}", e.speed_mps);
-        assert!(error <= 3.0 * e.speed_std_mps, "{error} against σ {}", e.speed_std_mps);
+        assert!(
+            error <= 3.0 * e.speed_std_mps,
+            "{error} against σ {}",
+            e.speed_std_mps
+        );
         assert!(!e.valid || error <= 0.5);
     }
 

@@ -38,6 +38,8 @@ pub(super) struct Context {
     pub accel_abs_mps2: f64,
     /// Whether an accelerometer drives the integral (the held-slip fit needs one).
     pub has_accel: bool,
+    /// The spread of the free wheels' readings (rolling radii, cornering), as a variance.
+    pub free_spread_var: f64,
 }
 
 /// One wheel's bookkeeping.
@@ -64,6 +66,9 @@ pub(super) struct WheelReader {
     pub fix_time_s: Option<f64>,
     /// Since when a trusted measurement of this wheel has been rejected by the gate.
     pub rejected_since_s: Option<f64>,
+    /// Unbraked and past its settling time, but its gap to v̂ still moving: either the wheel
+    /// spins up or v̂ drifts, and until that is known v̂ is not to be trusted.
+    pub unsettled: bool,
 }
 
 impl WheelReader {
@@ -78,9 +83,7 @@ impl WheelReader {
     ) -> Reading {
         let braked = brake != Brake::Released;
         let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
-        let dt = self
-            .last_time_s
-            .map_or(0.0, |t| (ctx.time_s - t).max(0.0));
+        let dt = self.last_time_s.map_or(0.0, |t| (ctx.time_s - t).max(0.0));
         self.last_time_s = Some(ctx.time_s);
         self.last_speed_mps = Some(speed_mps);
         if (braked || self.stop_s.is_some()) && ctx.has_accel {
@@ -113,12 +116,16 @@ impl WheelReader {
             variance_mps2: noise_var,
             integral_mps: ctx.integral_mps,
         };
-        if !braked && self.unbraked_for_s >= s.release_settle_s && settled {
+        // A wheel unbraked for long is free whatever its trend against v̂ says: then v̂, not
+        // the wheel, is drifting (an unlearnt grade or bias), and the gate will say so.
+        let free_for_long = self.unbraked_for_s >= s.release_settle_s + s.settle_timeout_s;
+        self.unsettled = !braked && self.unbraked_for_s >= s.release_settle_s && !settled;
+        if !braked && self.unbraked_for_s >= s.release_settle_s && (settled || free_for_long) {
             // A driven or loaded tyre needs slip to carry its force: the more the body
             // accelerates, the less a free wheel is exactly free.
             let slip_std = s.free_rolling_slip_std + s.traction_slip_per_mps2 * ctx.accel_abs_mps2;
             self.push(Measured {
-                variance_mps2: noise_var + (slip_std * speed_mps).powi(2),
+                variance_mps2: noise_var + (slip_std * speed_mps).powi(2) + ctx.free_spread_var,
                 ..measured
             });
             Reading::Trusted
@@ -153,6 +160,7 @@ impl WheelReader {
             min_span_s: s.held_slip_min_span_s,
             min_spread_mps: s.held_slip_min_spread_mps,
             bias_var,
+            scale_std: s.accel_scale_std,
             wander: s.held_slip_wander,
             correlation_samples: s.held_slip_correlation_s / s.accel_sample_period_s,
         };
@@ -179,7 +187,14 @@ impl WheelReader {
     /// The oldest held measurement if it was taken at or before `due_s`.
     pub fn pop_due(&mut self, due_s: f64) -> Option<Measured> {
         let oldest = *self.pending.get(self.head).filter(|_| self.len > 0)?;
-        (oldest.time_s <= due_s + 1e-9).then(|| self.pop()).flatten()
+        (oldest.time_s <= due_s + 1e-9)
+            .then(|| self.pop())
+            .flatten()
+    }
+
+    /// Whether its last reading was unbraked.
+    pub fn is_released(&self) -> bool {
+        self.last_time_s.is_some() && self.slip_rate.n > 0.0
     }
 
     fn pop(&mut self) -> Option<Measured> {

@@ -38,6 +38,9 @@ pub struct FusionSettings {
     pub max_slip_rate_mps2: f64,
     /// Memory of the slip-rate regression (exponential forgetting), s.
     pub slip_rate_tau_s: f64,
+    /// A wheel unbraked for `release_settle_s` plus this long is trusted even if its gap to v̂
+    /// still moves, s: a spin-up is over by then, so v̂ is what drifts.
+    pub settle_timeout_s: f64,
     /// How long a trusted wheel measurement is held back before it is fused, s. At most
     /// [`super::PENDING`] sensor periods; 0 fuses at once.
     pub trust_delay_s: f64,
@@ -89,16 +92,17 @@ impl Default for FusionSettings {
             accel_sample_period_s: 0.01,
             bias_walk_mps2_per_sqrt_s: 0.002,
             initial_bias_std_mps2: 0.3,
-            accel_scale_std: 0.005,
+            accel_scale_std: 0.008,
             max_accel_bias_mps2: 0.8,
             max_plausible_accel_mps2: 20.0,
             wheel_speed_std_radps: 0.1,
             free_rolling_slip_std: 0.002,
             traction_slip_per_mps2: 0.007,
-            rolling_radius_std: 0.002,
+            rolling_radius_std: 0.004,
             release_settle_s: 0.2,
             max_slip_rate_mps2: 0.3,
             slip_rate_tau_s: 0.3,
+            settle_timeout_s: 1.0,
             trust_delay_s: 0.03,
             nis_gate: 16.0,
             reanchor_after_s: 0.1,
@@ -159,6 +163,7 @@ impl FusionSettings {
             ("traction_slip_per_mps2", self.traction_slip_per_mps2),
             ("rolling_radius_std", self.rolling_radius_std),
             ("release_settle_s", self.release_settle_s),
+            ("settle_timeout_s", self.settle_timeout_s),
             ("reanchor_after_s", self.reanchor_after_s),
             ("inconsistency_hold_s", self.inconsistency_hold_s),
             ("held_slip_settle_s", self.held_slip_settle_s),
@@ -207,12 +212,18 @@ mod tests {
             valid_max_stddev_mps: 0.0,
             ..FusionSettings::default()
         };
-        assert_eq!(bad.validate().map_err(|e| e.name), Err("valid_max_stddev_mps"));
+        assert_eq!(
+            bad.validate().map_err(|e| e.name),
+            Err("valid_max_stddev_mps")
+        );
         let bad = FusionSettings {
             accel_noise_std_mps2: f64::NAN,
             ..FusionSettings::default()
         };
-        assert_eq!(bad.validate().map_err(|e| e.name), Err("accel_noise_std_mps2"));
+        assert_eq!(
+            bad.validate().map_err(|e| e.name),
+            Err("accel_noise_std_mps2")
+        );
         let bad = FusionSettings {
             trust_delay_s: 1.0,
             ..FusionSettings::default()
