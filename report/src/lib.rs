@@ -5,5 +5,7 @@
 //! beside the product: nothing in the daemon or the simulator depends on it.
 
 pub mod evaluation;
+pub mod montecarlo;
 pub mod plot;
 pub mod reproduction;
+pub mod stats;

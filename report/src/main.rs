@@ -50,6 +50,8 @@ enum Command {
     },
     /// Every built-in scenario (or those named) over seeds, through sim-bus and estimatord.
     Sweep(SweepArgs),
+    /// Random stops (issue 12) through estimatord design, sim-bus and estimatord replay.
+    Montecarlo(MontecarloArgs),
 }
 
 fn main() -> Result<()> {
@@ -70,6 +72,7 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Sweep(args) => sweep(&args),
+        Command::Montecarlo(args) => montecarlo(&args),
     }
 }
 
@@ -87,6 +90,15 @@ fn eval_table(name: &str, eval: &Evaluation) -> String {
             stats.rmse, stats.max_abs, stats.final_error
         ));
     }
+    let p = &eval.primary;
+    let dash = || "–".to_owned();
+    out.push_str(&format!(
+        "primary: valid {:.1} % of the braking phase, max |error| while valid {}, 3σ coverage {}, median σ {}\n",
+        100.0 * p.valid_share(),
+        p.max_abs_valid.map_or_else(dash, |e| format!("{e:.4} m/s")),
+        p.coverage_3sigma().map_or_else(dash, |c| format!("{:.1} %", 100.0 * c)),
+        p.median_stddev.map_or_else(dash, |s| format!("{s:.4} m/s")),
+    ));
     out
 }
 
@@ -187,18 +199,23 @@ fn sweep(args: &SweepArgs) -> Result<()> {
         args.seeds
     );
     println!(
-        "| scenario | {} | primary / best comparison |",
+        "| scenario | {} | primary / best comparison | primary max \\|error\\| while valid (worst seed) | primary valid share (worst seed) | primary 3σ coverage (worst seed) |",
         ESTIMATORS
             .iter()
             .map(|e| format!("{e} RMSE (worst seed) / max"))
             .collect::<Vec<_>>()
             .join(" | ")
     );
-    println!("|---|{}---|", "---|".repeat(ESTIMATORS.len()));
+    println!("|---|{}---|---|---|---|", "---|".repeat(ESTIMATORS.len()));
     for scenario in &scenarios {
         // Per estimator: (sum of RMSE, worst RMSE, worst max).
         let mut acc = vec![(0.0, 0.0f64, 0.0f64, 0u64); ESTIMATORS.len()];
         let mut worst_ratio = 0.0f64;
+        // The primary's validity over the seeds: worst max |error| while valid (None once a
+        // seed is never valid), worst valid share, worst 3σ coverage (None once a seed has no σ).
+        let mut worst_valid_error = Some(0.0f64);
+        let mut worst_valid_share = 1.0f64;
+        let mut worst_coverage = Some(1.0f64);
         // A scenario may be a file path: name the scratch files after its stem.
         let stem = Path::new(scenario)
             .file_stem()
@@ -239,6 +256,14 @@ fn sweep(args: &SweepArgs) -> Result<()> {
                     .fold(f64::INFINITY, f64::min);
                 worst_ratio = worst_ratio.max(primary / best);
             }
+            let p = &eval.primary;
+            worst_valid_error = worst_valid_error
+                .zip(p.max_abs_valid)
+                .map(|(a, b)| a.max(b));
+            worst_valid_share = worst_valid_share.min(p.valid_share());
+            worst_coverage = worst_coverage
+                .zip(p.coverage_3sigma())
+                .map(|(a, b)| a.min(b));
             for (i, name) in ESTIMATORS.iter().enumerate() {
                 if let Some((_, s, _)) = eval.stats.iter().find(|(e, _, _)| e == name) {
                     acc[i].0 += s.rmse;
@@ -263,12 +288,127 @@ fn sweep(args: &SweepArgs) -> Result<()> {
                 }
             })
             .collect();
+        let dash = || "–".to_owned();
         println!(
-            "| {stem} | {} | {:.2} (worst seed) |",
+            "| {stem} | {} | {:.2} (worst seed) | {} | {:.1} % | {} |",
             cells.join(" | "),
-            worst_ratio
+            worst_ratio,
+            worst_valid_error.map_or_else(dash, |e| format!("{e:.3}")),
+            100.0 * worst_valid_share,
+            worst_coverage.map_or_else(dash, |c| format!("{:.1} %", 100.0 * c)),
         );
     }
+    Ok(())
+}
+
+#[derive(Debug, clap::Args)]
+struct MontecarloArgs {
+    /// Number of random stops.
+    #[arg(long, default_value_t = 100)]
+    runs: u64,
+    /// Monte Carlo seed: stop i is drawn from ChaCha8 stream i of this seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Add the realism keys (true rolling radius, traction phase, track width, yaw, grade,
+    /// pitch, random frame gaps).
+    #[arg(long)]
+    realism: bool,
+    /// Scratch directory: every run's scenario, config, gains, logs and truth.
+    #[arg(long, default_value = "out/montecarlo/work")]
+    work: PathBuf,
+    /// The worst stops' scenario, config and gains are copied here.
+    #[arg(long, default_value = "out/montecarlo/worst")]
+    worst: PathBuf,
+    /// How many worst stops to list and copy.
+    #[arg(long, default_value_t = 5)]
+    worst_count: usize,
+    /// Runs in parallel.
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// The simulator binary.
+    #[arg(long, default_value = "target/release/sim-bus")]
+    sim_bus: PathBuf,
+    /// The daemon binary.
+    #[arg(long, default_value = "target/release/estimatord")]
+    estimatord: PathBuf,
+}
+
+fn montecarlo(args: &MontecarloArgs) -> Result<()> {
+    use report::montecarlo::runner::{Tools, copy_inputs, run_all};
+    use report::montecarlo::{RunResult, generate, summary, worst};
+
+    std::fs::create_dir_all(&args.work)
+        .with_context(|| format!("creating {}", args.work.display()))?;
+    let tools = Tools {
+        sim_bus: args.sim_bus.clone(),
+        estimatord: args.estimatord.clone(),
+    };
+    for bin in [&tools.sim_bus, &tools.estimatord] {
+        anyhow::ensure!(
+            bin.is_file(),
+            "{} not found (cargo build --release -p sim-bus -p estimatord)",
+            bin.display()
+        );
+    }
+    let stops: Vec<_> = (0..args.runs)
+        .map(|i| generate(args.seed, i, args.realism))
+        .collect();
+    let finished = std::sync::atomic::AtomicUsize::new(0);
+    let total = stops.len();
+    let records = run_all(&stops, &tools, &args.work, args.jobs, &|r| {
+        let n = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        let status = match &r.result {
+            RunResult::Scored(o) => format!(
+                "RMSE {}",
+                o.primary
+                    .rmse
+                    .map_or_else(|| "–".to_owned(), |e| format!("{e:.3}"))
+            ),
+            RunResult::DesignFailed(_) => "design failed".to_owned(),
+            RunResult::Failed(_) => "FAILED".to_owned(),
+        };
+        eprintln!("[{n}/{total}] {}: {status}", r.stop.name());
+    });
+    println!(
+        "# Monte Carlo: {} stops, seed {}{}
+",
+        args.runs,
+        args.seed,
+        if args.realism { ", realism" } else { "" }
+    );
+    print!("{}", summary(&records, args.worst_count));
+    let worst = worst(&records, args.worst_count);
+    if !worst.is_empty() {
+        let copied = copy_inputs(&worst, &args.work, &args.worst)
+            .with_context(|| format!("copying the worst stops to {}", args.worst.display()))?;
+        println!(
+            "\nTheir scenario, config and gains are in {}; reproduce one with\n\n```console\n\
+             $ {} run --scenario {} --bus log:x.log --truth x.csv\n\
+             $ {} replay --config {} --input x.log --output x.out.log\n\
+             $ ./target/release/report evaluate --truth x.csv --log x.out.log\n```",
+            args.worst.display(),
+            args.sim_bus.display(),
+            copied
+                .first()
+                .map_or_else(String::new, |p| p.display().to_string()),
+            args.estimatord.display(),
+            copied.first().map_or_else(String::new, |p| p
+                .with_extension("estimatord.toml")
+                .display()
+                .to_string()),
+        );
+    }
+    let failed: Vec<_> = records
+        .iter()
+        .filter(|r| matches!(r.result, RunResult::Failed(_)))
+        .collect();
+    anyhow::ensure!(
+        failed.is_empty(),
+        "{} of {} runs failed outside the design (listed above): a generated scenario sim-bus \
+         rejects is a generator bug",
+        failed.len(),
+        records.len()
+    );
     Ok(())
 }
 
