@@ -200,7 +200,7 @@ impl SpeedFusion {
                 let (wide, wide_var) = self.filter.fused_with(fix.speed_mps, fix.variance_mps2);
                 let onset_var = (prior_var - self.start_excess_var).max(1e-6);
                 let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + fix.variance_mps2);
-                if self.start_excess_var > 0.0 && onset_nis <= s.nis_gate {
+                if self.start_excess_var > 0.0 && onset_nis <= s.onset_gate {
                     let k = onset_var / (onset_var + fix.variance_mps2);
                     let onset = prior + k * (fix.speed_mps - prior);
                     (onset, wide_var + (onset - wide).powi(2))

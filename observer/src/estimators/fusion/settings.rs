@@ -59,6 +59,10 @@ pub struct FusionSettings {
     /// (the brake has had one sensor period to build slip). Used for the speed's value while
     /// the held-slip fit agrees with it; never for its claimed σ.
     pub onset_slip_std: f64,
+    /// The held-slip fix's NIS against the onset prior up to which that prior is kept for
+    /// the speed's value (9 is 3σ). Keeping it wrongly costs accuracy, never honesty: the σ
+    /// covers both answers.
+    pub onset_gate: f64,
     /// Held-slip fit: time after brake onset before a braked wheel's samples enter the fit, s
     /// (the slip is still rising).
     pub held_slip_settle_s: f64,
@@ -109,6 +113,7 @@ impl Default for FusionSettings {
             inconsistency_hold_s: 0.5,
             braked_start_slip_std: 0.1,
             onset_slip_std: 0.01,
+            onset_gate: 9.0,
             held_slip_settle_s: 0.05,
             held_slip_min_span_s: 0.1,
             held_slip_min_spread_mps: 0.3,
@@ -149,6 +154,7 @@ impl FusionSettings {
             ("nis_gate", self.nis_gate),
             ("braked_start_slip_std", self.braked_start_slip_std),
             ("onset_slip_std", self.onset_slip_std),
+            ("onset_gate", self.onset_gate),
             ("held_slip_min_span_s", self.held_slip_min_span_s),
             ("held_slip_min_spread_mps", self.held_slip_min_spread_mps),
             ("wheel_decel_std_mps2", self.wheel_decel_std_mps2),
