@@ -12,7 +12,7 @@ use std::str::FromStr;
 use std::time::Duration;
 
 use canbus::BusSpec;
-use observer::estimators::EstimatorKind;
+use observer::estimators::{EstimatorKind, FusionSettings, FusionSettingsError};
 use observer::{Envelope, QuarterVehicle, Surface, Tyre};
 use serde::Deserialize;
 
@@ -245,6 +245,8 @@ struct RawConfig {
     wheels: Vec<RawWheel>,
     accel: Option<RawAccel>,
     #[serde(default)]
+    sensors: RawSensors,
+    #[serde(default)]
     outputs: RawOutputs,
     #[serde(default)]
     e2e: BTreeMap<String, RawE2e>,
@@ -274,6 +276,15 @@ struct RawEstimator {
     fusion: Option<Fusion>,
     braked_torque_nm: Option<f64>,
     release_s: Option<f64>,
+    valid_max_stddev_mps: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSensors {
+    wheel_speed_noise_radps: Option<f64>,
+    accel_noise_mps2: Option<f64>,
+    accel_bias_prior_mps2: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -309,6 +320,7 @@ struct RawOutputs {
     comparison: Option<bool>,
     vehicle_speed_signal: Option<String>,
     vehicle_speed_valid_signal: Option<String>,
+    vehicle_speed_stddev_signal: Option<String>,
     mode_signal: Option<String>,
     rejected_frames_signal: Option<String>,
     linear_speed_signal: Option<String>,
@@ -358,6 +370,8 @@ pub struct Config {
     pub wheels: Vec<WheelConfig>,
     /// The acceleration input, if the vehicle has one.
     pub accel: Option<AccelConfig>,
+    /// The sensors' noise figures, for the Kalman filter.
+    pub sensors: SensorsConfig,
     /// Output names and switches.
     pub outputs: OutputsConfig,
     /// E2E overrides by message name.
@@ -404,6 +418,31 @@ pub struct EstimatorConfig {
     pub braked_torque_nm: f64,
     /// Time the brake must be off before a per-wheel observer disarms, s.
     pub release_s: f64,
+    /// With `fusion = "kalman"`, `VehicleSpeedValid` is 1 only while the filter's 1σ is at
+    /// most this, m/s.
+    pub valid_max_stddev_mps: f64,
+}
+
+/// The sensors' noise figures the Kalman filter (`fusion = "kalman"`) is tuned with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorsConfig {
+    /// Wheel speed noise, 1σ per sample, rad/s.
+    pub wheel_speed_noise_radps: f64,
+    /// Accelerometer white noise, 1σ per sample, m/s².
+    pub accel_noise_mps2: f64,
+    /// Prior 1σ of the accelerometer's bias (offset plus road grade), m/s².
+    pub accel_bias_prior_mps2: f64,
+}
+
+impl Default for SensorsConfig {
+    fn default() -> Self {
+        let f = FusionSettings::default();
+        Self {
+            wheel_speed_noise_radps: f.wheel_speed_std_radps,
+            accel_noise_mps2: f.accel_noise_std_mps2,
+            accel_bias_prior_mps2: f.initial_bias_std_mps2,
+        }
+    }
 }
 
 /// One wheel that exists on the vehicle.
@@ -453,6 +492,8 @@ pub struct OutputsConfig {
     pub vehicle_speed_signal: String,
     /// Its validity bit.
     pub vehicle_speed_valid_signal: String,
+    /// Its 1σ uncertainty.
+    pub vehicle_speed_stddev_signal: String,
     /// Estimator mode.
     pub mode_signal: String,
     /// Rejected input frame count.
@@ -515,6 +556,39 @@ impl Config {
     pub fn wheel(&self, corner: WheelName) -> Option<&WheelConfig> {
         self.wheels.iter().find(|w| w.name == corner)
     }
+
+    /// The Kalman filter's settings: the wheel radius, `[sensors]` and
+    /// `estimator.valid_max_stddev_mps`, the core's defaults for the rest.
+    pub fn fusion_settings(&self) -> FusionSettings {
+        fusion_settings(&self.vehicle, &self.estimator, &self.sensors)
+    }
+}
+
+fn fusion_settings(
+    vehicle: &QuarterVehicle,
+    estimator: &EstimatorConfig,
+    sensors: &SensorsConfig,
+) -> FusionSettings {
+    FusionSettings {
+        wheel_radius_m: vehicle.wheel_radius_m,
+        wheel_speed_std_radps: sensors.wheel_speed_noise_radps,
+        accel_noise_std_mps2: sensors.accel_noise_mps2,
+        initial_bias_std_mps2: sensors.accel_bias_prior_mps2,
+        valid_max_stddev_mps: estimator.valid_max_stddev_mps,
+        ..FusionSettings::default()
+    }
+}
+
+/// The config key a fusion setting comes from (`None`: a core default, not configurable).
+fn fusion_setting_key(field: &str) -> Option<&'static str> {
+    Some(match field {
+        "wheel_radius_m" => "vehicle.wheel_radius_m",
+        "wheel_speed_std_radps" => "sensors.wheel_speed_noise_radps",
+        "accel_noise_std_mps2" => "sensors.accel_noise_mps2",
+        "initial_bias_std_mps2" => "sensors.accel_bias_prior_mps2",
+        "valid_max_stddev_mps" => "estimator.valid_max_stddev_mps",
+        _ => return None,
+    })
 }
 
 fn base_dir_of(path: &Path) -> &Path {
@@ -580,6 +654,31 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
 
     let design = validate_design(raw.design, &invalid)?;
     let estimator = validate_estimator(raw.estimator, &invalid)?;
+    let defaults = SensorsConfig::default();
+    let sensors = SensorsConfig {
+        wheel_speed_noise_radps: raw
+            .sensors
+            .wheel_speed_noise_radps
+            .unwrap_or(defaults.wheel_speed_noise_radps),
+        accel_noise_mps2: raw
+            .sensors
+            .accel_noise_mps2
+            .unwrap_or(defaults.accel_noise_mps2),
+        accel_bias_prior_mps2: raw
+            .sensors
+            .accel_bias_prior_mps2
+            .unwrap_or(defaults.accel_bias_prior_mps2),
+    };
+    // The core checks its own ranges; the error names the key the bad value came from.
+    fusion_settings(&vehicle, &estimator, &sensors)
+        .validate()
+        .map_err(|e: FusionSettingsError| {
+            let reason = format!("{} must be {}", e.value, e.expected);
+            match fusion_setting_key(e.name) {
+                Some(key) => invalid(key, reason),
+                None => invalid("estimator", format!("fusion setting {}: {reason}", e.name)),
+            }
+        })?;
 
     if raw.wheels.is_empty() {
         return Err(invalid(
@@ -668,6 +767,12 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
             &invalid,
             || "VehicleSpeedValid".into(),
         )?,
+        vehicle_speed_stddev_signal: name_or(
+            o.vehicle_speed_stddev_signal,
+            "outputs.vehicle_speed_stddev_signal",
+            &invalid,
+            || "VehicleSpeedStdDev".into(),
+        )?,
         mode_signal: name_or(o.mode_signal, "outputs.mode_signal", &invalid, || {
             "EstimatorMode".into()
         })?,
@@ -735,6 +840,7 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
         estimator,
         wheels,
         accel,
+        sensors,
         outputs,
         e2e,
     })
@@ -858,6 +964,10 @@ fn validate_estimator(
                 ));
             }
         },
+        // Range-checked with the other fusion settings by `FusionSettings::validate`.
+        valid_max_stddev_mps: e
+            .valid_max_stddev_mps
+            .unwrap_or(FusionSettings::default().valid_max_stddev_mps),
     })
 }
 
@@ -903,7 +1013,129 @@ brake_gain_nm_per_bar = 12.0
         assert!(c.accel.is_none());
         assert!(!c.outputs.comparison);
         assert_eq!(c.outputs.vehicle_speed_signal, "VehicleSpeed");
+        assert_eq!(c.outputs.vehicle_speed_valid_signal, "VehicleSpeedValid");
+        assert_eq!(c.outputs.vehicle_speed_stddev_signal, "VehicleSpeedStdDev");
         assert_eq!(c.design.envelope, Envelope::default());
+        assert_eq!(c.estimator.valid_max_stddev_mps, 0.3);
+        assert_eq!(c.sensors.wheel_speed_noise_radps, 0.1);
+        assert_eq!(c.sensors.accel_noise_mps2, 0.1);
+        assert_eq!(c.sensors.accel_bias_prior_mps2, 0.3);
+        // The filter's settings are the core's defaults, on this vehicle's wheel.
+        assert_eq!(
+            c.fusion_settings(),
+            FusionSettings {
+                wheel_radius_m: 0.25,
+                ..FusionSettings::default()
+            }
+        );
+    }
+
+    #[test]
+    fn sensors_and_valid_max_stddev_reach_the_fusion_settings() {
+        let text = format!(
+            "{MINIMAL}[estimator]\nvalid_max_stddev_mps = 0.5\n[sensors]\n\
+             wheel_speed_noise_radps = 0.2\naccel_noise_mps2 = 0.05\naccel_bias_prior_mps2 = 0.1\n\
+             [outputs]\nvehicle_speed_stddev_signal = \"MySigma\"\n"
+        );
+        let c = parse(&text).unwrap();
+        let f = c.fusion_settings();
+        assert_eq!(f.wheel_speed_std_radps, 0.2);
+        assert_eq!(f.accel_noise_std_mps2, 0.05);
+        assert_eq!(f.initial_bias_std_mps2, 0.1);
+        assert_eq!(f.valid_max_stddev_mps, 0.5);
+        assert_eq!(f.wheel_radius_m, 0.25);
+        assert_eq!(c.outputs.vehicle_speed_stddev_signal, "MySigma");
+        // One key alone leaves the others at their defaults; a noiseless accelerometer is
+        // allowed.
+        let c = parse(&format!("{MINIMAL}[sensors]\naccel_noise_mps2 = 0\n")).unwrap();
+        assert_eq!(
+            c.sensors,
+            SensorsConfig {
+                accel_noise_mps2: 0.0,
+                ..SensorsConfig::default()
+            }
+        );
+    }
+
+    #[test]
+    fn bad_sensor_figures_name_their_key() {
+        for (table, line, key) in [
+            (
+                "sensors",
+                "wheel_speed_noise_radps = 0",
+                "sensors.wheel_speed_noise_radps",
+            ),
+            (
+                "sensors",
+                "wheel_speed_noise_radps = -0.1",
+                "sensors.wheel_speed_noise_radps",
+            ),
+            (
+                "sensors",
+                "wheel_speed_noise_radps = nan",
+                "sensors.wheel_speed_noise_radps",
+            ),
+            (
+                "sensors",
+                "accel_noise_mps2 = -1",
+                "sensors.accel_noise_mps2",
+            ),
+            (
+                "sensors",
+                "accel_noise_mps2 = inf",
+                "sensors.accel_noise_mps2",
+            ),
+            (
+                "sensors",
+                "accel_bias_prior_mps2 = 0",
+                "sensors.accel_bias_prior_mps2",
+            ),
+            (
+                "estimator",
+                "valid_max_stddev_mps = 0",
+                "estimator.valid_max_stddev_mps",
+            ),
+            (
+                "estimator",
+                "valid_max_stddev_mps = -0.3",
+                "estimator.valid_max_stddev_mps",
+            ),
+            (
+                "estimator",
+                "valid_max_stddev_mps = inf",
+                "estimator.valid_max_stddev_mps",
+            ),
+        ] {
+            let text = format!("{MINIMAL}[{table}]\n{line}\n");
+            match parse(&text) {
+                Err(e @ ConfigError::Invalid { .. }) => {
+                    let ConfigError::Invalid { key: k, .. } = &e else {
+                        unreachable!()
+                    };
+                    assert_eq!(k, key, "{line}");
+                    assert!(!e.to_string().contains('\n'), "{e}");
+                }
+                other => panic!("{line}: {other:?}"),
+            }
+        }
+        // Unknown keys and wrong types are parse errors that point at the key.
+        for (line, name) in [
+            ("wheel_speed_noise = 0.1", "wheel_speed_noise"),
+            ("accel_noise_mps2 = \"high\"", "line 11, column 20"),
+        ] {
+            let text = format!("{MINIMAL}[sensors]\n{line}\n");
+            match parse(&text) {
+                Err(e @ ConfigError::Parse { .. }) => {
+                    assert!(e.to_string().contains(name), "{e}")
+                }
+                other => panic!("{line}: {other:?}"),
+            }
+        }
+        let text = format!("{MINIMAL}[outputs]\nvehicle_speed_stddev_signal = \"\"\n");
+        assert!(matches!(
+            parse(&text),
+            Err(ConfigError::Invalid { key, .. }) if key == "outputs.vehicle_speed_stddev_signal"
+        ));
     }
 
     #[test]

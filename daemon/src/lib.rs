@@ -26,6 +26,8 @@ pub mod setup;
 
 pub use config::{Config, ConfigError, Fusion, WheelName};
 pub use mapping::{Mapping, MappingError};
-pub use pipeline::{Counters, Pipeline, RejectReason, StatusMode, WheelEstimate};
+pub use pipeline::{
+    Counters, Pipeline, RejectReason, StatusMode, VehicleSpeedEstimate, WheelEstimate,
+};
 pub use service::{RunError, RunOptions, RunReport, RunStats, run};
 pub use setup::{Setup, SetupError};

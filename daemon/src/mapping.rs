@@ -137,8 +137,10 @@ pub struct InputPlan {
 pub enum OutputRole {
     /// Fused speed, m/s.
     VehicleSpeed,
-    /// 1 when at least one wheel is valid.
+    /// 1 while the fused speed may be trusted (see [`crate::pipeline`]).
     VehicleSpeedValid,
+    /// 1σ uncertainty of the fused speed, m/s (the Kalman filter's; SNA otherwise).
+    VehicleSpeedStdDev,
     /// Estimator mode (0 Init, 1 Tracking, 2 LowSpeed, 3 Degraded, 4 NoWheels).
     Mode,
     /// Wrapping count of rejected input frames.
@@ -355,6 +357,11 @@ impl Mapping {
                 &o.vehicle_speed_valid_signal,
                 OutputRole::VehicleSpeedValid,
             ),
+            (
+                "outputs.vehicle_speed_stddev_signal",
+                &o.vehicle_speed_stddev_signal,
+                OutputRole::VehicleSpeedStdDev,
+            ),
             ("outputs.mode_signal", &o.mode_signal, OutputRole::Mode),
             (
                 "outputs.rejected_frames_signal",
@@ -450,7 +457,12 @@ impl Mapping {
                 .collect()
         };
         let timeout_triggers = outputs_where(&|r| {
-            matches!(r, OutputRole::VehicleSpeed | OutputRole::VehicleSpeedValid) || r.is_status()
+            matches!(
+                r,
+                OutputRole::VehicleSpeed
+                    | OutputRole::VehicleSpeedValid
+                    | OutputRole::VehicleSpeedStdDev
+            ) || r.is_status()
         });
 
         let mut input_plans = Vec::with_capacity(inputs.len());
@@ -489,6 +501,7 @@ impl Mapping {
                     OutputRole::CornerSpeed(w) | OutputRole::Slip(w) => wheels_here.contains(&w),
                     OutputRole::VehicleSpeed
                     | OutputRole::VehicleSpeedValid
+                    | OutputRole::VehicleSpeedStdDev
                     | OutputRole::Comparison(_) => true,
                     other => other.is_status(),
                 })

@@ -26,13 +26,22 @@
 //!    timestamp: the fused speed, the corner speeds of the wheels it carries, the slips,
 //!    the status and (if enabled) the comparison speeds.
 //!
-//! Fusion: `VehicleSpeed` is the median of the valid wheels' estimates (the mean of the
-//! middle two for an even count, hence the mean for two wheels), or their mean with
-//! `fusion = "mean"`. A wheel is valid while its speed frames keep arriving within the
-//! timeout; a timed-out wheel is left out, and re-initialised (v̂ = R·ω) from its first
-//! frame after it resumes. With no valid wheel, `VehicleSpeedValid` = 0 and the speed is SNA.
-//! A wheel going stale also sends the fused speed and status at once, so the bus learns of
-//! it even when every wheel stops.
+//! Fusion: with `fusion = "kalman"` (the default), `VehicleSpeed` is the vehicle-level
+//! filter's speed ([`SpeedFusion`]), extrapolated to the frame's time with the held
+//! acceleration, and `VehicleSpeedStdDev` its 1σ, extrapolated with it (a σ above the
+//! signal's range is sent as the range's top). Both are sent whenever the filter is
+//! initialised and at least one wheel is valid, even while the speed is not to be trusted;
+//! `VehicleSpeedValid` = 1 only while the filter says the speed is valid (σ at most
+//! `estimator.valid_max_stddev_mps` and its consistency checks pass). `Slip_*` is slip
+//! against that speed, and SNA while `VehicleSpeedValid` = 0. With `fusion = "median"` or
+//! `"mean"`, `VehicleSpeed` is the median of the valid wheels' estimates (the mean of the
+//! middle two for an even count, hence the mean for two wheels) or their mean,
+//! `VehicleSpeedValid` = 1 whenever it is sent, `VehicleSpeedStdDev` is SNA, and `Slip_*` is
+//! each wheel observer's own. A wheel is valid while its speed frames keep arriving within
+//! the timeout; a timed-out wheel is left out, and re-initialised (v̂ = R·ω) from its first
+//! frame after it resumes. With no valid wheel, `VehicleSpeedValid` = 0 and the speed and its
+//! σ are SNA. A wheel going stale also sends the fused speed and status at once, so the bus
+//! learns of it even when every wheel stops.
 //!
 //! Low speed: speeds are magnitudes (a negative wheel speed from a signed DBC signal, i.e.
 //! rolling backwards, is taken as |ω|). Below the gains envelope's `speed_min_mps` the
@@ -44,8 +53,8 @@ use canbus::{CanId, Frame, Timestamp};
 use dbc::{CounterStatus, DecodeError, E2e, E2eError, Signal};
 use observer::Gains;
 use observer::estimators::{
-    AnyEstimator, Brake, BrakeArmed, Estimate, Estimator, EstimatorKind, FusionSettings,
-    Measurement, Mode, SpeedFusion,
+    AnyEstimator, Brake, BrakeArmed, Estimate, Estimator, EstimatorKind, Measurement, Mode,
+    SpeedFusion,
 };
 use observer::slip::slip;
 
@@ -170,6 +179,17 @@ pub enum StatusMode {
     Degraded = 3,
     /// No valid wheel.
     NoWheels = 4,
+}
+
+/// `VehicleSpeed`, its 1σ and its validity bit, as sent now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleSpeedEstimate {
+    /// The speed, m/s, finite and ≥ 0.
+    pub speed_mps: f64,
+    /// Its 1σ, m/s, ≥ 0 (possibly +∞); `None` with median/mean fusion, which has none.
+    pub stddev_mps: Option<f64>,
+    /// `VehicleSpeedValid`: the speed may be trusted.
+    pub valid: bool,
 }
 
 /// The latest estimate of one wheel, as sent.
@@ -325,6 +345,9 @@ pub struct Pipeline {
     speed_fusion: SpeedFusion,
     /// Time the filter has been propagated to.
     fusion_us: Option<u64>,
+    /// The vehicle speed the output frames being emitted carry: worked out once per input
+    /// frame or tick that sends any (see [`Pipeline::refresh_vehicle_speed`]).
+    sent_speed: Option<VehicleSpeedEstimate>,
     /// Time of the latest frame.
     clock_us: u64,
     /// The accelerometer is configured (else the filter runs on the wheels alone).
@@ -441,12 +464,10 @@ impl Pipeline {
             last_accel_us: None,
             accel_timed_out: false,
             fusion: config.estimator.fusion,
-            speed_fusion: SpeedFusion::new(FusionSettings {
-                wheel_radius_m: config.vehicle.wheel_radius_m,
-                unbraked_torque_nm: config.estimator.braked_torque_nm,
-                ..FusionSettings::default()
-            }),
+            // `Config` checked these settings when it was loaded.
+            speed_fusion: SpeedFusion::new(config.fusion_settings()),
             fusion_us: None,
+            sent_speed: None,
             clock_us: 0,
             has_accel: mapping.accel.is_some(),
             wheel_radius_m: config.vehicle.wheel_radius_m,
@@ -478,26 +499,62 @@ impl Pipeline {
     }
 
     /// `VehicleSpeed`: the Kalman filter's speed (or, with `fusion = "median"|"mean"`, the
-    /// wheels' primary estimates combined), `None` with no valid wheel.
+    /// wheels' primary estimates combined), `None` while it is sent as SNA. Sent even while
+    /// not trusted: see [`Pipeline::vehicle_speed`] for its validity.
     pub fn vehicle_speed_mps(&self) -> Option<f64> {
+        self.vehicle_speed().map(|v| v.speed_mps)
+    }
+
+    /// `VehicleSpeed`, `VehicleSpeedStdDev` and `VehicleSpeedValid` as they would be sent
+    /// now; `None` while the speed is SNA (no valid wheel, or the filter not initialised).
+    pub fn vehicle_speed(&self) -> Option<VehicleSpeedEstimate> {
         match self.fusion {
             Fusion::Kalman => {
-                let e = self.speed_fusion.estimate();
                 // The filter stands at the last acceleration sample; a wheel frame of the same
                 // cycle arrives before it. Extrapolate with the held acceleration so the speed
                 // sent now is the speed now (else it is one period old: μ·g·10 ms ≈ 0.1 m/s
-                // high under hard braking).
+                // high under hard braking), and its σ with it. On a copy: the filter itself
+                // moves only with the acceleration samples.
                 let ahead_s = self
                     .fusion_us
                     .map_or(0.0, |t| self.clock_us.saturating_sub(t) as f64 * 1e-6)
                     .min(0.1);
-                let accel = self.accel_mps2.map_or(0.0, |a| a - e.accel_bias_mps2);
-                let v = e.speed_mps + accel * ahead_s;
-                (e.initialised && self.wheels.iter().any(|w| w.valid) && v.is_finite())
-                    .then_some(v.max(0.0))
+                let e = if ahead_s > 0.0 {
+                    let mut ahead = self.speed_fusion.clone();
+                    ahead.predict(ahead_s, self.accel_mps2);
+                    ahead.estimate()
+                } else {
+                    self.speed_fusion.estimate()
+                };
+                let v = e.speed_mps;
+                (e.initialised && self.wheels.iter().any(|w| w.valid) && v.is_finite()).then(|| {
+                    VehicleSpeedEstimate {
+                        speed_mps: v.max(0.0),
+                        // A σ that is not a number is not known to be small.
+                        stddev_mps: Some(if e.speed_std_mps.is_nan() {
+                            f64::INFINITY
+                        } else {
+                            e.speed_std_mps.max(0.0)
+                        }),
+                        valid: e.valid,
+                    }
+                })
             }
-            Fusion::Median | Fusion::Mean => self.fused(|e| e.speed_mps),
+            Fusion::Median | Fusion::Mean => {
+                self.fused(|e| e.speed_mps)
+                    .map(|speed_mps| VehicleSpeedEstimate {
+                        speed_mps,
+                        stddev_mps: None,
+                        valid: true,
+                    })
+            }
         }
+    }
+
+    /// Works out the vehicle speed once for the output frames about to be sent (the filter
+    /// copy is not free, and every frame of one input must carry the same value).
+    fn refresh_vehicle_speed(&mut self) {
+        self.sent_speed = self.vehicle_speed();
     }
 
     /// Propagates the Kalman filter to `now_us` with the held acceleration.
@@ -579,6 +636,7 @@ impl Pipeline {
         }
         let triggers = self.inputs.get(index).map_or(0, |i| i.triggers.len());
         if triggers > 0 {
+            self.refresh_vehicle_speed();
             for t in 0..triggers {
                 let Some(&o) = self.inputs.get(index).and_then(|i| i.triggers.get(t)) else {
                     break;
@@ -603,6 +661,7 @@ impl Pipeline {
 
     fn emit_timeout_set(&mut self, stale: bool, out: &mut impl FnMut(Frame)) {
         if stale {
+            self.refresh_vehicle_speed();
             for t in 0..self.timeout_triggers.len() {
                 if let Some(&o) = self.timeout_triggers.get(t) {
                     self.emit(o, out);
@@ -820,17 +879,20 @@ impl Pipeline {
         let wheel = |w: usize| self.wheels.get(w);
         let valid_estimate = |w: usize| wheel(w).filter(|w| w.valid).and_then(|w| w.estimate);
         let bit = |b: bool| Some(if b { 1.0 } else { 0.0 });
+        let sent = self.sent_speed;
         match role {
-            OutputRole::VehicleSpeed => self.vehicle_speed_mps(),
-            OutputRole::VehicleSpeedValid => bit(self.vehicle_speed_mps().is_some()),
+            OutputRole::VehicleSpeed => sent.map(|v| v.speed_mps),
+            OutputRole::VehicleSpeedValid => bit(sent.is_some_and(|v| v.valid)),
+            OutputRole::VehicleSpeedStdDev => sent.and_then(|v| v.stddev_mps),
             OutputRole::Mode => Some(f64::from(self.mode() as u8)),
             OutputRole::RejectedFrames => Some(self.counters.rejected_total() as f64),
             OutputRole::CornerSpeed(w) => valid_estimate(w).map(|e| e.speed_mps),
             // The DBC's sign convention: negative when braking.
             OutputRole::Slip(w) => match self.fusion {
-                // Slip against the vehicle-level speed, the one a slip controller needs.
+                // Slip against the vehicle-level speed, the one a slip controller needs, and
+                // only while that speed is trusted: a slip against an untrusted speed is SNA.
                 Fusion::Kalman => wheel(w).filter(|w| w.valid).and_then(|wh| {
-                    let v = self.vehicle_speed_mps()?;
+                    let v = sent.filter(|v| v.valid)?.speed_mps;
                     let low = v < self.min_speed_mps;
                     Some(if low {
                         0.0
@@ -868,6 +930,12 @@ impl Pipeline {
                 OutputRole::RejectedFrames => {
                     let modulus = signal.layout().mask().saturating_add(1);
                     Some((self.counters.rejected_total() % modulus) as f64)
+                }
+                // Saturates at the range's top: a σ too large to send is still large, not
+                // unknown, and not a clamp to count.
+                OutputRole::VehicleSpeedStdDev => {
+                    let top = signal.encodable_range().1.min(f64::from(f32::MAX));
+                    self.value_of(*role).map(|s| s.min(top))
                 }
                 _ => self.value_of(*role),
             };

@@ -138,6 +138,22 @@ impl Setup {
             c.estimator.fusion.as_str(),
             self.gains.envelope.speed_min_mps
         );
+        let f = c.fusion_settings();
+        let _ = writeln!(
+            s,
+            "kalman:    {}VehicleSpeedValid while 1σ <= {} m/s (valid_max_stddev_mps); \
+             sensors: wheel speed noise {} rad/s (wheel_speed_noise_radps), accel noise {} m/s² \
+             (accel_noise_mps2), accel bias prior {} m/s² (accel_bias_prior_mps2)",
+            if c.estimator.fusion == crate::config::Fusion::Kalman {
+                ""
+            } else {
+                "(unused: fusion is not kalman) "
+            },
+            f.valid_max_stddev_mps,
+            f.wheel_speed_std_radps,
+            f.accel_noise_std_mps2,
+            f.initial_bias_std_mps2
+        );
         let _ = writeln!(
             s,
             "counters:  alive counter steps of 1 to {} accepted (max_counter_delta); a step of k \
@@ -316,6 +332,7 @@ fn output_role_name(m: &Mapping, role: OutputRole) -> String {
     match role {
         OutputRole::VehicleSpeed => "fused speed".into(),
         OutputRole::VehicleSpeedValid => "fused speed valid".into(),
+        OutputRole::VehicleSpeedStdDev => "fused speed 1σ".into(),
         OutputRole::Mode => "mode".into(),
         OutputRole::RejectedFrames => "rejected count".into(),
         OutputRole::CornerSpeed(w) => format!("speed {}", wheel_name(m, w)),

@@ -24,7 +24,7 @@
 //! | accelerometer | not sent in 10 % of the runs (and then absent from the daemon config) |
 //! | brake onset | 50 %: from the first frame (`brake_start_s = 0`); 50 %: after a 2–6 s cruise |
 //!
-//! With `realism`: true rolling radius ±2 % of nominal per wheel, track width 1.4–1.7 m, yaw
+//! With `realism`: true rolling radius off the nominal by a normal 0.5 % (1σ, the daemon's default rolling_radius_std), clipped at ±1.5 %, track width 1.4–1.7 m, yaw
 //! rate ±0.2 rad/s, grade ±6 % (at most half the lowest peak μ, so every stop can stop),
 //! pitch 0–0.15 °/(m/s²), random frame gaps (0.5–4 Hz, up to 0.1–0.7 s), and in 60 % of the
 //! cruise-first runs a traction phase (one axle driven, 0.3–1.5 m/s², ending ≥ 0.5 s before the
@@ -379,7 +379,13 @@ pub fn generate(seed: u64, index: u64, realism: bool) -> Stop {
     let mut top_speed = initial_speed_mps;
     let realism = realism.then(|| {
         for w in &mut wheels {
-            w.rolling_radius_m = Some(round(wheel_radius_m * rng.gen_range(0.98..=1.02), 5));
+            // The daemon's prior: the configured radius is right to 0.5 % (1σ, a radius
+            // calibrated once against GPS); a tyre further off is beyond 3σ.
+            let error = rng.sample::<f64, _>(rand_distr::StandardNormal) * 0.005;
+            w.rolling_radius_m = Some(round(
+                wheel_radius_m * (1.0 + error.clamp(-0.015, 0.015)),
+                5,
+            ));
         }
         let grade_limit = (50.0 * lowest.mu).min(6.0);
         let grade_percent = draw(&mut rng, -grade_limit, grade_limit, 2);
@@ -1190,7 +1196,7 @@ mod tests {
             assert!((0.0..=0.15).contains(&motion["pitch_deg_per_mps2"].as_float().unwrap()));
             for (w, table) in s.wheels.iter().zip(doc["wheel"].as_array().unwrap()) {
                 let rr = table["rolling_radius_m"].as_float().unwrap();
-                assert!((rr / s.wheel_radius_m - 1.0).abs() <= 0.02 + 1e-4);
+                assert!((rr / s.wheel_radius_m - 1.0).abs() <= 0.015 + 1e-4);
                 assert_eq!(
                     table
                         .get("driven")

@@ -52,6 +52,10 @@ pub struct Accuracy {
     /// The speed no sensor shows at the first frame: the largest v − R·ω over the wheels,
     /// from the truth (0 from free rolling; λ·v when the daemon joins a stop), m/s.
     pub initial_gap_mps: f64,
+    /// Braking-phase rows whose VehicleSpeed was sent with `VehicleSpeedValid` = 0.
+    pub untrusted_braking: usize,
+    /// The first of them, s after the first frame.
+    pub first_untrusted_s: Option<f64>,
 }
 
 impl Accuracy {
@@ -79,6 +83,17 @@ impl Accuracy {
                 bounds::floor_mps()
             ));
         }
+        // From free rolling the filter knows the speed before the stop, so it must trust it
+        // all through the stop. A run that joins a stop has no such knowledge: its
+        // VehicleSpeedValid may stay 0 until the estimate is good enough.
+        if self.initial_gap_mps <= bounds::floor_mps() && self.untrusted_braking > 0 {
+            problems.push(format!(
+                "VehicleSpeedValid = 0 in {} braking cycles, first at {:.2} s, after a start \
+                 from free rolling",
+                self.untrusted_braking,
+                self.first_untrusted_s.unwrap_or(f64::NAN)
+            ));
+        }
         if problems.is_empty() {
             Ok(())
         } else {
@@ -96,7 +111,10 @@ impl Accuracy {
 /// Scores `VehicleSpeed` (the last one of each input cycle, i.e. after all its wheel frames)
 /// against the truth's `vehicle_speed_mps`: RMSE and max error over the braking phase, max
 /// error over the free rolling before it. Every cycle in which a wheel speed frame was sent
-/// must have an output with `VehicleSpeedValid` = 1.
+/// must have an output with a `VehicleSpeed` (not SNA). It is scored whatever
+/// `VehicleSpeedValid` says (the filter sends it while not yet trusted, e.g. while its free
+/// wheels settle after the start); the braking cycles with `VehicleSpeedValid` = 0 are counted for
+/// [`Accuracy::check_bounds`].
 pub fn accuracy(
     codec: &Codec,
     input: &[Record],
@@ -143,6 +161,8 @@ pub fn accuracy(
     let mut missing = Vec::new();
     let mut cruise_max: f64 = 0.0;
     let mut cruise_samples = 0;
+    let mut untrusted_braking = 0;
+    let mut first_untrusted_s = None;
     for (i, row) in truth.rows.iter().enumerate() {
         if !input_cycles.contains(&row.time_us) {
             continue;
@@ -155,15 +175,20 @@ pub fn accuracy(
             ));
             continue;
         };
-        if !codec.flag(rec, "VehicleSpeedValid")? {
+        if let Some(Err(dbc::DecodeError::NotAvailable)) = codec.value(&rec.frame, "VehicleSpeed") {
             missing.push(format!(
-                "{:.2} s (line {}): VehicleSpeedValid = 0",
+                "{:.2} s (line {}): VehicleSpeed SNA",
                 rel_s(row.time_us, first_us),
                 rec.line
             ));
             continue;
         }
-        let err = codec.require(rec, "VehicleSpeed")? - truth_v;
+        let speed = codec.require(rec, "VehicleSpeed")?;
+        if i >= start && !codec.flag(rec, "VehicleSpeedValid")? {
+            untrusted_braking += 1;
+            first_untrusted_s.get_or_insert(rel_s(row.time_us, first_us));
+        }
+        let err = speed - truth_v;
         if i < start {
             cruise_max = cruise_max.max(err.abs());
             cruise_samples += 1;
@@ -173,7 +198,7 @@ pub fn accuracy(
     }
     if !missing.is_empty() {
         return fail(format!(
-            "{} braking cycles with wheel frames but no valid VehicleSpeed, first: {}",
+            "{} cycles with wheel frames but no VehicleSpeed, first: {}",
             missing.len(),
             missing
                 .iter()
@@ -201,6 +226,8 @@ pub fn accuracy(
         cruise_max_mps: cruise_max,
         cruise_samples,
         initial_gap_mps: initial_gap,
+        untrusted_braking,
+        first_untrusted_s,
     })
 }
 
@@ -350,7 +377,8 @@ pub struct Dropout {
 }
 
 /// The validity flags around a dropout of the message carrying `dropped` wheels' speeds:
-/// the other wheels stay valid and `VehicleSpeedValid` stays 1 throughout; the dropped
+/// the other wheels stay valid and `VehicleSpeedValid` stays 1 from the dropout on (before
+/// it, the filter may not yet trust its speed in its first second or two); the dropped
 /// wheels are valid until their timeout, invalid with their timeout flag set from
 /// [`bounds::INVALID_AFTER_US`] after their last frame until the frames resume, and valid
 /// again from then on. `window_us` is the gap the scenario asks for (last frame before,
@@ -395,7 +423,10 @@ pub fn dropout_flags(
     let mut last_status_at: BTreeMap<u64, &Record> = BTreeMap::new();
     for r in output.iter().filter(|r| r.time_us > start) {
         let at = rel_s(r.time_us, start);
-        if r.frame.id() == speed_id && !codec.flag(r, "VehicleSpeedValid")? {
+        if r.frame.id() == speed_id
+            && r.time_us >= last_before
+            && !codec.flag(r, "VehicleSpeedValid")?
+        {
             return fail(format!(
                 "line {} ({at:.2} s): VehicleSpeedValid = 0 while {others:?} were valid",
                 r.line

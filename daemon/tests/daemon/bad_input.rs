@@ -579,7 +579,9 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
     /// Whatever valid-looking inputs and timing arrive, every output decodes, is in range
-    /// and finite, and `VehicleSpeedValid` is 1 exactly when `VehicleSpeed` is not SNA.
+    /// and finite; `VehicleSpeedValid` = 1 only with a `VehicleSpeed` (which is also sent
+    /// while not trusted), `VehicleSpeedStdDev` is SNA exactly when `VehicleSpeed` is, and
+    /// the slips are SNA while `VehicleSpeedValid` = 0 (Kalman fusion).
     #[test]
     fn outputs_are_always_finite_and_consistent(
         steps in proptest::collection::vec(
@@ -592,6 +594,7 @@ proptest! {
         let mut p = setup.pipeline();
         let mut ecu = Ecu::new();
         let mut t = T0;
+        let mut speed_valid = false;
         for (omega, pressure, accel, dt_us, rear) in steps {
             t += dt_us;
             // Rear frames sometimes missing (timeouts), never counter gaps.
@@ -614,8 +617,18 @@ proptest! {
                         }
                     }
                     if o.id() == 0x300 {
-                        let valid = values["VehicleSpeedValid"] == Some(1.0);
-                        prop_assert_eq!(valid, values["VehicleSpeed"].is_some());
+                        speed_valid = values["VehicleSpeedValid"] == Some(1.0);
+                        let speed = values["VehicleSpeed"];
+                        prop_assert!(!speed_valid || speed.is_some(), "{:?}", values);
+                        prop_assert_eq!(values["VehicleSpeedStdDev"].is_some(), speed.is_some());
+                    }
+                    // Sent after VehicleSpeedEstimate in the same set.
+                    if o.id() == 0x303 && !speed_valid {
+                        for (name, v) in &values {
+                            if name.starts_with("Slip_") {
+                                prop_assert_eq!(*v, None, "{} against an untrusted speed", name);
+                            }
+                        }
                     }
                 }
             }

@@ -106,17 +106,42 @@ fn golden_output_is_sane() {
     assert_eq!(text.lines().count(), 4 * speed_frames);
     let db = db();
     let mut speeds = Vec::new();
+    let mut sigmas = Vec::new();
+    let mut valid = Vec::new();
     for line in text.lines() {
         let rec = canbus::parse_line(line.as_bytes()).unwrap();
         assert_eq!(rec.interface, "vcan0");
         let values = decode(&db, &rec.frame);
         if rec.frame.id() == 0x300 {
-            assert_eq!(values["VehicleSpeedValid"], Some(1.0));
+            // Sent throughout, trusted or not, with a finite σ.
             speeds.push(values["VehicleSpeed"].unwrap());
+            let sigma = values["VehicleSpeedStdDev"].unwrap();
+            let v = values["VehicleSpeedValid"] == Some(1.0);
+            // valid_max_stddev_mps = 0.3, and σ is sent to 0.001 m/s.
+            assert!(!v || sigma <= 0.3005, "{line}: valid with σ = {sigma}");
+            sigmas.push(sigma);
+            valid.push(v);
+        }
+        if rec.frame.id() == 0x303 && !valid.last().copied().unwrap_or(false) {
+            for (name, s) in &values {
+                assert!(
+                    !name.starts_with("Slip_") || s.is_none(),
+                    "{line}: {name} sent against an untrusted speed"
+                );
+            }
         }
     }
-    // From 30 m/s to a stop.
-    assert!((speeds[0] - 30.0).abs() < 0.5, "{}", speeds[0]);
+    // The log starts inside the stop (every wheel braked, no wheel ever rolls free): the
+    // speed is not trusted until the held-slip fix has tightened σ, and is by the end.
+    assert!(!valid[0]);
+    assert!(*valid.last().unwrap());
+    // From 30 m/s (within the σ sent with it) to a stop.
+    assert!(
+        (speeds[0] - 30.0).abs() < 3.0 * sigmas[0],
+        "{} ± {}",
+        speeds[0],
+        sigmas[0]
+    );
     assert!(*speeds.last().unwrap() < 2.0);
 }
 
@@ -286,11 +311,39 @@ fn check_prints_the_plan() {
         "kernel receive filter for ids 1A0, 1A1, 1B0, 1B1, 1C0",
         "FL: speed WheelSpeed_FL [rad/s] in 0x1a0",
         "0x304 EstimatorStatus",
+        "VehicleSpeedStdDev (fused speed 1σ)",
+        "VehicleSpeedValid while 1σ <= 0.3 m/s (valid_max_stddev_mps)",
+        "wheel speed noise 0.1 rad/s (wheel_speed_noise_radps)",
+        "accel noise 0.1 m/s² (accel_noise_mps2)",
+        "accel bias prior 0.3 m/s² (accel_bias_prior_mps2)",
         "timeout 50 ms",
         "\nok\n",
     ] {
         assert!(out.contains(needle), "{needle:?} not in\n{out}");
     }
+}
+
+/// The example config shows the new keys commented out at their defaults: uncommented, they
+/// change nothing.
+#[test]
+fn example_config_documents_the_fusion_keys_at_their_defaults() {
+    let path = example_config_path();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut uncommented = text.clone();
+    for key in [
+        "valid_max_stddev_mps = 0.3",
+        "wheel_speed_noise_radps = 0.1",
+        "accel_noise_mps2 = 0.1",
+        "accel_bias_prior_mps2 = 0.3",
+        "vehicle_speed_stddev_signal = \"VehicleSpeedStdDev\"",
+    ] {
+        let commented = format!("\n# {key}\n");
+        assert_eq!(text.matches(&commented).count(), 1, "{key}");
+        uncommented = uncommented.replace(&commented, &format!("\n{key}\n"));
+    }
+    let a = estimatord::Config::from_toml_str(&text, &path).unwrap();
+    let b = estimatord::Config::from_toml_str(&uncommented, &path).unwrap();
+    assert_eq!(a, b);
 }
 
 /// `run` on a candump stream from stdin: SIGTERM and SIGINT end it cleanly, with the output

@@ -16,7 +16,9 @@ fn each_wheel_speed_frame_sends_one_protected_output_set() {
     let mut ecu = Ecu::new();
     let mut t = T0;
     let mut all = Vec::new();
-    for _ in 0..40 {
+    // Long enough for the Kalman filter to have seen its free wheels settle (it does not
+    // trust the speed meanwhile).
+    for _ in 0..200 {
         let frames = ecu.cycle([80.0; 4], [0.0; 4], 0.0);
         // Pressures and accel send nothing; each speed frame one set for its axle.
         for (i, f) in frames.iter().enumerate() {
@@ -31,7 +33,7 @@ fn each_wheel_speed_frame_sends_one_protected_output_set() {
         t += 10_000;
     }
     assert_eq!(p.counters().frames_out, all.len() as u64);
-    assert_eq!(p.counters().accepted, 200);
+    assert_eq!(p.counters().accepted, 1000);
     // Every output passes its own E2E check (decode() checks), counters run +1 per frame.
     for id in [0x300u32, 0x301, 0x302, 0x303, 0x304] {
         let m = db.message(id).unwrap();
@@ -217,4 +219,147 @@ fn tracks_an_abs_stop_from_the_plant() {
     }
     assert!(plant.speed_mps < 20.0, "the plant braked");
     assert!(worst < 0.5, "worst speed error {worst} m/s");
+}
+
+/// The 0x300 and 0x303 frames of an output stream, decoded.
+fn speed_and_slips(
+    db: &dbc::Database,
+    out: &[canbus::Frame],
+) -> Vec<std::collections::BTreeMap<String, Option<f64>>> {
+    out.iter()
+        .filter(|f| f.id() == 0x300 || f.id() == 0x303)
+        .map(|f| decode(db, f))
+        .collect()
+}
+
+#[test]
+fn vehicle_speed_carries_its_sigma_and_is_trusted_only_while_it_is_small() {
+    let db = db();
+    // Cruising on four free-rolling wheels, once it has seen them settle, the filter is sure
+    // of the speed.
+    let mut p = four_wheels().pipeline();
+    let mut ecu = Ecu::new();
+    let (_, out) = steady(&mut p, &mut ecu, T0, 200, [80.0; 4]);
+    let sigma = last(&db, &out, "VehicleSpeedStdDev").unwrap();
+    assert!(
+        sigma.is_finite() && (0.0..=0.3).contains(&sigma),
+        "σ = {sigma}"
+    );
+    assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(1.0));
+    let sent = p.vehicle_speed().unwrap();
+    assert!(sent.valid);
+    assert!(
+        (sent.stddev_mps.unwrap() - sigma).abs() <= 0.0005,
+        "{sent:?}"
+    );
+    assert!(last(&db, &out, "Slip_FL").is_some());
+
+    // The same drive with a bound no σ meets: speed and σ are still sent, never trusted, and
+    // no slip is sent against them.
+    let setup = setup_from(&config_text(
+        &["FL", "FR", "RL", "RR"],
+        "",
+        "[estimator]\nvalid_max_stddev_mps = 1e-6\n",
+    ));
+    let mut p = setup.pipeline();
+    let mut ecu = Ecu::new();
+    let (_, out) = steady(&mut p, &mut ecu, T0, 50, [80.0; 4]);
+    let frames = speed_and_slips(&db, &out);
+    assert_eq!(frames.len(), 2 * 2 * 50);
+    for values in frames {
+        if values.contains_key("VehicleSpeed") {
+            assert!(
+                (values["VehicleSpeed"].unwrap() - 20.0).abs() < 0.5,
+                "{values:?}"
+            );
+            assert!(values["VehicleSpeedStdDev"].unwrap().is_finite());
+            assert_eq!(values["VehicleSpeedValid"], Some(0.0));
+        } else {
+            let slips = values.iter().filter(|(k, _)| k.starts_with("Slip_"));
+            assert!(slips.clone().count() == 4, "{values:?}");
+            assert!(slips.clone().all(|(_, v)| v.is_none()), "{values:?}");
+        }
+    }
+    assert_eq!(p.vehicle_speed().map(|v| v.valid), Some(false));
+    assert_eq!(p.counters().clamped_outputs, 0);
+}
+
+#[test]
+fn a_stop_joined_braked_is_sent_but_not_trusted_at_first() {
+    // Every wheel braked from its first frame: none rolls free, so nothing measures v; the
+    // filter starts on the wheels as a lower bound, with a σ far above 0.3 m/s.
+    let db = db();
+    let mut p = four_wheels().pipeline();
+    let mut ecu = Ecu::new();
+    let mut t = T0;
+    let mut out = Vec::new();
+    for k in 0..5 {
+        // Slipping wheels at 16 m/s on a body decelerating at 8 m/s².
+        let omega = 64.0 - 3.2 * f64::from(k) * 0.01;
+        out.extend(feed_all(&mut p, t, &ecu.cycle([omega; 4], [60.0; 4], -8.0)));
+        t += 10_000;
+    }
+    let frames = speed_and_slips(&db, &out);
+    assert!(!frames.is_empty());
+    for values in frames {
+        if values.contains_key("VehicleSpeed") {
+            assert!(values["VehicleSpeed"].is_some(), "{values:?}");
+            assert!(values["VehicleSpeedStdDev"].unwrap() > 0.3, "{values:?}");
+            assert_eq!(values["VehicleSpeedValid"], Some(0.0));
+        } else {
+            let slips = values.iter().filter(|(k, _)| k.starts_with("Slip_"));
+            assert!(slips.clone().count() == 4, "{values:?}");
+            assert!(slips.clone().all(|(_, v)| v.is_none()), "{values:?}");
+        }
+    }
+}
+
+#[test]
+fn median_fusion_sends_no_sigma() {
+    let setup = setup_from(&config_text(
+        &["FL", "FR", "RL", "RR"],
+        "",
+        "[estimator]\nfusion = \"median\"\n",
+    ));
+    let db = db();
+    let mut p = setup.pipeline();
+    let mut ecu = Ecu::new();
+    let (_, out) = steady(&mut p, &mut ecu, T0, 5, [80.0; 4]);
+    for values in speed_and_slips(&db, &out) {
+        if values.contains_key("VehicleSpeed") {
+            assert!(values["VehicleSpeed"].is_some());
+            assert_eq!(values["VehicleSpeedStdDev"], None);
+            assert_eq!(values["VehicleSpeedValid"], Some(1.0));
+        }
+    }
+    // Each wheel observer's own slip, as before.
+    for w in ["FL", "FR", "RL", "RR"] {
+        assert!(last(&db, &out, &format!("Slip_{w}")).is_some());
+    }
+}
+
+#[test]
+fn a_sigma_above_the_signal_range_is_sent_as_its_top() {
+    // No accelerometer and every wheel braked: nothing bounds v from above, so the filter's
+    // σ grows without limit (its v is a random walk as fast as hard braking).
+    let text = config_text(&["FL", "FR", "RL", "RR"], "", "").replace("[accel]\n", "");
+    let db = db();
+    let mut p = setup_from(&text).pipeline();
+    let mut ecu = Ecu::new();
+    let mut t = T0;
+    let mut out = Vec::new();
+    for _ in 0..12_000 {
+        out = ecu
+            .cycle([64.0; 4], [60.0; 4], 0.0)
+            .iter()
+            .filter(|f| f.id() != 0x1C0)
+            .flat_map(|f| feed(&mut p, t, f))
+            .collect();
+        t += 10_000;
+    }
+    let sent = p.vehicle_speed().unwrap();
+    assert!(sent.stddev_mps.unwrap() > 65.0, "{sent:?}");
+    assert_eq!(last(&db, &out, "VehicleSpeedStdDev"), Some(65.0));
+    assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(0.0));
+    assert!(last(&db, &out, "VehicleSpeed").is_some());
 }

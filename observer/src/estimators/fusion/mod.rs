@@ -137,6 +137,8 @@ pub struct SpeedFusion {
     max_accel_abs_mps2: f64,
     /// Whether the latest prediction had an accelerometer sample.
     has_accel: bool,
+    /// The last accelerometer sample and when it came, held through short gaps.
+    last_accel: Option<(f64, f64)>,
     /// Variance of the rolling radius's systematic error at the last anchor, m²/s².
     systematic_var: f64,
     /// How much of v's variance is the braked start's wide prior beyond an onset's, m²/s²;
@@ -164,6 +166,7 @@ impl SpeedFusion {
             accel_abs_mps2: 0.0,
             max_accel_abs_mps2: 0.0,
             has_accel: false,
+            last_accel: None,
             systematic_var: 0.0,
             start_excess_var: 0.0,
             unanchored_s: 0.0,
@@ -255,6 +258,7 @@ impl SpeedFusion {
         self.has_accel = accel.is_some();
         match accel {
             Some(a) => {
+                self.last_accel = Some((a, self.time_s));
                 let corrected = a - self.filter.bias();
                 self.integral_mps += corrected * dt;
                 // Accelerometer noise integrated over dt: a white sequence of variance σ² at
@@ -271,11 +275,31 @@ impl SpeedFusion {
                 }
             }
             None => {
-                // The wheels' trend, with an error that persists: σ_v grows like σ_a·t.
+                // The fits' integral has lost its accelerometer: they start again after it.
+                for wheel in &mut self.wheels {
+                    wheel.restart_fit();
+                }
                 self.accel_abs_mps2 = 0.0;
-                self.unanchored_s += dt;
-                let q_v = s.wheel_decel_std_mps2.powi(2) * (2.0 * self.unanchored_s * dt + dt * dt);
-                self.filter.predict(dt, self.trend.slope(), false, q_v, 0.0);
+                let held = self
+                    .last_accel
+                    .filter(|(_, t)| self.time_s - t <= s.accel_hold_s);
+                match held {
+                    Some((a, t)) => {
+                        // A short gap (a lossy bus or logger): the deceleration is held, and
+                        // its error grows like σ_hold·age.
+                        let age = self.time_s - t;
+                        let q_v = s.accel_hold_std_mps2.powi(2) * (2.0 * age * dt + dt * dt);
+                        self.integral_mps += (a - self.filter.bias()) * dt;
+                        self.filter.predict(dt, a, true, q_v, 0.0);
+                    }
+                    None => {
+                        // The wheels' trend, with an error that persists: σ_v grows like σ·t.
+                        self.unanchored_s += dt;
+                        let q_v = s.wheel_decel_std_mps2.powi(2)
+                            * (2.0 * self.unanchored_s * dt + dt * dt);
+                        self.filter.predict(dt, self.trend.slope(), false, q_v, 0.0);
+                    }
+                }
             }
         }
     }

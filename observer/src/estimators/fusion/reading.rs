@@ -119,7 +119,9 @@ impl WheelReader {
         // A wheel unbraked for long is free whatever its trend against v̂ says: then v̂, not
         // the wheel, is drifting (an unlearnt grade or bias), and the gate will say so.
         let free_for_long = self.unbraked_for_s >= s.release_settle_s + s.settle_timeout_s;
-        self.unsettled = !braked && self.unbraked_for_s >= s.release_settle_s && !settled;
+        // Only once the trend has had its memory to form is a moving gap a finding, not noise.
+        self.unsettled =
+            !braked && self.unbraked_for_s >= s.release_settle_s + s.slip_rate_tau_s && !settled;
         if !braked && self.unbraked_for_s >= s.release_settle_s && (settled || free_for_long) {
             // A driven or loaded tyre needs slip to carry its force: the more the body
             // accelerates, the less a free wheel is exactly free.
@@ -190,6 +192,14 @@ impl WheelReader {
         (oldest.time_s <= due_s + 1e-9)
             .then(|| self.pop())
             .flatten()
+    }
+
+    /// Drops the held-slip fit (its integral lost the accelerometer); a new one starts with the
+    /// next braked reading.
+    pub fn restart_fit(&mut self) {
+        self.held_slip = HeldSlipFit::default();
+        self.fix = None;
+        self.fix_time_s = None;
     }
 
     /// Whether its last reading was unbraked.

@@ -77,6 +77,10 @@ pub struct FusionSettings {
     /// Held-slip fit: the fit's residuals are correlated over this time (the ABS cycle), s;
     /// the regression's variance is scaled by `correlation / sample period`.
     pub held_slip_correlation_s: f64,
+    /// Through a gap in the accelerometer's samples up to this long, s, its last value is held.
+    pub accel_hold_s: f64,
+    /// How fast the held value's error grows, m/s² (1σ of the change of the deceleration).
+    pub accel_hold_std_mps2: f64,
     /// Without an accelerometer: the uncertainty of the deceleration taken from the wheels,
     /// m/s². It grows the speed's variance like a persistent error, `(σ·t)²`.
     pub wheel_decel_std_mps2: f64,
@@ -102,7 +106,7 @@ impl Default for FusionSettings {
             wheel_speed_std_radps: 0.1,
             free_rolling_slip_std: 0.002,
             traction_slip_per_mps2: 0.007,
-            rolling_radius_std: 0.004,
+            rolling_radius_std: 0.005,
             release_settle_s: 0.2,
             max_slip_rate_mps2: 0.3,
             slip_rate_tau_s: 0.3,
@@ -119,6 +123,8 @@ impl Default for FusionSettings {
             held_slip_min_spread_mps: 0.3,
             held_slip_wander: 0.005,
             held_slip_correlation_s: 0.05,
+            accel_hold_s: 1.0,
+            accel_hold_std_mps2: 0.5,
             wheel_decel_std_mps2: 1.0,
             standstill_speed_mps: 0.05,
             standstill_s: 0.3,
@@ -158,6 +164,7 @@ impl FusionSettings {
             ("held_slip_min_span_s", self.held_slip_min_span_s),
             ("held_slip_min_spread_mps", self.held_slip_min_spread_mps),
             ("wheel_decel_std_mps2", self.wheel_decel_std_mps2),
+            ("accel_hold_std_mps2", self.accel_hold_std_mps2),
             ("standstill_speed_mps", self.standstill_speed_mps),
             ("valid_max_stddev_mps", self.valid_max_stddev_mps),
         ];
@@ -176,6 +183,7 @@ impl FusionSettings {
             ("held_slip_wander", self.held_slip_wander),
             ("held_slip_correlation_s", self.held_slip_correlation_s),
             ("standstill_s", self.standstill_s),
+            ("accel_hold_s", self.accel_hold_s),
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
