@@ -1,0 +1,164 @@
+//! A pinned subset of the Monte Carlo stops (issue 12), through the real processes:
+//! `estimatord design` for the stop's vehicle, `sim-bus run` on the generated scenario,
+//! `estimatord replay`, and the daemon's output frames scored against the truth.
+//!
+//! The stops come from `report::montecarlo::generate(12, index, realism)`; each test first
+//! checks that the generator still draws the stop it was pinned for (family, friction class,
+//! wheel count), so a change to the generator shows here instead of silently testing
+//! something else.
+//!
+//! Every stop is held to the two bounds that make `VehicleSpeedValid` worth trusting, which
+//! must never fail: max |error| while valid ≤ 0.5 m/s, and 3σ coverage (VehicleSpeedStdDev)
+//! ≥ 99 % of the valid samples. The stops that meet all of issue 12's bounds are held to all
+//! of them; the others to those they meet, and their doc comment gives the number and the
+//! reason for the ones they do not (measured with `report montecarlo --runs 18 --seed 12`).
+//!
+//! The run's files stay in `target/e2e-tests/montecarlo-<test>/`; the scenario and config there
+//! reproduce it (`sim-bus run --scenario mc-12-XXXX.toml ...`).
+
+use e2e_tests::bins::binary;
+use e2e_tests::pipe::scratch_dir;
+use report::montecarlo::runner::{Tools, run_stop};
+use report::montecarlo::{Bounds, Family, RunResult, generate};
+
+const SEED: u64 = 12;
+
+/// Which of issue 12's bounds a pinned stop is held to, beyond the two that always hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Held {
+    /// Every bound.
+    All,
+    /// RMSE ≤ the best comparison's and the family's absolute RMSE bound, not the valid share.
+    Accuracy,
+    /// RMSE ≤ the best comparison's only.
+    BeatsBest,
+    /// Only the two that always hold.
+    Honesty,
+}
+
+fn check(
+    tag: &str,
+    (index, realism): (u64, bool),
+    (family, high_mu, wheels): (Family, bool, usize),
+    held: Held,
+) {
+    let stop = generate(SEED, index, realism);
+    assert_eq!(
+        (stop.family(), stop.high_mu(), stop.wheels.len()),
+        (family, high_mu, wheels),
+        "the generator no longer draws the pinned stop {index}: {}",
+        stop.describe()
+    );
+    let tools = Tools {
+        sim_bus: binary("sim-bus").expect("sim-bus builds"),
+        estimatord: binary("estimatord").expect("estimatord builds"),
+    };
+    let dir = scratch_dir(&format!("montecarlo-{tag}")).expect("scratch dir");
+    let record = run_stop(&stop, &tools, &dir);
+    let outcome = match &record.result {
+        RunResult::Scored(o) => o,
+        other => panic!("{}: not scored: {other:?}", stop.name()),
+    };
+    let p = &outcome.primary;
+    let show = |v: Option<f64>| v.map_or_else(|| "–".to_owned(), |v| format!("{v:.4}"));
+    let numbers = format!(
+        "{} ({}): RMSE {} m/s, max |error| while valid {} m/s, valid {:.1} %, 3σ coverage {}, \
+         median σ {}, best comparison RMSE {}, ratio {}",
+        stop.name(),
+        stop.describe(),
+        show(p.rmse),
+        show(p.max_abs_valid),
+        100.0 * p.valid_share(),
+        show(p.coverage_3sigma()),
+        show(p.median_stddev),
+        show(outcome.best_comparison_rmse()),
+        show(outcome.ratio()),
+    );
+    eprintln!("{numbers}");
+    let bounds = Bounds::check(&stop, outcome);
+    let mut required = vec![
+        (bounds.max_error_valid, "max |error| while valid ≤ 0.5 m/s"),
+        (bounds.coverage, "3σ coverage ≥ 99 %"),
+    ];
+    if held != Held::Honesty {
+        required.push((bounds.beats_best, "RMSE ≤ best comparison"));
+    }
+    if matches!(held, Held::All | Held::Accuracy) {
+        required.push((bounds.rmse, "the family's RMSE bound"));
+    }
+    let mut failed: Vec<&str> = required
+        .iter()
+        .filter(|(ok, _)| !ok)
+        .map(|(_, name)| *name)
+        .collect();
+    if held == Held::All {
+        failed = bounds.failures();
+    }
+    assert!(
+        failed.is_empty(),
+        "{numbers}\nbounds not met: {}",
+        failed.join("; ")
+    );
+}
+
+#[test]
+fn cruise_first_wet_asphalt_four_wheels() {
+    let pinned = (Family::CruiseFirst, true, 4);
+    check("cruise-wet-asphalt", (0, false), pinned, Held::All);
+}
+
+#[test]
+fn cruise_first_snow_two_wheels() {
+    let pinned = (Family::CruiseFirst, false, 2);
+    check("cruise-snow", (5, false), pinned, Held::All);
+}
+
+#[test]
+fn cruise_first_split_mu_low() {
+    let pinned = (Family::CruiseFirst, false, 2);
+    check("cruise-split-mu", (8, false), pinned, Held::All);
+}
+
+/// Not met: the valid share (11.6 %) and accuracy (RMSE 0.99 m/s against the torque-based
+/// Linear Observer's 0.085). Without an accelerometer the filter follows the braked wheels'
+/// trend, which is the body's deceleration times (1 − λ); its σ grows as it should, so the
+/// speed is flagged invalid, but nothing better than the trend is used yet.
+#[test]
+fn cruise_first_without_accelerometer() {
+    let pinned = (Family::CruiseFirst, true, 1);
+    check("cruise-no-accel", (10, false), pinned, Held::Honesty);
+}
+
+/// Not met: the valid share (32 %) and the absolute RMSE bound (0.068 m/s against 0.05).
+/// Random frame gaps of up to 0.7 s, a grade and pitch under braking widen σ past 0.3 m/s;
+/// the RMSE is 0.04 × the best comparison's.
+#[test]
+fn cruise_first_dry_asphalt_with_realism() {
+    let pinned = (Family::CruiseFirst, true, 4);
+    check("cruise-realism", (17, true), pinned, Held::BeatsBest);
+}
+
+/// Not met: the valid share (14 %). Braked from the first frame, no wheel ever rolls free
+/// and the accelerometer's bias was never learnt: σ stays above 0.3 m/s (README, "Braked
+/// from the first frame").
+#[test]
+fn braked_at_start_wet_asphalt() {
+    let pinned = (Family::BrakedAtStart, true, 2);
+    check("start-wet-asphalt", (2, false), pinned, Held::Accuracy);
+}
+
+/// Not met: the valid share (35 %), as for the wet-asphalt stop.
+#[test]
+fn braked_at_start_split_mu_four_wheels() {
+    let pinned = (Family::BrakedAtStart, true, 4);
+    check("start-split-mu", (3, false), pinned, Held::Accuracy);
+}
+
+/// Not met: never valid, and RMSE 3.4 m/s against 0.82. On ice the deceleration is
+/// 0.3 m/s², so the accelerometer's integral never spreads enough for a held-slip fit, and the
+/// first braked reading's slip is never resolved; the filter says so (σ > 0.3 throughout).
+#[test]
+fn braked_at_start_ice() {
+    let pinned = (Family::BrakedAtStart, false, 2);
+    check("start-ice", (9, false), pinned, Held::Honesty);
+}
