@@ -80,7 +80,9 @@ impl Filter {
 
     /// Fuses a measurement `z` of v with variance `r` if its NIS is within `gate`.
     pub fn update(&mut self, z: f64, r: f64, gate: f64, max_bias: f64) -> Gate {
-        if !(self.nis(z, r) <= gate) {
+        // A NaN innovation is no evidence either: it fails the gate.
+        let within = self.nis(z, r) <= gate;
+        if !within {
             return Gate::Rejected;
         }
         self.apply(z, r, max_bias);

@@ -297,7 +297,10 @@ impl SpeedFusion {
                         self.unanchored_s += dt;
                         let q_v = s.wheel_decel_std_mps2.powi(2)
                             * (2.0 * self.unanchored_s * dt + dt * dt);
-                        self.filter.predict(dt, self.trend.slope(), false, q_v, 0.0);
+                        // The ABS reference speed: the fastest wheel's trend, its fall
+                        // limited to what a tyre can do.
+                        let slope = self.trend.slope().max(-s.max_decel_mps2);
+                        self.filter.predict(dt, slope, false, q_v, 0.0);
                     }
                 }
             }

@@ -84,6 +84,8 @@ pub struct FusionSettings {
     /// Without an accelerometer: the uncertainty of the deceleration taken from the wheels,
     /// m/s². It grows the speed's variance like a persistent error, `(σ·t)²`.
     pub wheel_decel_std_mps2: f64,
+    /// Without an accelerometer: the fastest deceleration the wheels' trend may claim, m/s².
+    pub max_decel_mps2: f64,
     /// Standstill: every wheel slower than this, m/s, ...
     pub standstill_speed_mps: f64,
     /// ... for this long, s (and the accelerometer, if any, reads no deceleration).
@@ -126,6 +128,7 @@ impl Default for FusionSettings {
             accel_hold_s: 1.0,
             accel_hold_std_mps2: 0.5,
             wheel_decel_std_mps2: 1.0,
+            max_decel_mps2: 12.0,
             standstill_speed_mps: 0.05,
             standstill_s: 0.3,
             valid_max_stddev_mps: 0.3,
@@ -165,6 +168,7 @@ impl FusionSettings {
             ("held_slip_min_spread_mps", self.held_slip_min_spread_mps),
             ("wheel_decel_std_mps2", self.wheel_decel_std_mps2),
             ("accel_hold_std_mps2", self.accel_hold_std_mps2),
+            ("max_decel_mps2", self.max_decel_mps2),
             ("standstill_speed_mps", self.standstill_speed_mps),
             ("valid_max_stddev_mps", self.valid_max_stddev_mps),
         ];
