@@ -285,6 +285,8 @@ struct RawSensors {
     wheel_speed_noise_radps: Option<f64>,
     accel_noise_mps2: Option<f64>,
     accel_bias_prior_mps2: Option<f64>,
+    accel_scale_std: Option<f64>,
+    rolling_radius_std: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -432,6 +434,10 @@ pub struct SensorsConfig {
     pub accel_noise_mps2: f64,
     /// Prior 1σ of the accelerometer's bias (offset plus road grade), m/s².
     pub accel_bias_prior_mps2: f64,
+    /// 1σ of the accelerometer's scale error (and the body's pitch under braking), relative.
+    pub accel_scale_std: f64,
+    /// 1σ of the configured rolling radius's error, relative.
+    pub rolling_radius_std: f64,
 }
 
 impl Default for SensorsConfig {
@@ -441,6 +447,8 @@ impl Default for SensorsConfig {
             wheel_speed_noise_radps: f.wheel_speed_std_radps,
             accel_noise_mps2: f.accel_noise_std_mps2,
             accel_bias_prior_mps2: f.initial_bias_std_mps2,
+            accel_scale_std: f.accel_scale_std,
+            rolling_radius_std: f.rolling_radius_std,
         }
     }
 }
@@ -574,6 +582,8 @@ fn fusion_settings(
         wheel_speed_std_radps: sensors.wheel_speed_noise_radps,
         accel_noise_std_mps2: sensors.accel_noise_mps2,
         initial_bias_std_mps2: sensors.accel_bias_prior_mps2,
+        accel_scale_std: sensors.accel_scale_std,
+        rolling_radius_std: sensors.rolling_radius_std,
         valid_max_stddev_mps: estimator.valid_max_stddev_mps,
         ..FusionSettings::default()
     }
@@ -586,6 +596,8 @@ fn fusion_setting_key(field: &str) -> Option<&'static str> {
         "wheel_speed_std_radps" => "sensors.wheel_speed_noise_radps",
         "accel_noise_std_mps2" => "sensors.accel_noise_mps2",
         "initial_bias_std_mps2" => "sensors.accel_bias_prior_mps2",
+        "accel_scale_std" => "sensors.accel_scale_std",
+        "rolling_radius_std" => "sensors.rolling_radius_std",
         "valid_max_stddev_mps" => "estimator.valid_max_stddev_mps",
         _ => return None,
     })
@@ -668,6 +680,14 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
             .sensors
             .accel_bias_prior_mps2
             .unwrap_or(defaults.accel_bias_prior_mps2),
+        accel_scale_std: raw
+            .sensors
+            .accel_scale_std
+            .unwrap_or(defaults.accel_scale_std),
+        rolling_radius_std: raw
+            .sensors
+            .rolling_radius_std
+            .unwrap_or(defaults.rolling_radius_std),
     };
     // The core checks its own ranges; the error names the key the bad value came from.
     fusion_settings(&vehicle, &estimator, &sensors)

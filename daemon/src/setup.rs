@@ -143,7 +143,8 @@ impl Setup {
             s,
             "kalman:    {}VehicleSpeedValid while 1σ <= {} m/s (valid_max_stddev_mps); \
              sensors: wheel speed noise {} rad/s (wheel_speed_noise_radps), accel noise {} m/s² \
-             (accel_noise_mps2), accel bias prior {} m/s² (accel_bias_prior_mps2)",
+             (accel_noise_mps2), accel bias prior {} m/s² (accel_bias_prior_mps2), accel scale \
+             {} (accel_scale_std), rolling radius {} (rolling_radius_std)",
             if c.estimator.fusion == crate::config::Fusion::Kalman {
                 ""
             } else {
@@ -152,7 +153,9 @@ impl Setup {
             f.valid_max_stddev_mps,
             f.wheel_speed_std_radps,
             f.accel_noise_std_mps2,
-            f.initial_bias_std_mps2
+            f.initial_bias_std_mps2,
+            f.accel_scale_std,
+            f.rolling_radius_std
         );
         let _ = writeln!(
             s,
