@@ -227,51 +227,19 @@ pub fn decode_outputs(
     Ok(rows)
 }
 
-/// Parses the truth CSV into (timestamp µs, speed, any brake applied) rows.
+/// Parses the truth CSV into (timestamp µs, speed, any brake applied) rows, with the
+/// simulator's own reader ([`sim_bus::truth::read`]); "braking" is a true brake torque above
+/// 1 N·m on any wheel.
 pub fn parse_truth(csv: &str) -> Result<Vec<(u64, f64, bool)>, EvaluationError> {
-    let mut lines = csv.lines().enumerate();
-    let header = lines
-        .next()
-        .map(|(_, h)| h.split(',').collect::<Vec<_>>())
-        .unwrap_or_default();
-    if header.first() != Some(&"time_s") || header.get(1) != Some(&"vehicle_speed_mps") {
-        return Err(EvaluationError::Truth {
-            line: 1,
-            reason: "header must start with time_s,vehicle_speed_mps".into(),
-        });
-    }
-    let torque_columns: Vec<usize> = header
+    let truth = sim_bus::truth::read(csv.as_bytes()).map_err(|e| EvaluationError::Truth {
+        line: e.line,
+        reason: e.reason,
+    })?;
+    Ok(truth
+        .rows
         .iter()
-        .enumerate()
-        .filter(|(_, h)| h.starts_with("brake_torque_"))
-        .map(|(i, _)| i)
-        .collect();
-    let mut out = Vec::new();
-    for (i, line) in lines {
-        let bad = |reason: &str| EvaluationError::Truth {
-            line: i + 1,
-            reason: reason.to_owned(),
-        };
-        let fields: Vec<&str> = line.split(',').collect();
-        let time = fields.first().ok_or_else(|| bad("empty line"))?;
-        let (secs, micros) = time
-            .split_once('.')
-            .ok_or_else(|| bad("time_s without '.'"))?;
-        let us = secs.parse::<u64>().map_err(|_| bad("time_s seconds"))? * 1_000_000
-            + micros.parse::<u64>().map_err(|_| bad("time_s micros"))?;
-        let speed: f64 = fields
-            .get(1)
-            .and_then(|v| v.parse().ok())
-            .ok_or_else(|| bad("vehicle_speed_mps"))?;
-        let braking = torque_columns.iter().any(|&c| {
-            fields
-                .get(c)
-                .and_then(|v| v.parse::<f64>().ok())
-                .is_some_and(|t| t > 1.0)
-        });
-        out.push((us, speed, braking));
-    }
-    Ok(out)
+        .map(|r| (r.time_us(), r.vehicle_speed_mps, r.braking(1.0)))
+        .collect())
 }
 
 /// Scores the outputs against the truth over the braking phase.

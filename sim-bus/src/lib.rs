@@ -33,7 +33,7 @@ pub mod sim;
 pub mod truth;
 
 pub use scenario::{
-    BUILTIN, ControllerKind, Fault, FaultKind, MessageName, Road, RoadChange, Scenario,
-    ScenarioError, WheelPos,
+    BUILTIN, ControllerKind, DriveSpec, Fault, FaultKind, MessageName, MotionSpec, Road,
+    RoadChange, Scenario, ScenarioError, WheelPos,
 };
 pub use sim::{Cycle, DEFAULT_EPOCH_US, EndReason, SimError, Simulation, TruthRow, WheelTruth};

@@ -12,9 +12,9 @@
 //! |---|---|---|
 //! | `name` | required | scenario name (a built-in's name equals its file stem) |
 //! | `description` | `""` | one line shown by `sim-bus list` |
-//! | `initial_speed_mps` | required | body speed at t = 0, m/s (> 0); every wheel rolls freely, ω = v/R |
+//! | `initial_speed_mps` | required | body speed at t = 0, m/s (> 0; ≥ 0 with a `[drive]` phase); every wheel rolls freely on its own ground speed, ω = v_g/R_true |
 //! | `seed` | required | seed of every sensor's noise stream (`--seed` overrides it) |
-//! | `stop_speed_mps` | required | the run ends once the body speed is below this, m/s (≥ 0, < initial speed) |
+//! | `stop_speed_mps` | required | the run ends once the body speed is below this, m/s (≥ 0, < initial speed; with a `[drive]` phase it may be above the initial speed, and only counts from `drive.until_s` on) |
 //! | `tail_s` | `0.0` | simulated time to keep going after the stop speed is crossed, s |
 //! | `max_duration_s` | `120.0` | hard end of the run (reached only if the vehicle does not stop), s |
 //! | `plant_rate_hz` | `1000.0` | plant + ABS rate; the RK4 step is `1/plant_rate_hz`. Must be a whole multiple of `sensors.rate_hz` |
@@ -28,6 +28,7 @@
 //! | `wheel_radius_m` | `0.25` | rolling radius, R (> 0) |
 //! | `gravity_mps2` | `9.81` | g (> 0) |
 //! | `actuator_tau_s` | `0.02` | first-order brake actuator time constant, s (> 0) |
+//! | `track_width_m` | `1.5` | track width b, m (> 0): the left and right wheels are b/2 either side of the centre line (only matters with `motion.yaw_rate_radps`) |
 //!
 //! `[controller]`: how the brake is commanded.
 //!
@@ -64,6 +65,29 @@
 //! | `name` | required | `FL`, `FR`, `RL` or `RR` |
 //! | `road` | required | a preset name (`dry-asphalt`, `wet-asphalt`, `dry-concrete`, `dry-cobblestone`, `wet-cobblestone`, `snow`, `ice`), an inline Burckhardt table `{ c1 = .., c2 = .., c3 = .., c4 = .. }` (c4 defaults to 0.03), or a Pacejka table `{ model = "pacejka", b = .., c = .., d = .., e = .. }` |
 //! | `brake_gain_nm_per_bar` | `20.0` | K_b of this wheel: T_b = K_b·P_b (> 0) |
+//! | `rolling_radius_m` | `vehicle.wheel_radius_m` | this wheel's true rolling radius R_true, m (> 0). The plant uses it (free rolling ω = v_g/R_true; slip and torque arm use R_true; the truth CSV's slip is the true slip); the daemon keeps its nominal radius, so a different value is a tyre-size error it does not know about |
+//! | `driven` | `false` | the wheel gets the `[drive]` torque |
+//!
+//! `[drive]`: a traction phase (none by default). While `from_s ≤ t < until_s` every driven
+//! wheel gets `torque_nm` of drive torque (a step, no actuator lag): it spins faster than its
+//! ground speed, the slip is negative, and the tyre force accelerates the body. The brake is
+//! not applied during the phase: unless `controller.kind = "none"`, `until_s` must be at most
+//! `controller.brake_start_s` (an overlap is an error). The stop speed only counts from
+//! `until_s` on, so a run can start from standstill, drive up to speed and then brake.
+//!
+//! | key | default | meaning |
+//! |---|---|---|
+//! | `torque_nm` | required | drive torque per driven wheel, N·m (> 0) |
+//! | `from_s` | `0.0` | start of the phase, s (≥ 0) |
+//! | `until_s` | required | end of the phase, s (> `from_s`) |
+//!
+//! `[motion]`: the body's motion beyond the straight, flat road (all constant, default 0).
+//!
+//! | key | default | meaning |
+//! |---|---|---|
+//! | `yaw_rate_radps` | `0.0` | yaw rate ψ̇, rad/s, positive turning left (ISO 8855). The left wheels (FL, RL) run on the ground at v − ψ̇·b/2, the right ones (FR, RR) at v + ψ̇·b/2; each wheel's ω and slip are relative to its own ground speed. The truth's `vehicle_speed_mps` stays the centre speed v. Limited to 2v/b, so the inner wheels never run backwards (at standstill the body does not turn); |ψ̇| ≤ 10 |
+//! | `grade_percent` | `0.0` | road grade, %, positive uphill (100·tan θ, within ±100): gravity along the road adds −g·sin θ to v' (the normal load stays M·g). Unbraked, the wheels' inertia shares the deceleration: v' = −g·sin θ · M/(M + J/R²) |
+//! | `pitch_deg_per_mps2` | `0.0` | body pitch per m/s² of deceleration, degrees (within ±10): pitch = this · (−v'), positive (nose down) while braking. Only the accelerometer sees it: it reads v' + g·sin(θ + pitch), so braking nose-down reads less negative than v'; on a grade it reads only the tyre forces (gravity along the road is not felt) |
 //!
 //! `[[road_change]]`: a wheel's road changes once, at a time or at a travelled distance.
 //!
@@ -80,7 +104,7 @@
 //!
 //! | key | default | meaning |
 //! |---|---|---|
-//! | `kind` | required | `"dropout"`: the targeted messages are not sent (their alive counters keep counting, as for frames lost on the bus, so the receiver sees a counter skip when they return); `"sna"`: the targeted wheel's signals are sent as "signal not available"; `"bad-checksum"`: the checksum byte is corrupted; `"counter-jump"`: the alive counter skips `jump` values (and continues from there); `"burst"`: each frame is sent `copies` times in a row |
+//! | `kind` | required | `"dropout"`: the targeted messages are not sent (their alive counters keep counting, as for frames lost on the bus, so the receiver sees a counter skip when they return); `"random-gaps"`: like `"dropout"`, in random gaps (below); `"sna"`: the targeted wheel's signals are sent as "signal not available"; `"bad-checksum"`: the checksum byte is corrupted; `"counter-jump"`: the alive counter skips `jump` values (and continues from there); `"burst"`: each frame is sent `copies` times in a row |
 //! | `start_s` | required | first active time, s (≥ 0) |
 //! | `duration_s` | `0.0` | active span, s (≥ 0) |
 //! | `repeat_every_s` | none | repeat the fault with this period, s (> `duration_s`) |
@@ -88,6 +112,8 @@
 //! | `message` | — | target: a message by its DBC name (`WheelSpeedsFront`, `WheelSpeedsRear`, `BrakePressuresFront`, `BrakePressuresRear`, `VehicleAccel`). With neither `wheel` nor `message`, every message is targeted (`"sna"` needs a `wheel`) |
 //! | `jump` | `5` | counter-jump: extra counter increments, 1–15 |
 //! | `copies` | `3` | burst: times each frame is sent, 2–16 |
+//! | `rate_hz` | required for `"random-gaps"` | random-gaps: mean gaps per second (> 0). Gap starts are a Poisson process from `start_s` to the run's `max_duration_s`, seeded from the scenario's `seed` (so `--seed` changes them, reproducibly); overlapping gaps merge. Only for `"random-gaps"` |
+//! | `max_duration_s` | required for `"random-gaps"` | random-gaps: longest gap, s (≥ one sensor period). Each gap starts at the first cycle at or after its Poisson time and drops a whole number of cycles, uniform from 1 to ⌊max_duration_s / period⌋, so it lasts from one period to `max_duration_s`. Only for `"random-gaps"`, which takes neither `duration_s` nor `repeat_every_s` |
 
 use std::fmt;
 use std::path::Path;
@@ -424,8 +450,8 @@ macro_rules! checked {
 checked!(
     initial_speed,
     "initial_speed_mps",
-    "positive and at most 300",
-    |v| v > 0.0 && v <= 300.0
+    "non-negative and at most 300 (and positive without a [drive] phase)",
+    |v| (0.0..=300.0).contains(&v)
 );
 checked!(stop_speed, "stop_speed_mps", "non-negative", |v| v >= 0.0);
 checked!(tail, "tail_s", "non-negative", |v| v >= 0.0);
@@ -463,6 +489,25 @@ checked!(start, "start_s", "non-negative", |v| v >= 0.0);
 checked!(duration, "duration_s", "non-negative", |v| v >= 0.0);
 checked!(at_time, "at_time_s", "non-negative", |v| v >= 0.0);
 checked!(at_distance, "at_distance_m", "non-negative", |v| v >= 0.0);
+checked!(track_width, "track_width_m", "positive", |v| v > 0.0);
+checked!(drive_torque, "torque_nm", "positive", |v| v > 0.0);
+checked!(drive_from, "from_s", "non-negative", |v| v >= 0.0);
+checked!(drive_until, "until_s", "positive", |v| v > 0.0);
+checked!(yaw_rate, "yaw_rate_radps", "within ±10", |v| v.abs()
+    <= 10.0);
+checked!(grade, "grade_percent", "within ±100", |v| v.abs() <= 100.0);
+checked!(pitch, "pitch_deg_per_mps2", "within ±10", |v| v.abs()
+    <= 10.0);
+
+fn opt_rolling_radius<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    check(d, "rolling_radius_m", "positive", |v| v > 0.0).map(Some)
+}
+fn opt_gap_rate<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    check(d, "rate_hz", "positive", |v| v > 0.0).map(Some)
+}
+fn opt_gap_max<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    check(d, "max_duration_s", "positive", |v| v > 0.0).map(Some)
+}
 
 fn opt_at_time<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
     at_time(d).map(Some)
@@ -541,6 +586,12 @@ pub struct Scenario {
     /// Injected bus faults.
     #[serde(default, rename = "fault")]
     pub faults: Vec<Fault>,
+    /// A traction phase on the driven wheels.
+    #[serde(default)]
+    pub drive: Option<DriveSpec>,
+    /// Yaw rate, grade and pitch.
+    #[serde(default)]
+    pub motion: MotionSpec,
 }
 
 /// `[vehicle]`.
@@ -562,6 +613,16 @@ pub struct VehicleSpec {
     /// Brake actuator time constant, s.
     #[serde(default = "default_tau", deserialize_with = "actuator_tau")]
     pub actuator_tau_s: f64,
+    /// Track width b, m.
+    #[serde(default = "default_track_width", deserialize_with = "track_width")]
+    pub track_width_m: f64,
+}
+
+/// Default track width, m.
+pub const DEFAULT_TRACK_WIDTH_M: f64 = 1.5;
+
+fn default_track_width() -> f64 {
+    DEFAULT_TRACK_WIDTH_M
 }
 
 fn table_one_mass() -> f64 {
@@ -589,6 +650,7 @@ impl Default for VehicleSpec {
             wheel_radius_m: q.wheel_radius_m,
             gravity_mps2: q.gravity_mps2,
             actuator_tau_s: DEFAULT_ACTUATOR_TAU_S,
+            track_width_m: DEFAULT_TRACK_WIDTH_M,
         }
     }
 }
@@ -769,6 +831,68 @@ pub struct WheelSpec {
     /// K_b, N·m/bar.
     #[serde(default = "default_brake_gain", deserialize_with = "brake_gain")]
     pub brake_gain_nm_per_bar: f64,
+    /// True rolling radius, m (`None`: the vehicle's `wheel_radius_m`).
+    #[serde(default, deserialize_with = "opt_rolling_radius")]
+    pub rolling_radius_m: Option<f64>,
+    /// Whether the `[drive]` torque acts on this wheel.
+    #[serde(default)]
+    pub driven: bool,
+}
+
+impl WheelSpec {
+    /// The true rolling radius on `vehicle`, m.
+    pub fn rolling_radius(&self, vehicle: &VehicleSpec) -> f64 {
+        self.rolling_radius_m.unwrap_or(vehicle.wheel_radius_m)
+    }
+}
+
+/// `[drive]`: a traction phase.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveSpec {
+    /// Drive torque per driven wheel, N·m.
+    #[serde(deserialize_with = "drive_torque")]
+    pub torque_nm: f64,
+    /// Start of the phase, s.
+    #[serde(default, deserialize_with = "drive_from")]
+    pub from_s: f64,
+    /// End of the phase, s.
+    #[serde(deserialize_with = "drive_until")]
+    pub until_s: f64,
+}
+
+impl DriveSpec {
+    /// Whether the phase is on at `t_s`.
+    pub fn active_at(&self, t_s: f64) -> bool {
+        (self.from_s..self.until_s).contains(&t_s)
+    }
+}
+
+/// `[motion]`: constant yaw rate, grade and pitch gain.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionSpec {
+    /// ψ̇, rad/s, positive turning left.
+    #[serde(default, deserialize_with = "yaw_rate")]
+    pub yaw_rate_radps: f64,
+    /// Grade, %, positive uphill.
+    #[serde(default, deserialize_with = "grade")]
+    pub grade_percent: f64,
+    /// Pitch per unit deceleration, degrees per m/s².
+    #[serde(default, deserialize_with = "pitch")]
+    pub pitch_deg_per_mps2: f64,
+}
+
+impl MotionSpec {
+    /// Grade angle θ = atan(grade_percent / 100), rad.
+    pub fn grade_rad(&self) -> f64 {
+        (self.grade_percent / 100.0).atan()
+    }
+
+    /// Pitch gain, rad per m/s².
+    pub fn pitch_rad_per_mps2(&self) -> f64 {
+        self.pitch_deg_per_mps2.to_radians()
+    }
 }
 
 /// Default brake gain K_b, N·m/bar.
@@ -826,6 +950,8 @@ impl RoadChange {
 pub enum FaultKind {
     /// Frames are not sent.
     Dropout,
+    /// Frames are not sent, in seeded random gaps (as USB CAN loggers lose them).
+    RandomGaps,
     /// A wheel's signals are sent as "signal not available".
     Sna,
     /// The checksum is wrong.
@@ -863,6 +989,12 @@ pub struct Fault {
     /// Burst size.
     #[serde(default = "default_copies", deserialize_with = "copies")]
     pub copies: u8,
+    /// Random gaps: mean gaps per second.
+    #[serde(default, deserialize_with = "opt_gap_rate")]
+    pub rate_hz: Option<f64>,
+    /// Random gaps: longest gap, s.
+    #[serde(default, deserialize_with = "opt_gap_max")]
+    pub max_duration_s: Option<f64>,
 }
 
 fn default_jump() -> u8 {
@@ -887,7 +1019,8 @@ impl Fault {
     }
 
     /// Whether the fault is active at `t_us` (µs since the start of the run), given the
-    /// cycle length `period_us`.
+    /// cycle length `period_us`. Not for `"random-gaps"`, whose windows are
+    /// [`Self::random_gaps`].
     pub fn active_at(&self, t_us: u64, period_us: u64) -> bool {
         let start_us = seconds_to_us(self.start_s);
         let Some(since) = t_us.checked_sub(start_us) else {
@@ -901,6 +1034,97 @@ impl Fault {
         phase < span_us
     }
 }
+
+impl Fault {
+    /// The gaps of a `"random-gaps"` fault, as `[start, end)` windows in µs since the start
+    /// of the run, in order of their start (they may overlap), generated lazily. Gap starts
+    /// are a Poisson process of rate `rate_hz` from `start_s` on, drawn from `seed` on a
+    /// stream of this fault's own (`index` is its place in the scenario's faults); each gap
+    /// starts at the first cycle at or after its time and covers a whole number of cycles,
+    /// uniform from 1 to ⌊max_duration_s / period⌋. `None` for other kinds.
+    pub fn random_gaps(&self, seed: u64, index: usize, period_us: u64) -> Option<RandomGaps> {
+        use rand::SeedableRng;
+        let (FaultKind::RandomGaps, Some(rate_hz), Some(max_s)) =
+            (self.kind, self.rate_hz, self.max_duration_s)
+        else {
+            return None;
+        };
+        let period_us = period_us.max(1);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(RANDOM_GAPS_STREAM.saturating_add(index as u64));
+        Some(RandomGaps {
+            rng,
+            rate_hz,
+            period_us,
+            max_cycles: (seconds_to_us(max_s) / period_us).max(1),
+            t_s: self.start_s,
+        })
+    }
+}
+
+/// The gap windows of a `"random-gaps"` fault, `[start, end)` in µs (see
+/// [`Fault::random_gaps`]). Ends when the times no longer fit in a `u64`.
+#[derive(Debug, Clone)]
+pub struct RandomGaps {
+    rng: rand_chacha::ChaCha8Rng,
+    rate_hz: f64,
+    period_us: u64,
+    max_cycles: u64,
+    t_s: f64,
+}
+
+impl Iterator for RandomGaps {
+    type Item = (u64, u64);
+
+    fn next(&mut self) -> Option<(u64, u64)> {
+        use rand::Rng;
+        // Exponential inter-arrival time; 1 − u is in (0, 1], so the log is finite.
+        let u: f64 = self.rng.r#gen();
+        self.t_s += -(1.0 - u).ln() / self.rate_hz;
+        if !self.t_s.is_finite() || self.t_s * 1e6 >= u64::MAX as f64 / 2.0 {
+            return None;
+        }
+        let start_us = seconds_to_us(self.t_s)
+            .div_ceil(self.period_us)
+            .max(1)
+            .checked_mul(self.period_us)?;
+        let cycles = self.rng.gen_range(1..=self.max_cycles);
+        let end_us = start_us.checked_add(cycles.checked_mul(self.period_us)?)?;
+        Some((start_us, end_us))
+    }
+}
+
+/// Whether the cycles of a `"random-gaps"` fault fall in a gap, asked at increasing times.
+#[derive(Debug, Clone)]
+pub(crate) struct GapState {
+    gaps: RandomGaps,
+    pending: Option<(u64, u64)>,
+    /// The latest end of the gaps that started at or before the last time asked.
+    end_us: u64,
+}
+
+impl GapState {
+    pub(crate) fn new(mut gaps: RandomGaps) -> Self {
+        let pending = gaps.next();
+        Self {
+            gaps,
+            pending,
+            end_us: 0,
+        }
+    }
+
+    /// Whether `t_us` is in a gap. `t_us` must not decrease from one call to the next.
+    pub(crate) fn in_gap(&mut self, t_us: u64) -> bool {
+        while let Some((_, end)) = self.pending.filter(|(start, _)| *start <= t_us) {
+            self.end_us = self.end_us.max(end);
+            self.pending = self.gaps.next();
+        }
+        t_us < self.end_us
+    }
+}
+
+/// First noise stream of the random-gaps faults (the sensors use 1–9).
+const RANDOM_GAPS_STREAM: u64 = 100;
 
 /// Seconds to whole microseconds (inputs are validated finite and non-negative).
 pub(crate) fn seconds_to_us(s: f64) -> u64 {
@@ -987,7 +1211,13 @@ impl Scenario {
         if self.name.trim().is_empty() {
             return Err(invalid("name".into(), "must not be empty".into()));
         }
-        if self.stop_speed_mps >= self.initial_speed_mps {
+        if self.drive.is_none() && self.initial_speed_mps <= 0.0 {
+            return Err(invalid(
+                "initial_speed_mps".into(),
+                "must be positive without a [drive] phase".into(),
+            ));
+        }
+        if self.drive.is_none() && self.stop_speed_mps >= self.initial_speed_mps {
             return Err(invalid(
                 "stop_speed_mps".into(),
                 format!(
@@ -1031,6 +1261,44 @@ impl Scenario {
             }
         }
         let present = |p: WheelPos| self.wheels.iter().any(|w| w.name == p);
+        let driven = self.wheels.iter().position(|w| w.driven);
+        match (&self.drive, driven) {
+            (Some(_), None) => {
+                return Err(invalid(
+                    "drive".into(),
+                    "no [[wheel]] has driven = true".into(),
+                ));
+            }
+            (None, Some(i)) => {
+                return Err(invalid(
+                    format!("wheel[{i}].driven"),
+                    "a driven wheel needs a [drive] table".into(),
+                ));
+            }
+            (Some(drive), Some(_)) => {
+                if drive.until_s <= drive.from_s {
+                    return Err(invalid(
+                        "drive.until_s".into(),
+                        format!(
+                            "must be after drive.from_s ({} <= {})",
+                            drive.until_s, drive.from_s
+                        ),
+                    ));
+                }
+                let brake_s = self.controller.brake_start_s;
+                if self.controller.kind != ControllerKind::None && drive.until_s > brake_s {
+                    return Err(invalid(
+                        "drive.until_s".into(),
+                        format!(
+                            "the drive phase must end by controller.brake_start_s \
+                             ({} > {brake_s}): the brake is not applied while driving",
+                            drive.until_s
+                        ),
+                    ));
+                }
+            }
+            (None, None) => {}
+        }
         for (i, change) in self.road_changes.iter().enumerate() {
             if change.at_time_s.is_some() == change.at_distance_m.is_some() {
                 return Err(invalid(
@@ -1067,6 +1335,42 @@ impl Scenario {
                     format!("fault[{i}].wheel"),
                     "an \"sna\" fault needs a wheel".into(),
                 ));
+            }
+            let gaps = fault.kind == FaultKind::RandomGaps;
+            for (key, given) in [
+                ("rate_hz", fault.rate_hz.is_some()),
+                ("max_duration_s", fault.max_duration_s.is_some()),
+            ] {
+                if gaps && !given {
+                    return Err(invalid(
+                        format!("fault[{i}].{key}"),
+                        "a \"random-gaps\" fault needs rate_hz and max_duration_s".into(),
+                    ));
+                }
+                if !gaps && given {
+                    return Err(invalid(
+                        format!("fault[{i}].{key}"),
+                        "only a \"random-gaps\" fault takes rate_hz and max_duration_s".into(),
+                    ));
+                }
+            }
+            if gaps {
+                if fault.duration_s != 0.0 || fault.repeat_every_s.is_some() {
+                    return Err(invalid(
+                        format!("fault[{i}]"),
+                        "a \"random-gaps\" fault takes no duration_s or repeat_every_s \
+                         (its gaps come from rate_hz and max_duration_s)"
+                            .into(),
+                    ));
+                }
+                let max_s = fault.max_duration_s.unwrap_or(0.0);
+                let period_s = 1.0 / self.sensors.rate_hz;
+                if seconds_to_us(max_s) < self.sample_period_us() {
+                    return Err(invalid(
+                        format!("fault[{i}].max_duration_s"),
+                        format!("must be at least one sensor period ({max_s} < {period_s})"),
+                    ));
+                }
             }
             if let Some(period) = fault.repeat_every_s {
                 if period <= fault.duration_s {
@@ -1243,6 +1547,181 @@ road = "dry-asphalt"
     }
 
     #[test]
+    fn realism_keys_default_to_the_paper_model() {
+        let s = parse(MINIMAL).unwrap();
+        assert_eq!(s.vehicle.track_width_m, 1.5);
+        assert_eq!(s.motion, MotionSpec::default());
+        assert_eq!(
+            (
+                s.motion.yaw_rate_radps,
+                s.motion.grade_percent,
+                s.motion.pitch_deg_per_mps2
+            ),
+            (0.0, 0.0, 0.0)
+        );
+        assert_eq!(s.drive, None);
+        assert_eq!(s.wheels[0].rolling_radius_m, None);
+        assert_eq!(s.wheels[0].rolling_radius(&s.vehicle), 0.25);
+        assert!(!s.wheels[0].driven);
+    }
+
+    const REALISM: &str = r#"
+name = "t"
+initial_speed_mps = 0.0
+seed = 1
+stop_speed_mps = 1.0
+[controller]
+brake_start_s = 8.0
+[vehicle]
+track_width_m = 1.6
+[motion]
+yaw_rate_radps = 0.1
+grade_percent = 4.0
+pitch_deg_per_mps2 = 0.2
+[drive]
+torque_nm = 500.0
+from_s = 0.5
+until_s = 6.0
+[[wheel]]
+name = "FL"
+road = "dry-asphalt"
+rolling_radius_m = 0.255
+driven = true
+[[fault]]
+kind = "random-gaps"
+start_s = 1.0
+rate_hz = 0.5
+max_duration_s = 0.7
+message = "WheelSpeedsFront"
+"#;
+
+    #[test]
+    fn realism_keys_parse() {
+        let s = parse(REALISM).unwrap();
+        assert_eq!(s.vehicle.track_width_m, 1.6);
+        assert_eq!(s.motion.yaw_rate_radps, 0.1);
+        assert!((s.motion.grade_rad() - 0.04f64.atan()).abs() < 1e-15);
+        assert!((s.motion.pitch_rad_per_mps2() - 0.2f64.to_radians()).abs() < 1e-15);
+        assert_eq!(
+            s.drive,
+            Some(DriveSpec {
+                torque_nm: 500.0,
+                from_s: 0.5,
+                until_s: 6.0
+            })
+        );
+        let drive = s.drive.unwrap();
+        assert!(!drive.active_at(0.4) && drive.active_at(0.5) && !drive.active_at(6.0));
+        assert_eq!(s.wheels[0].rolling_radius(&s.vehicle), 0.255);
+        assert!(s.wheels[0].driven);
+        assert_eq!(s.faults[0].kind, FaultKind::RandomGaps);
+        assert_eq!(s.faults[0].rate_hz, Some(0.5));
+        assert_eq!(s.faults[0].max_duration_s, Some(0.7));
+    }
+
+    #[test]
+    fn realism_keys_are_validated() {
+        let bad = |from: &str, to: &str, expect: &[&str]| {
+            assert!(REALISM.contains(from), "{from}");
+            let e = error(&REALISM.replace(from, to));
+            for x in expect {
+                assert!(e.contains(x) && e.contains("test.toml"), "{x}: {e}");
+            }
+        };
+        bad(
+            "until_s = 6.0",
+            "until_s = 9.0",
+            &["drive.until_s", "brake_start_s"],
+        );
+        bad(
+            "until_s = 6.0",
+            "until_s = 0.5",
+            &["drive.until_s", "from_s"],
+        );
+        bad(
+            "torque_nm = 500.0",
+            "torque_nm = 0.0",
+            &["torque_nm must be positive"],
+        );
+        bad("torque_nm = 500.0\n", "", &["torque_nm"]);
+        bad("driven = true\n", "", &["drive", "driven = true"]);
+        bad(
+            "track_width_m = 1.6",
+            "track_width_m = 0.0",
+            &["track_width_m must be positive"],
+        );
+        bad(
+            "rolling_radius_m = 0.255",
+            "rolling_radius_m = -1.0",
+            &["rolling_radius_m"],
+        );
+        bad(
+            "grade_percent = 4.0",
+            "grade_percent = 150.0",
+            &["grade_percent"],
+        );
+        bad(
+            "yaw_rate_radps = 0.1",
+            "yaw_rate_radps = nan",
+            &["yaw_rate_radps"],
+        );
+        bad(
+            "pitch_deg_per_mps2 = 0.2",
+            "pitch_deg_per_mps2 = 20.0",
+            &["pitch_deg_per_mps2"],
+        );
+        bad(
+            "[motion]\n",
+            "[motion]\nroll_rate_radps = 1.0\n",
+            &["roll_rate_radps"],
+        );
+        bad("[drive]\n", "[drive]\nspeed_mps = 1.0\n", &["speed_mps"]);
+        bad("rate_hz = 0.5\n", "", &["fault[0].rate_hz", "random-gaps"]);
+        bad(
+            "rate_hz = 0.5",
+            "rate_hz = 0.0",
+            &["rate_hz must be positive"],
+        );
+        bad("max_duration_s = 0.7\n", "", &["fault[0].max_duration_s"]);
+        bad(
+            "max_duration_s = 0.7",
+            "max_duration_s = 0.005",
+            &["fault[0].max_duration_s", "period"],
+        );
+        bad(
+            "rate_hz = 0.5",
+            "rate_hz = 0.5\nduration_s = 1.0",
+            &["fault[0]", "duration_s"],
+        );
+        bad(
+            "rate_hz = 0.5",
+            "rate_hz = 0.5\nrepeat_every_s = 1.0",
+            &["repeat_every_s"],
+        );
+        bad(
+            "\"random-gaps\"",
+            "\"dropout\"",
+            &["fault[0].rate_hz", "only"],
+        );
+        // Without a drive phase, the initial speed must be positive and above the stop speed.
+        let e = error(&MINIMAL.replace("initial_speed_mps = 20.0", "initial_speed_mps = 0.0"));
+        assert!(
+            e.contains("initial_speed_mps") && e.contains("[drive]"),
+            "{e}"
+        );
+        let e = error(&format!(
+            "{MINIMAL}\n[drive]\ntorque_nm = 1.0\nuntil_s = 1.0\n"
+        ));
+        assert!(e.contains("drive") && e.contains("driven"), "{e}");
+        // The drive may overlap the brake start if nothing brakes.
+        let none = REALISM.replace(
+            "brake_start_s = 8.0",
+            "brake_start_s = 1.0\nkind = \"none\"",
+        );
+        parse(&none).unwrap();
+    }
+
+    #[test]
     fn fault_windows() {
         let f = Fault {
             kind: FaultKind::Dropout,
@@ -1253,6 +1732,8 @@ road = "dry-asphalt"
             message: None,
             jump: 5,
             copies: 3,
+            rate_hz: None,
+            max_duration_s: None,
         };
         assert!(!f.active_at(990_000, 10_000));
         assert!(f.active_at(1_000_000, 10_000));

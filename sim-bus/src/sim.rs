@@ -5,9 +5,11 @@
 //! One cycle (10 ms at the default rates) is:
 //! 1. `steps_per_sample` plant steps (1 ms RK4 each). Before each step the road changes that are
 //!    due are applied and the brake command is evaluated on the *true* state (the ABS sees the
-//!    true slip, as an ECU with its own fast sensing would); the command is held over the step.
-//!    After each step every sensor accumulates the true value (wheel speed ω, brake pressure
-//!    T_b/K_b from the actuator's output torque, body acceleration).
+//!    true slip, as an ECU with its own fast sensing would); the command (and the `[drive]`
+//!    torque, while its phase is on) is held over the step. After each step every sensor
+//!    accumulates the true value (wheel speed ω, brake pressure T_b/K_b from the actuator's
+//!    output torque, and the accelerometer's reading: body acceleration plus gravity along the
+//!    grade and the pitched body, see [`Plant::accelerometer_mps2`]).
 //! 2. Every sensor closes its window: mean × gain + bias + noise.
 //! 3. The messages are encoded through `vehicle.dbc` (a missing wheel's signal is SNA), given
 //!    their alive counter and checksum with the DBC's E2E, and the scenario's faults are applied.
@@ -22,8 +24,8 @@ use observer::plant::{BangBangAbs, Plant};
 use observer::sensors::{Sensor, SensorError};
 
 use crate::scenario::{
-    ChangeTrigger, ControllerKind, FaultKind, MessageName, RoadChange, Scenario, WheelPos,
-    seconds_to_us,
+    ChangeTrigger, ControllerKind, FaultKind, GapState, MessageName, RoadChange, Scenario,
+    WheelPos, seconds_to_us,
 };
 
 /// Timestamp of t = 0 in fast mode: 2023-11-14T22:13:20Z, in µs since the Unix epoch.
@@ -145,6 +147,7 @@ struct TxMessage {
 struct WheelSim {
     pos: WheelPos,
     brake_gain_nm_per_bar: f64,
+    driven: bool,
     speed_sensor: Sensor,
     pressure_sensor: Sensor,
 }
@@ -168,6 +171,9 @@ pub struct Simulation {
     cycle: u64,
     stop_crossed_us: Option<u64>,
     end: Option<EndReason>,
+    /// Per scenario fault: its random gaps (`None` unless `"random-gaps"`).
+    gaps: Vec<Option<GapState>>,
+    drive_nm: Vec<f64>,
 }
 
 /// Noise stream ids: one per sensor, so adding a wheel does not change the others' noise.
@@ -192,6 +198,7 @@ impl Simulation {
         vehicle.validate()?;
         let positions = scenario.wheel_positions();
         let mut tyres = Vec::with_capacity(positions.len());
+        let mut radii = Vec::with_capacity(positions.len());
         let mut wheels = Vec::with_capacity(positions.len());
         let s = &scenario.sensors;
         for pos in &positions {
@@ -200,9 +207,11 @@ impl Simulation {
             };
             spec.road.tyre.validate()?;
             tyres.push(spec.road.tyre);
+            radii.push(spec.rolling_radius(&scenario.vehicle));
             wheels.push(WheelSim {
                 pos: *pos,
                 brake_gain_nm_per_bar: spec.brake_gain_nm_per_bar,
+                driven: spec.driven,
                 speed_sensor: Sensor::new(
                     SensorError {
                         noise_std: s.wheel_speed_noise_radps,
@@ -225,6 +234,30 @@ impl Simulation {
         }
         let mut plant = Plant::new(vehicle, scenario.initial_speed_mps, &tyres);
         plant.actuator_tau_s = scenario.vehicle.actuator_tau_s;
+        let half_track_m = 0.5 * scenario.vehicle.track_width_m;
+        for ((pw, w), radius_m) in plant.wheels.iter_mut().zip(&wheels).zip(radii) {
+            pw.radius_m = radius_m;
+            // ISO 8855: y positive to the left.
+            pw.lateral_position_m = if matches!(w.pos, WheelPos::FL | WheelPos::RL) {
+                half_track_m
+            } else {
+                -half_track_m
+            };
+        }
+        plant.yaw_rate_radps = scenario.motion.yaw_rate_radps;
+        plant.grade_rad = scenario.motion.grade_rad();
+        plant.pitch_rad_per_mps2 = scenario.motion.pitch_rad_per_mps2();
+        plant.roll_freely();
+        let period_us = scenario.sample_period_us();
+        let gaps = scenario
+            .faults
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                f.random_gaps(scenario.seed, i, period_us)
+                    .map(GapState::new)
+            })
+            .collect();
         let accel_sensor = Sensor::new(
             SensorError {
                 noise_std: s.accel_noise_mps2,
@@ -242,6 +275,8 @@ impl Simulation {
                 max_torque_nm: scenario.controller.max_torque_nm,
             },
             commands_nm: vec![0.0; wheels.len()],
+            drive_nm: vec![0.0; wheels.len()],
+            gaps,
             wheels,
             accel_sensor,
             messages,
@@ -320,6 +355,7 @@ impl Simulation {
             encode_message(
                 tx,
                 &self.scenario,
+                &mut self.gaps,
                 t_us,
                 self.period_us,
                 &speeds,
@@ -330,7 +366,15 @@ impl Simulation {
         }
 
         let truth = self.truth(timestamp);
-        if self.stop_crossed_us.is_none() && self.plant.speed_mps < self.scenario.stop_speed_mps {
+        // A drive phase starts slow on purpose: the stop only counts once it is over.
+        let stop_armed = self
+            .scenario
+            .drive
+            .is_none_or(|d| self.time_s() >= d.until_s - 1e-9);
+        if stop_armed
+            && self.stop_crossed_us.is_none()
+            && self.plant.speed_mps < self.scenario.stop_speed_mps
+        {
             self.stop_crossed_us = Some(t_us);
         }
         if let Some(t0) = self.stop_crossed_us {
@@ -369,7 +413,15 @@ impl Simulation {
             }
         }
         let c = &self.scenario.controller;
-        let braking = t_s >= c.brake_start_s;
+        // Validated not to overlap; the brake stays off while driving in any case.
+        let driving = self.scenario.drive.filter(|d| d.active_at(t_s));
+        let braking = t_s >= c.brake_start_s && driving.is_none();
+        for (drive, w) in self.drive_nm.iter_mut().zip(&self.wheels) {
+            *drive = match driving {
+                Some(d) if w.driven => d.torque_nm,
+                _ => 0.0,
+            };
+        }
         for (i, command) in self.commands_nm.iter_mut().enumerate() {
             *command = match (c.kind, braking) {
                 (_, false) | (ControllerKind::None, _) => 0.0,
@@ -379,14 +431,16 @@ impl Simulation {
                 }
             };
         }
-        self.plant.step(self.step_s, &self.commands_nm);
+        self.plant
+            .step_driven(self.step_s, &self.commands_nm, &self.drive_nm);
         self.steps += 1;
         for (w, pw) in self.wheels.iter_mut().zip(&self.plant.wheels) {
             w.speed_sensor.accumulate(pw.wheel_speed_radps);
             w.pressure_sensor
                 .accumulate(pw.brake_torque_nm / w.brake_gain_nm_per_bar);
         }
-        self.accel_sensor.accumulate(self.plant.accel_mps2());
+        self.accel_sensor
+            .accumulate(self.plant.accelerometer_mps2());
     }
 
     fn truth(&self, timestamp: Timestamp) -> TruthRow {
@@ -495,6 +549,7 @@ fn build_messages(
 fn encode_message(
     tx: &mut TxMessage,
     scenario: &Scenario,
+    gaps: &mut [Option<GapState>],
     t_us: u64,
     period_us: u64,
     speeds: &[Option<f64>; 4],
@@ -502,11 +557,17 @@ fn encode_message(
     accel: f64,
     frames: &mut Vec<Frame>,
 ) -> Result<(), SimError> {
-    let active: Vec<_> = scenario
-        .faults
-        .iter()
-        .filter(|f| f.targets(tx.name) && f.active_at(t_us, period_us))
-        .collect();
+    let mut active = Vec::new();
+    for (f, gaps) in scenario.faults.iter().zip(gaps.iter_mut()) {
+        // Asked every cycle, so that a gap process sees every time in order.
+        let on = match (f.kind, gaps) {
+            (FaultKind::RandomGaps, Some(gaps)) => gaps.in_gap(t_us),
+            _ => f.active_at(t_us, period_us),
+        };
+        if on && f.targets(tx.name) {
+            active.push(f);
+        }
+    }
     let sna_wheels: Vec<WheelPos> = active
         .iter()
         .filter(|f| f.kind == FaultKind::Sna)
@@ -560,7 +621,10 @@ fn encode_message(
         layout.insert(good ^ 0xA5, data);
     }
     // Lost frames: the sender's counter has already moved on.
-    if active.iter().any(|f| f.kind == FaultKind::Dropout) {
+    if active
+        .iter()
+        .any(|f| matches!(f.kind, FaultKind::Dropout | FaultKind::RandomGaps))
+    {
         return Ok(());
     }
     let id = u16::try_from(tx.message.arbitration_id()).map_err(|_| {
@@ -1255,8 +1319,342 @@ mod tests {
             message: Some(MessageName::WheelSpeedsRear),
             jump: 5,
             copies: 3,
+            rate_hz: None,
+            max_duration_s: None,
         });
         let (cycles, _) = run_all(&s);
         assert!(cycles.iter().all(|c| c.frames.len() == 3));
+    }
+}
+
+#[cfg(test)]
+mod realism_tests {
+    use super::*;
+    use crate::scenario::{DriveSpec, Fault, FaultKind};
+    use dbc::CounterStatus;
+
+    const G: f64 = 9.81;
+
+    fn builtin(name: &str) -> Scenario {
+        Scenario::builtin(name).unwrap().unwrap()
+    }
+
+    fn run_all(scenario: &Scenario) -> (Vec<Cycle>, Simulation) {
+        let mut sim = Simulation::new(scenario).unwrap();
+        let mut cycles = Vec::new();
+        while let Some(c) = sim.next_cycle().unwrap() {
+            cycles.push(c);
+        }
+        (cycles, sim)
+    }
+
+    /// From standstill, drive for 6 s on the front wheels (700 N·m each, about 2.9 m/s²), then
+    /// brake to a stop.
+    const DRIVE_THEN_STOP: &str = r#"
+name = "drive-then-stop"
+initial_speed_mps = 0.0
+seed = 5
+stop_speed_mps = 1.0
+[controller]
+brake_start_s = 6.0
+[drive]
+torque_nm = 700.0
+until_s = 6.0
+[[wheel]]
+name = "FL"
+road = "dry-asphalt"
+driven = true
+[[wheel]]
+name = "FR"
+road = "dry-asphalt"
+driven = true
+[[wheel]]
+name = "RL"
+road = "dry-asphalt"
+[[wheel]]
+name = "RR"
+road = "dry-asphalt"
+"#;
+
+    fn random_gaps(rate_hz: f64, max_duration_s: f64, message: MessageName) -> Fault {
+        Fault {
+            kind: FaultKind::RandomGaps,
+            start_s: 1.0,
+            duration_s: 0.0,
+            repeat_every_s: None,
+            wheel: None,
+            message: Some(message),
+            jump: 5,
+            copies: 3,
+            rate_hz: Some(rate_hz),
+            max_duration_s: Some(max_duration_s),
+        }
+    }
+
+    #[test]
+    fn a_drive_phase_from_standstill_accelerates_then_the_stop_brakes() {
+        let s = Scenario::from_toml_str(DRIVE_THEN_STOP, "test.toml").unwrap();
+        let (cycles, sim) = run_all(&s);
+        assert_eq!(sim.end_reason(), Some(EndReason::Stopped));
+        let drive_end = cycles
+            .iter()
+            .position(|c| c.truth.time_s >= 6.0 - 1e-9)
+            .unwrap();
+        let peak = cycles[drive_end].truth.vehicle_speed_mps;
+        assert!((15.0..25.0).contains(&peak), "peak {peak} m/s");
+        let mut prev = 0.0;
+        for c in &cycles[..drive_end] {
+            let t = &c.truth;
+            assert!(t.vehicle_speed_mps >= prev, "accelerating at {}", t.time_s);
+            prev = t.vehicle_speed_mps;
+            for w in &t.wheels {
+                assert_eq!(w.brake_torque_nm, 0.0);
+                assert!(w.slip.is_finite() && w.mu.is_finite());
+                if w.wheel.is_front() && t.time_s > 0.1 {
+                    assert!(
+                        w.slip < 0.0 && w.mu < 0.0,
+                        "traction at {}: {w:?}",
+                        t.time_s
+                    );
+                } else if !w.wheel.is_front() {
+                    // Undriven wheels are pulled along: a little braking slip.
+                    assert!((0.0..0.05).contains(&w.slip), "{w:?}");
+                }
+            }
+        }
+        // Then a normal ABS stop (the 1 m/s stop speed only counts after the drive phase).
+        let braked: Vec<_> = cycles[drive_end + 60..].iter().collect();
+        assert!(
+            braked
+                .iter()
+                .all(|c| c.truth.wheels.iter().all(|w| w.slip > 0.1))
+        );
+        let stop_s = cycles.last().unwrap().truth.time_s;
+        assert!((7.0..12.0).contains(&stop_s), "stopped at {stop_s}");
+    }
+
+    #[test]
+    fn a_yaw_rate_splits_the_wheels_ground_speeds_by_yaw_times_track() {
+        let mut s = builtin("four-wheel");
+        s.controller.kind = ControllerKind::None;
+        s.max_duration_s = 1.0;
+        s.motion.yaw_rate_radps = 0.2;
+        s.vehicle.track_width_m = 1.6;
+        let (cycles, _) = run_all(&s);
+        let r = s.vehicle.wheel_radius_m;
+        for c in &cycles {
+            assert!((c.truth.vehicle_speed_mps - 30.0).abs() < 1e-9);
+            for w in &c.truth.wheels {
+                let left = matches!(w.wheel, WheelPos::FL | WheelPos::RL);
+                let ground = if left { 30.0 - 0.16 } else { 30.0 + 0.16 };
+                assert!((w.wheel_speed_radps * r - ground).abs() < 1e-9, "{w:?}");
+                assert!(w.slip.abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn a_rolling_radius_changes_omega_by_v_over_the_true_radius() {
+        let mut s = builtin("dry-asphalt");
+        s.wheels[0].rolling_radius_m = Some(0.26);
+        s.max_duration_s = 1.0;
+        let (cycles, _) = run_all(&s);
+        for c in &cycles {
+            let w = &c.truth.wheels[0];
+            assert!((w.wheel_speed_radps - s.initial_speed_mps / 0.26).abs() < 1e-9);
+            assert!(w.slip.abs() < 1e-12);
+        }
+        // Braking, the slip against the true radius is the ABS's target.
+        let (cycles, _) = run_all(&Scenario {
+            max_duration_s: 120.0,
+            ..s.clone()
+        });
+        let late: Vec<f64> = cycles
+            .iter()
+            .filter(|c| c.truth.time_s > s.controller.brake_start_s + 0.5)
+            .map(|c| c.truth.wheels[0].slip)
+            .collect();
+        let mean = late.iter().sum::<f64>() / late.len() as f64;
+        assert!((mean - 0.2).abs() < 0.02, "{mean}");
+    }
+
+    #[test]
+    fn grade_slows_the_body_and_pitch_changes_only_the_accelerometer() {
+        let mut flat = builtin("dry-asphalt");
+        flat.sensors = flat.sensors.exact();
+        let mut pitched = flat.clone();
+        pitched.motion.pitch_deg_per_mps2 = 0.3;
+        let (a, _) = run_all(&flat);
+        let (b, _) = run_all(&pitched);
+        assert_eq!(a.len(), b.len());
+        let db = Database::builtin().unwrap();
+        let accel = db.message(0x1C0).unwrap().signal("LongAccel").unwrap();
+        let read = |c: &Cycle| {
+            let f = c.frames.iter().find(|f| f.id() == 0x1C0).unwrap();
+            accel.decode(f.data()).unwrap()
+        };
+        let mut braking = 0;
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.truth, y.truth);
+            assert_eq!(
+                x.frames.iter().find(|f| f.id() == 0x1A0),
+                y.frames.iter().find(|f| f.id() == 0x1A0)
+            );
+            let decel = -x.truth.accel_mps2;
+            if decel > 5.0 && x.truth.time_s > flat.controller.brake_start_s + 0.5 {
+                braking += 1;
+                // Nose down while braking: reads less negative, by ≈ g·sin(pitch).
+                let lift = G * (0.3f64.to_radians() * decel).sin();
+                let diff = read(y) - read(x);
+                assert!((diff - lift).abs() < 0.05, "{diff} vs {lift}");
+            }
+        }
+        assert!(braking > 100);
+
+        let mut uphill = builtin("dry-asphalt");
+        uphill.sensors = uphill.sensors.exact();
+        uphill.motion.grade_percent = 5.0;
+        uphill.controller.kind = ControllerKind::None;
+        uphill.max_duration_s = 2.0;
+        let (c, _) = run_all(&uphill);
+        let q = uphill.vehicle;
+        let share = q.mass_kg / (q.mass_kg + q.wheel_inertia_kgm2 / q.wheel_radius_m.powi(2));
+        let g_sin = G * (0.05f64).atan().sin();
+        let last = &c.last().unwrap().truth;
+        let decel = (uphill.initial_speed_mps - last.vehicle_speed_mps) / last.time_s;
+        assert!((decel - g_sin * share).abs() < 0.02 * g_sin, "{decel}");
+        // Gravity along the road is not felt: the accelerometer reads v' + g·sin θ.
+        assert!((read(c.last().unwrap()) - (last.accel_mps2 + g_sin)).abs() < 0.02);
+    }
+
+    #[test]
+    fn random_gaps_are_seeded_poisson_gaps_of_one_period_to_max() {
+        let f = random_gaps(3.0, 0.7, MessageName::VehicleAccel);
+        let (period, until) = (10_000, 2_000_000_000);
+        let gaps_of = |seed, index| -> Vec<(u64, u64)> {
+            f.random_gaps(seed, index, period)
+                .unwrap()
+                .take_while(|(a, _)| *a < until)
+                .collect()
+        };
+        let gaps = gaps_of(11, 0);
+        // 2000 s at 3 Hz: 6000 ± 77 (1 σ).
+        let n = gaps.len() as f64;
+        assert!((n - 6000.0).abs() < 400.0, "{n} gaps");
+        for (a, b) in &gaps {
+            assert!(*a >= 1_000_000 && a % period == 0, "{a}");
+            assert!((period..=700_000).contains(&(b - a)), "{a}..{b}");
+        }
+        let lengths: Vec<u64> = gaps.iter().map(|(a, b)| b - a).collect();
+        assert!(lengths.contains(&period) && lengths.contains(&700_000));
+        let mean = lengths.iter().sum::<u64>() as f64 / n;
+        assert!((mean - 355_000.0).abs() < 10_000.0, "mean length {mean}");
+        assert!(gaps.windows(2).all(|w| w[0].0 <= w[1].0));
+        assert_eq!(gaps, gaps_of(11, 0));
+        assert_ne!(gaps, gaps_of(12, 0));
+        assert_ne!(gaps, gaps_of(11, 1));
+        let dropout = Fault {
+            kind: FaultKind::Dropout,
+            ..f
+        };
+        assert!(dropout.random_gaps(11, 0, period).is_none());
+    }
+
+    #[test]
+    fn random_gaps_drop_the_targeted_frames_and_the_counter_keeps_counting() {
+        let mut s = builtin("four-wheel");
+        s.faults = vec![random_gaps(2.0, 0.3, MessageName::WheelSpeedsRear)];
+        let (cycles, _) = run_all(&s);
+        let period = s.sample_period_us();
+        let end_us = cycles.last().unwrap().index * period;
+        let gaps: Vec<(u64, u64)> = s.faults[0]
+            .random_gaps(s.seed, 0, period)
+            .unwrap()
+            .take_while(|(a, _)| *a <= end_us)
+            .collect();
+        assert!(gaps.len() >= 4, "{gaps:?}");
+        let db = Database::builtin().unwrap();
+        let message = db.message(0x1A1).unwrap();
+        let mut tracker = message.e2e().unwrap().counter_tracker();
+        let (mut missing, mut skips) = (0, 0);
+        for c in &cycles {
+            let t_us = c.index * period;
+            let in_gap = gaps.iter().any(|(a, b)| (*a..*b).contains(&t_us));
+            let rear: Vec<_> = c.frames.iter().filter(|f| f.id() == 0x1A1).collect();
+            assert_eq!(rear.len(), usize::from(!in_gap), "at {t_us} µs");
+            assert!(c.frames.iter().any(|f| f.id() == 0x1A0));
+            missing += usize::from(in_gap);
+            for f in rear {
+                if let CounterStatus::Skipped { .. } =
+                    tracker.observe(message.check(f.data()).unwrap())
+                {
+                    skips += 1;
+                }
+            }
+        }
+        assert!(missing > 0 && skips > 0);
+        // Reproducible per seed; another seed gives other gaps, the same truth.
+        let (again, _) = run_all(&s);
+        assert_eq!(cycles, again);
+        let mut reseeded = s.clone();
+        reseeded.seed += 1;
+        let (other, _) = run_all(&reseeded);
+        let frames = |c: &[Cycle]| c.iter().map(|c| c.frames.len()).collect::<Vec<_>>();
+        assert_ne!(frames(&cycles), frames(&other));
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(16))]
+        #[test]
+        fn random_valid_realism_scenarios_stay_finite(
+            speed in 0.0f64..50.0,
+            yaw in -1.0f64..1.0,
+            track in 0.5f64..2.5,
+            grade in -30.0f64..30.0,
+            pitch in -2.0f64..2.0,
+            radius in 0.2f64..0.4,
+            torque in 1.0f64..3000.0,
+            drive_s in 0.0f64..3.0,
+            driven in 0u8..16,
+            rate in 0.1f64..10.0,
+            gap in 0.01f64..1.0,
+            seed in proptest::prelude::any::<u64>(),
+        ) {
+            let mut s = builtin("four-wheel");
+            s.initial_speed_mps = speed;
+            s.stop_speed_mps = 0.1;
+            s.seed = seed;
+            s.controller.brake_start_s = drive_s + 0.5;
+            s.max_duration_s = drive_s + 2.5;
+            s.vehicle.track_width_m = track;
+            s.motion.yaw_rate_radps = yaw;
+            s.motion.grade_percent = grade;
+            s.motion.pitch_deg_per_mps2 = pitch;
+            for (i, w) in s.wheels.iter_mut().enumerate() {
+                w.rolling_radius_m = Some(radius + 0.01 * i as f64);
+                w.driven = driven & (1 << i) != 0;
+            }
+            let any_driven = s.wheels.iter().any(|w| w.driven);
+            s.drive = any_driven.then_some(DriveSpec { torque_nm: torque, from_s: 0.0, until_s: drive_s + 0.01 });
+            if !any_driven {
+                s.initial_speed_mps = speed.max(0.2);
+            }
+            s.faults = vec![random_gaps(rate, gap, MessageName::VehicleAccel)];
+            let db = Database::builtin().unwrap();
+            let mut sim = Simulation::new(&s).unwrap();
+            while let Some(c) = sim.next_cycle().unwrap() {
+                let t = &c.truth;
+                proptest::prop_assert!(t.vehicle_speed_mps.is_finite() && t.vehicle_speed_mps >= 0.0);
+                proptest::prop_assert!(t.accel_mps2.is_finite());
+                for w in &t.wheels {
+                    proptest::prop_assert!(w.wheel_speed_radps.is_finite() && w.wheel_speed_radps >= 0.0);
+                    proptest::prop_assert!((-1.0..=1.0).contains(&w.slip), "{:?}", w);
+                    proptest::prop_assert!(w.mu.is_finite() && w.brake_torque_nm.is_finite());
+                }
+                for f in &c.frames {
+                    proptest::prop_assert!(db.message(f.id()).unwrap().check(f.data()).is_ok());
+                }
+            }
+        }
     }
 }

@@ -150,40 +150,34 @@ pub struct TruthRow {
 }
 
 impl Truth {
-    /// Parses the CSV text.
+    /// Parses the CSV text, with the simulator's own reader ([`sim_bus::truth::read`]).
     pub fn parse(text: &str) -> Result<Self, E2eError> {
-        let mut lines = text.lines().enumerate();
-        let header = lines.next().map(|(_, h)| h).unwrap_or_default();
-        let columns: Vec<String> = header.split(',').map(str::to_owned).collect();
-        if columns.first().map(String::as_str) != Some("time_s")
-            || columns.get(1).map(String::as_str) != Some("vehicle_speed_mps")
-        {
-            return Err(E2eError::Truth {
-                line: 1,
-                reason: format!("header must start time_s,vehicle_speed_mps: {header:?}"),
-            });
-        }
-        let mut rows = Vec::new();
-        for (i, line) in lines {
-            let bad = |reason: String| E2eError::Truth {
-                line: i + 1,
-                reason,
-            };
-            let mut fields = line.split(',');
-            let time = fields.next().unwrap_or_default();
-            let time_us = parse_time_us(time).ok_or_else(|| bad(format!("bad time_s {time:?}")))?;
-            let values = fields
-                .map(|f| f.parse::<f64>().map_err(|e| bad(format!("{f:?}: {e}"))))
-                .collect::<Result<Vec<f64>, _>>()?;
-            if values.len() + 1 != columns.len() {
-                return Err(bad(format!(
-                    "{} fields, header has {}",
-                    values.len() + 1,
-                    columns.len()
-                )));
-            }
-            rows.push(TruthRow { time_us, values });
-        }
+        let truth = sim_bus::truth::read(text.as_bytes()).map_err(|e| E2eError::Truth {
+            line: e.line,
+            reason: e.reason,
+        })?;
+        let columns = sim_bus::truth::header(&truth.wheels)
+            .split(',')
+            .map(str::to_owned)
+            .collect();
+        let rows = truth
+            .rows
+            .iter()
+            .map(|r| TruthRow {
+                time_us: r.time_us(),
+                values: std::iter::once(r.vehicle_speed_mps)
+                    .chain(r.wheels.iter().flat_map(|w| {
+                        [
+                            w.wheel_speed_radps,
+                            w.slip,
+                            w.brake_torque_nm,
+                            w.brake_pressure_bar,
+                            w.mu,
+                        ]
+                    }))
+                    .collect(),
+            })
+            .collect();
         Ok(Self { columns, rows })
     }
 
@@ -242,9 +236,10 @@ mod tests {
 
     #[test]
     fn truth_rows_and_columns() {
-        let csv = "time_s,vehicle_speed_mps,wheel_speed_FL_radps,slip_FL,brake_torque_FL_nm\n\
-                   1700000000.010000,33.3,133.0,0.0,0.5\n\
-                   1700000000.020000,33.2,130.0,0.02,800.0\n";
+        let csv = "time_s,vehicle_speed_mps,wheel_speed_FL_radps,slip_FL,brake_torque_FL_nm,\
+                   brake_pressure_FL_bar,mu_FL\n\
+                   1700000000.010000,33.3,133.0,0.0,0.5,0.025,0.0\n\
+                   1700000000.020000,33.2,130.0,0.02,800.0,40.0,0.9\n";
         let truth = Truth::parse(csv).unwrap();
         assert_eq!(truth.wheels(), ["FL"]);
         assert_eq!(truth.column("slip_FL"), Some(2));
