@@ -382,13 +382,17 @@ fn all_wheels_stale_sends_vehicle_speed_invalid_at_once() {
     let mut again = Vec::new();
     p.on_tick(Timestamp::from_micros(t + 90_000), &mut |f| again.push(f));
     assert!(again.is_empty());
-    // A speed frame alone: a valid wheel again, its slips and status follow.
+    // A speed frame alone: a valid wheel again, and a speed, but not a trusted one: after
+    // 100 ms with no input at all, and its brake pressure still unknown, the wheel only bounds
+    // the speed from below.
     let out = feed(
         &mut p,
         t + 100_000,
         &ecu.frame(FRONT, &[("WheelSpeed_FL", 80.0), ("WheelSpeed_FR", 80.0)]),
     );
-    assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(1.0));
+    assert_eq!(last(&db, &out, "WheelValid_FL"), Some(1.0));
+    assert!(last(&db, &out, "VehicleSpeed").is_some());
+    assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(0.0));
     assert_eq!(last(&db, &out, "CornerSpeed_FL"), Some(20.0));
     assert_eq!(last(&db, &out, "CornerSpeed_RL"), None);
     assert_eq!(last(&db, &out, "Slip_RL"), None);
@@ -485,7 +489,8 @@ fn a_locking_wheel_at_speed_reports_braking_slip() {
     let mut ecu = Ecu::new();
     let mut t = T0;
     let mut out = Vec::new();
-    for _ in 0..20 {
+    // 0.6 s rolling free: long enough for the wheel to be trusted (settled after 0.2 s).
+    for _ in 0..60 {
         out = feed_all(
             &mut p,
             t,

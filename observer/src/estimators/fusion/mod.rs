@@ -316,7 +316,13 @@ impl SpeedFusion {
         let speed_mps = (wheel_speed_radps * s.wheel_radius_m).max(0.0);
         let ctx = Context {
             time_s: self.time_s,
-            speed_mps: self.filter.speed(),
+            // Before the start the filter has no speed: the first reading is its own reference
+            // (against 0 it would read as a wheel spinning down for a second).
+            speed_mps: if self.initialised {
+                self.filter.speed()
+            } else {
+                speed_mps
+            },
             integral_mps: self.integral_mps,
             accel_abs_mps2: self.accel_abs_mps2,
             has_accel: self.has_accel,
