@@ -3,9 +3,9 @@
 //!
 //! The goals (issue 6) are RMSE ≤ 0.05 m/s on a high-friction stop and ≤ 0.15 m/s on a
 //! low-friction one, with the road unknown to the daemon and the sensor biases of the
-//! simulator's defaults. Measured (`report sweep --seeds 5`): 0.013 m/s mean (0.020 worst
-//! seed) on dry asphalt, 0.036 (0.045) on wet cobblestone. The bounds here are the goals
-//! themselves, which leaves a margin of 2.5× and 3× over the worst seed seen.
+//! simulator's defaults. Measured (`report sweep --seeds 5`): 0.016 m/s mean (0.024 worst
+//! seed) on dry asphalt, 0.025 (0.032) on wet cobblestone. The bounds here are the goals
+//! themselves, which leaves a margin of 2× and 4.7× over the worst seed seen.
 //!
 //! `late-join` (no wheel ever rolls free) misses the absolute goal; it is pinned to never
 //! flagging a wrong value valid and to an RMSE below the best comparison's.
