@@ -94,13 +94,18 @@ impl Filter {
         if !(s.is_finite() && s > 0.0) {
             return;
         }
-        let k = Vector2::new(self.p[(0, 0)], self.p[(1, 0)]) / s;
-        self.x += k * (z - self.x[0]);
-        self.x[1] = self.x[1].clamp(-max_bias, max_bias);
-        // Joseph form: stays symmetric and positive.
-        let i_kh = Matrix2::new(1.0 - k[0], 0.0, -k[1], 1.0);
-        self.p = i_kh * self.p * i_kh.transpose() + k * k.transpose() * r;
-        self.p = 0.5 * (self.p + self.p.transpose());
+        let (p00, p01, p11) = (self.p[(0, 0)], self.p[(1, 0)], self.p[(1, 1)]);
+        let (k0, k1) = (p00 / s, p01 / s);
+        let innovation = z - self.x[0];
+        self.x[0] += k0 * innovation;
+        self.x[1] = (self.x[1] + k1 * innovation).clamp(-max_bias, max_bias);
+        // The Joseph form (I − KH)P(I − KH)ᵀ + K r Kᵀ, written out for H = [1 0]: it stays
+        // symmetric and positive whatever the rounding.
+        let a = 1.0 - k0;
+        let n00 = a * a * p00 + k0 * k0 * r;
+        let n01 = a * (p01 - k1 * p00) + k0 * k1 * r;
+        let n11 = p11 - 2.0 * k1 * p01 + k1 * k1 * p00 + k1 * k1 * r;
+        self.p = Matrix2::new(n00, n01, n01, n11);
     }
 
     /// A lower bound: `v ≥ z`, the bound read with noise of variance `r`. Only a clear

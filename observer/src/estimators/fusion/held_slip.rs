@@ -14,6 +14,9 @@
 //! - the accelerometer's scale error ε (or the body's pitch), which the slope absorbs but
 //!   which scales the speed by `1 + ε`.
 
+/// How many samples the fit takes between two solutions of its line.
+const SOLVE_EVERY: f64 = 4.0;
+
 /// Sums of a braked wheel's R·ω (z) on the accelerometer integral A, from the fit's start.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub(super) struct HeldSlipFit {
@@ -35,10 +38,13 @@ struct Line {
     slope: f64,
     mean_a: f64,
     mean_z: f64,
-    /// `Σ(A − Ā)²`.
+    /// `Σ(A − Ā)²` and its inverse.
     sxx: f64,
-    /// The scatter about the line, per sample.
-    residual_var: f64,
+    inv_sxx: f64,
+    /// 1 / the number of samples.
+    inv_n: f64,
+    /// The squared residuals' sum.
+    ssr: f64,
 }
 
 /// What the fit says of the speed now.
@@ -69,7 +75,7 @@ pub(super) struct FixTerms {
 }
 
 impl HeldSlipFit {
-    pub(super) fn add(&mut self, time_s: f64, integral_mps: f64, z: f64) {
+    fn add(&mut self, time_s: f64, integral_mps: f64, z: f64) {
         let (_, a0) = *self.start.get_or_insert((time_s, integral_mps));
         let a = integral_mps - a0;
         self.n += 1.0;
@@ -81,59 +87,94 @@ impl HeldSlipFit {
         self.last_s = time_s;
     }
 
-    /// Whether the wheel has been holding its slip: its scatter about the line is at most four
-    /// times `noise_var` (the sensor's noise plus the slip's wander). A slip that rises and
-    /// then holds, or an ABS cycling deeply, bends R·ω away from any line.
-    pub(super) fn holds_slip(&self, noise_var: f64) -> bool {
-        self.line()
-            .is_none_or(|line| line.residual_var <= 4.0 * noise_var)
+    /// Adds a sample and, every `SOLVE_EVERY` samples, returns the fix at it. If the wheel has not been holding its slip
+    /// (its scatter about the line is over four times `scatter_var`, the sensor's noise plus
+    /// the slip's wander: a slip that rises and then holds, or an ABS cycling deeply, bends
+    /// R·ω away from any line), the fit starts again from this sample and there is no fix.
+    pub(super) fn observe(
+        &mut self,
+        time_s: f64,
+        integral_mps: f64,
+        z: f64,
+        scatter_var: f64,
+        terms: &FixTerms,
+    ) -> Option<HeldSlipFix> {
+        self.add(time_s, integral_mps, z);
+        // The line is solved every few samples only: it is the costliest step of a braked
+        // reading, and the fix between two solutions is carried by the integral anyway.
+        if self.n % SOLVE_EVERY != 0.0 {
+            return None;
+        }
+        let line = self.line()?;
+        // The scatter per sample, ssr / (n − 2), against four times what it should be.
+        if line.ssr > 4.0 * scatter_var * (self.n - 2.0) {
+            *self = Self::default();
+            self.add(time_s, integral_mps, z);
+            return None;
+        }
+        self.fix_on(&line, integral_mps, terms)
+    }
+
+    /// Whether the fit has just started (no line yet).
+    pub(super) fn is_new(&self) -> bool {
+        self.n < 10.0
     }
 
     fn line(&self) -> Option<Line> {
         if self.n < 10.0 {
             return None;
         }
-        let mean_a = self.a / self.n;
-        let mean_z = self.z / self.n;
-        let sxx = self.aa - self.n * mean_a * mean_a;
+        // One division per quantity at most: this runs on every braked reading.
+        let inv_n = 1.0 / self.n;
+        let mean_a = self.a * inv_n;
+        let mean_z = self.z * inv_n;
+        let sxx = self.aa - self.a * mean_a;
         if sxx <= 0.0 {
             return None;
         }
-        let sxz = self.az - self.n * mean_a * mean_z;
-        let szz = self.zz - self.n * mean_z * mean_z;
-        let slope = sxz / sxx;
+        let inv_sxx = 1.0 / sxx;
+        let sxz = self.az - self.a * mean_z;
+        let szz = self.zz - self.z * mean_z;
+        let slope = sxz * inv_sxx;
         let ssr = (szz - slope * sxz).max(0.0);
         Some(Line {
             slope,
             mean_a,
             mean_z,
             sxx,
-            residual_var: ssr / (self.n - 2.0),
+            inv_sxx,
+            inv_n,
+            ssr,
         })
     }
 
     /// The fix at `integral_mps` (the integral now), once the fit spans `min_span_s`, A has
     /// spread enough to tell slope from intercept, and the slope is a slip's (−2 % to 50 %).
-    pub(super) fn fix(&self, integral_mps: f64, terms: &FixTerms) -> Option<HeldSlipFix> {
+    #[cfg(test)]
+    fn fix(&self, integral_mps: f64, terms: &FixTerms) -> Option<HeldSlipFix> {
+        self.fix_on(&self.line()?, integral_mps, terms)
+    }
+
+    fn fix_on(&self, line: &Line, integral_mps: f64, terms: &FixTerms) -> Option<HeldSlipFix> {
         let (t0, a0) = self.start?;
         let span_s = self.last_s - t0;
-        let line = self.line()?;
-        let spread = (line.sxx / self.n).sqrt();
+        let spread = (line.sxx * line.inv_n).sqrt();
         if span_s < terms.min_span_s
             || spread < terms.min_spread_mps
             || !(0.5..=1.02).contains(&line.slope)
         {
             return None;
         }
-        let s = line.slope;
+        let inv_s = 1.0 / line.slope;
         let a_now = integral_mps - a0;
-        let mean_speed = line.mean_z / s;
+        let mean_speed = line.mean_z * inv_s;
         let speed_mps = mean_speed + (a_now - line.mean_a);
-        let sigma2 = line.residual_var * terms.correlation_samples.max(1.0);
-        let mean_var = sigma2 / self.n / (s * s);
-        let delta_a = 12.0f64.sqrt() * spread;
-        let slope_var = sigma2 / line.sxx + (terms.wander * mean_speed / delta_a).powi(2);
-        let slope_term = (mean_speed / s).powi(2) * slope_var;
+        let sigma2 = line.ssr / (self.n - 2.0) * terms.correlation_samples.max(1.0);
+        let mean_var = sigma2 * line.inv_n * inv_s * inv_s;
+        // ΔA: the spread of a uniform sweep, √12·σ_A; the drift tilts the slope by drift·v̄/ΔA.
+        let drift_tilt = terms.wander * mean_speed / (12.0f64.sqrt() * spread);
+        let slope_var = sigma2 * line.inv_sxx + drift_tilt * drift_tilt;
+        let slope_term = (mean_speed * inv_s).powi(2) * slope_var;
         let mean_decel = (a_now.abs() / span_s.max(1e-3)).max(0.1);
         let bias_term = terms.bias_var * (speed_mps / mean_decel).powi(2);
         let scale_term = (terms.scale_std * speed_mps).powi(2);
@@ -179,11 +220,13 @@ mod tests {
         let noise_var = 0.03f64.powi(2) + (0.01 * 24.0f64).powi(2);
         for (z, holds) in [(&line as &dyn Fn(f64) -> f64, true), (&rising, false)] {
             let mut fit = HeldSlipFit::default();
+            let mut restarted = false;
             for k in 0..100 {
                 let t = f64::from(k) * 0.01;
-                fit.add(t, -9.0 * t, z(t));
+                fit.observe(t, -9.0 * t, z(t), noise_var, &terms());
+                restarted |= fit.n < 10.0 && k >= 10;
             }
-            assert_eq!(fit.holds_slip(noise_var), holds);
+            assert_eq!(!restarted, holds);
         }
     }
 

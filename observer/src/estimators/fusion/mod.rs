@@ -34,12 +34,14 @@ mod filter;
 mod held_slip;
 mod reading;
 mod settings;
+mod trend;
 
 pub use settings::{FusionSettings, FusionSettingsError};
 
 use filter::{Filter, Gate};
 use held_slip::HeldSlipFix;
 use reading::{Context, Reading, WheelReader};
+use trend::ExpSlope;
 
 use super::finite_dt;
 
@@ -84,41 +86,37 @@ pub struct FusionEstimate {
     pub valid: bool,
 }
 
-/// The wheels' trend, for a filter without an accelerometer: a least-squares slope of the
-/// fastest wheel's speed over a short memory.
+/// The wheels' trend, for a filter without an accelerometer: the slope of the fastest wheel's
+/// speed, one point per time step (the fastest reading at that time).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Trend {
-    n: f64,
-    t: f64,
-    tt: f64,
-    v: f64,
-    tv: f64,
-    t0: Option<f64>,
-    last_s: f64,
+    slope: ExpSlope,
+    /// The step being gathered: its time and its fastest reading so far.
+    current: Option<(f64, f64)>,
+    /// Time of the last point in `slope`.
+    last_s: Option<f64>,
 }
 
 impl Trend {
     const TAU_S: f64 = 0.2;
 
     fn add(&mut self, time_s: f64, speed_mps: f64) {
-        let t0 = *self.t0.get_or_insert(time_s);
-        let t = time_s - t0;
-        let forget = (-(time_s - self.last_s).max(0.0) / Self::TAU_S).exp();
-        self.last_s = time_s;
-        self.n = forget * self.n + 1.0;
-        self.t = forget * self.t + t;
-        self.tt = forget * self.tt + t * t;
-        self.v = forget * self.v + speed_mps;
-        self.tv = forget * self.tv + t * speed_mps;
+        match self.current {
+            Some((t, fastest)) if t == time_s => {
+                self.current = Some((t, fastest.max(speed_mps)));
+            }
+            Some((t, fastest)) => {
+                let dt = self.last_s.map_or(0.0, |last| t - last);
+                self.slope.add(dt, Self::TAU_S, fastest);
+                self.last_s = Some(t);
+                self.current = Some((time_s, speed_mps));
+            }
+            None => self.current = Some((time_s, speed_mps)),
+        }
     }
 
     fn slope(&self) -> f64 {
-        let den = self.n * self.tt - self.t * self.t;
-        if self.n >= 3.0 && den > 1e-12 {
-            (self.n * self.tv - self.t * self.v) / den
-        } else {
-            0.0
-        }
+        self.slope.slope().unwrap_or(0.0)
     }
 }
 
@@ -141,6 +139,8 @@ pub struct SpeedFusion {
     last_accel: Option<(f64, f64)>,
     /// Variance of the rolling radius's systematic error at the last anchor, m²/s².
     systematic_var: f64,
+    /// The free wheels' spread as of the latest reading (see `free_spread_var`).
+    spread_var: f64,
     /// How much of v's variance is the braked start's wide prior beyond an onset's, m²/s²;
     /// 0 once a free wheel anchored v̂.
     start_excess_var: f64,
@@ -149,6 +149,10 @@ pub struct SpeedFusion {
     /// When a trusted wheel was last rejected by the gate.
     last_inconsistent_s: Option<f64>,
     standstill_for_s: f64,
+    /// The fastest current wheel, and the time step it was found at.
+    fastest: Option<(f64, f64)>,
+    /// When the standstill was last checked.
+    standstill_checked_s: f64,
     trend: Trend,
     wheels: [WheelReader; 4],
 }
@@ -168,10 +172,13 @@ impl SpeedFusion {
             has_accel: false,
             last_accel: None,
             systematic_var: 0.0,
+            spread_var: 0.0,
             start_excess_var: 0.0,
             unanchored_s: 0.0,
             last_inconsistent_s: None,
             standstill_for_s: 0.0,
+            fastest: None,
+            standstill_checked_s: 0.0,
             trend: Trend::default(),
             wheels: [WheelReader::default(); 4],
         }
@@ -312,8 +319,14 @@ impl SpeedFusion {
         if !wheel_speed_radps.is_finite() {
             return;
         }
-        let s = self.settings;
-        let speed_mps = (wheel_speed_radps * s.wheel_radius_m).max(0.0);
+        // No copy of the settings here: this runs four times a cycle.
+        let speed_mps = (wheel_speed_radps * self.settings.wheel_radius_m).max(0.0);
+        let max_bias = self.settings.max_accel_bias_mps2;
+        // Only a free wheel's measurement (and the anchor it makes) needs the spread.
+        if brake == Brake::Released {
+            self.spread_var = self.free_spread_var();
+        }
+        let spread_var = self.spread_var;
         let ctx = Context {
             time_s: self.time_s,
             // Before the start the filter has no speed: the first reading is its own reference
@@ -326,18 +339,23 @@ impl SpeedFusion {
             integral_mps: self.integral_mps,
             accel_abs_mps2: self.accel_abs_mps2,
             has_accel: self.has_accel,
-            free_spread_var: self.free_spread_var(),
+            free_spread_var: spread_var,
         };
         let bias_var = self.filter.bias_var();
         let Some(wheel) = self.wheels.get_mut(index) else {
             return;
         };
-        let reading = wheel.read(&s, &ctx, speed_mps, brake, bias_var);
+        let reading = wheel.read(&self.settings, &ctx, speed_mps, brake, bias_var);
         if wheel.unsettled {
             self.last_inconsistent_s = Some(self.time_s);
         }
-        let fastest = self.fastest_fresh_wheel();
-        self.trend.add(self.time_s, fastest);
+        // Once per time step: the fastest current wheel feeds the trend and the standstill.
+        if self.fastest.is_none_or(|(t, _)| t != self.time_s) {
+            let fastest = self.fastest_fresh_wheel();
+            self.fastest = Some((self.time_s, fastest));
+            self.trend.add(self.time_s, fastest);
+        }
+        let fastest = self.fastest.map_or(speed_mps, |(_, v)| v);
         if !self.initialised {
             self.start(speed_mps, brake);
             return;
@@ -345,12 +363,8 @@ impl SpeedFusion {
         match reading {
             Reading::Trusted => self.fuse_due(index),
             Reading::LowerBound(m) => {
-                self.filter.bound(
-                    m.speed_mps,
-                    m.variance_mps2,
-                    BOUND_SIGMAS,
-                    s.max_accel_bias_mps2,
-                );
+                self.filter
+                    .bound(m.speed_mps, m.variance_mps2, BOUND_SIGMAS, max_bias);
             }
         }
         self.check_standstill(fastest);
@@ -386,7 +400,7 @@ impl SpeedFusion {
     /// A free wheel (or a standstill) anchored v̂ at `speed_mps`.
     fn anchored(&mut self, speed_mps: f64) {
         self.systematic_var =
-            (self.settings.rolling_radius_std * speed_mps).powi(2) + self.free_spread_var();
+            (self.settings.rolling_radius_std * speed_mps).powi(2) + self.spread_var;
         self.start_excess_var = 0.0;
         self.max_accel_abs_mps2 = self.accel_abs_mps2;
         self.unanchored_s = 0.0;
@@ -422,8 +436,9 @@ impl SpeedFusion {
 
     /// Every current wheel at rest, and no deceleration: v = 0.
     fn check_standstill(&mut self, fastest_mps: f64) {
-        let s = self.settings;
-        let dt = (self.time_s - self.trend.last_s).max(0.0);
+        let s = &self.settings;
+        let dt = (self.time_s - self.standstill_checked_s).max(0.0);
+        self.standstill_checked_s = self.time_s;
         let still = fastest_mps < s.standstill_speed_mps && self.accel_abs_mps2 < 0.5;
         self.standstill_for_s = if still {
             self.standstill_for_s + dt

@@ -4,6 +4,7 @@
 //! only sees measurements with their variances.
 
 use super::held_slip::{FixTerms, HeldSlipFit, HeldSlipFix};
+use super::trend::ExpSlope;
 use super::{Brake, FusionSettings, PENDING};
 
 /// A measurement of v taken from a wheel, with what is needed to carry it to a later time.
@@ -51,7 +52,7 @@ pub(super) struct WheelReader {
     /// The last reading, m/s.
     pub last_speed_mps: Option<f64>,
     /// Exponentially weighted regression of the gap R·ω − v̂ on time since the brake released.
-    slip_rate: SlopeFit,
+    slip_rate: ExpSlope,
     /// Ring buffer of trusted measurements, oldest at `head`.
     pending: [Measured; PENDING],
     head: usize,
@@ -91,7 +92,7 @@ impl WheelReader {
         }
         if braked {
             self.unbraked_for_s = 0.0;
-            self.slip_rate = SlopeFit::default();
+            self.slip_rate.clear();
             // The brake came on: what this wheel measured just before was already slipping.
             self.len = 0;
             self.rejected_since_s = None;
@@ -102,9 +103,8 @@ impl WheelReader {
                 self.held_slip = HeldSlipFit::default();
                 self.fix = None;
             }
-            let forget = (-dt / s.slip_rate_tau_s).exp();
             self.slip_rate
-                .add(forget, self.unbraked_for_s, speed_mps - ctx.speed_mps);
+                .add(dt, s.slip_rate_tau_s, speed_mps - ctx.speed_mps);
         }
         let settled = self
             .slip_rate
@@ -151,13 +151,7 @@ impl WheelReader {
         if stop_s < s.held_slip_settle_s {
             return;
         }
-        self.held_slip.add(ctx.time_s, ctx.integral_mps, speed_mps);
         let scatter_var = noise_var + (speed_mps * s.held_slip_wander).powi(2);
-        if !self.held_slip.holds_slip(scatter_var) {
-            // Start again from this sample: what came before did not hold one slip.
-            self.held_slip = HeldSlipFit::default();
-            self.held_slip.add(ctx.time_s, ctx.integral_mps, speed_mps);
-        }
         let terms = FixTerms {
             min_span_s: s.held_slip_min_span_s,
             min_spread_mps: s.held_slip_min_spread_mps,
@@ -166,11 +160,22 @@ impl WheelReader {
             wander: s.held_slip_wander,
             correlation_samples: s.held_slip_correlation_s / s.accel_sample_period_s,
         };
-        self.fix = self
+        match self
             .held_slip
-            .fix(ctx.integral_mps, &terms)
-            .map(|f| (f, ctx.integral_mps));
-        self.fix_time_s = self.fix.map(|_| ctx.time_s);
+            .observe(ctx.time_s, ctx.integral_mps, speed_mps, scatter_var, &terms)
+        {
+            Some(fix) => {
+                self.fix = Some((fix, ctx.integral_mps));
+                self.fix_time_s = Some(ctx.time_s);
+            }
+            // A restart drops the fix; between solutions the last one stands (it is carried
+            // by the integral, and goes stale after FRESH_S).
+            None if self.held_slip.is_new() => {
+                self.fix = None;
+                self.fix_time_s = None;
+            }
+            None => {}
+        }
     }
 
     fn push(&mut self, m: Measured) {
@@ -204,7 +209,7 @@ impl WheelReader {
 
     /// Whether its last reading was unbraked.
     pub fn is_released(&self) -> bool {
-        self.last_time_s.is_some() && self.slip_rate.n > 0.0
+        self.last_time_s.is_some() && self.unbraked_for_s > 0.0
     }
 
     fn pop(&mut self) -> Option<Measured> {
@@ -215,30 +220,5 @@ impl WheelReader {
         self.head = (self.head + 1) % PENDING;
         self.len -= 1;
         m
-    }
-}
-/// Least-squares slope with exponential forgetting: sums of w, w·t, w·t², w·g, w·t·g.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-struct SlopeFit {
-    n: f64,
-    t: f64,
-    tt: f64,
-    g: f64,
-    tg: f64,
-}
-
-impl SlopeFit {
-    fn add(&mut self, forget: f64, t: f64, g: f64) {
-        self.n = forget * self.n + 1.0;
-        self.t = forget * self.t + t;
-        self.tt = forget * self.tt + t * t;
-        self.g = forget * self.g + g;
-        self.tg = forget * self.tg + t * g;
-    }
-
-    /// The slope, or None until the points span time.
-    fn slope(&self) -> Option<f64> {
-        let den = self.n * self.tt - self.t * self.t;
-        (self.n >= 3.0 && den > 1e-12).then(|| (self.n * self.tg - self.t * self.g) / den)
     }
 }
