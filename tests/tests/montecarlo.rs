@@ -119,7 +119,7 @@ fn cruise_first_split_mu_low() {
     check("cruise-split-mu", (8, false), pinned, Held::All);
 }
 
-/// Not met: the valid share (11.6 %) and accuracy (RMSE 0.99 m/s against the torque-based
+/// Not met: the valid share (2.9 %) and accuracy (RMSE 1.04 m/s against the torque-based
 /// Linear Observer's 0.085). Without an accelerometer the filter follows the braked wheels'
 /// trend, which is the body's deceleration times (1 − λ); its σ grows as it should, so the
 /// speed is flagged invalid, but nothing better than the trend is used yet.
@@ -129,16 +129,16 @@ fn cruise_first_without_accelerometer() {
     check("cruise-no-accel", (10, false), pinned, Held::Honesty);
 }
 
-/// Not met: the valid share (32 %) and the absolute RMSE bound (0.068 m/s against 0.05).
+/// Not met: the valid share (3 %) and the absolute RMSE bound (0.33 m/s against 0.05).
 /// Random frame gaps of up to 0.7 s, a grade and pitch under braking widen σ past 0.3 m/s;
-/// the RMSE is 0.04 × the best comparison's.
+/// the RMSE is 0.17 × the best comparison's.
 #[test]
 fn cruise_first_dry_asphalt_with_realism() {
     let pinned = (Family::CruiseFirst, true, 4);
     check("cruise-realism", (17, true), pinned, Held::BeatsBest);
 }
 
-/// Not met: the valid share (14 %). Braked from the first frame, no wheel ever rolls free
+/// Not met: the valid share (14 %; RMSE 0.088). Braked from the first frame, no wheel ever rolls free
 /// and the accelerometer's bias was never learnt: σ stays above 0.3 m/s (README, "Braked
 /// from the first frame").
 #[test]
@@ -147,7 +147,7 @@ fn braked_at_start_wet_asphalt() {
     check("start-wet-asphalt", (2, false), pinned, Held::Accuracy);
 }
 
-/// Not met: the valid share (35 %), as for the wet-asphalt stop.
+/// Not met: the valid share (33 %; RMSE 0.086), as for the wet-asphalt stop.
 #[test]
 fn braked_at_start_split_mu_four_wheels() {
     let pinned = (Family::BrakedAtStart, true, 4);
