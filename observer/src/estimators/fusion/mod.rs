@@ -634,6 +634,66 @@ mod tests {
         assert!((e.speed_mps - v).abs() < 0.5, "{} vs {v}", e.speed_mps);
     }
 
+    #[test]
+    fn a_standstill_anchors_the_speed_at_zero() {
+        // The stop ends with the wheels at rest while the estimate, carried by a biased
+        // accelerometer through a long stop, still says 0.4 m/s: 0.3 s of rest anchor v̂ = 0.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        f.update_wheel(0, 8.0, brake(900.0));
+        for _ in 0..50 {
+            f.predict(0.01, Some(0.0));
+            f.update_wheel(0, 1.6, brake(900.0));
+        }
+        assert!(f.estimate().speed_mps > 0.3, "{:?}", f.estimate());
+        for _ in 0..40 {
+            f.predict(0.01, Some(0.02));
+            f.update_wheel(0, 0.0, brake(900.0));
+        }
+        let e = f.estimate();
+        assert!(e.speed_mps < 0.02, "{e:?}");
+        assert!(e.valid, "a standstill is known: {e:?}");
+    }
+
+    #[test]
+    fn without_an_accelerometer_a_stop_is_soon_not_trusted() {
+        // Cruising on a free wheel, then braked: the wheels' trend is all there is, and its
+        // error grows like a persistent deceleration error, so within 0.1 s σ > 0.3 m/s.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        for _ in 0..60 {
+            f.predict(0.01, None);
+            f.update_wheel(0, 100.0, brake(0.0));
+        }
+        assert!(f.estimate().valid, "{:?}", f.estimate());
+        let mut omega = 100.0;
+        for _ in 0..10 {
+            omega -= 3.0;
+            f.predict(0.01, None);
+            f.update_wheel(0, omega, brake(900.0));
+        }
+        let e = f.estimate();
+        assert!(!e.valid && e.speed_std_mps > 0.3, "{e:?}");
+        // The trend's fall is limited to what a tyre can do (12 m/s², not the wheel's 75).
+        assert!(e.speed_mps > 25.0 - 12.0 * 0.1 - 0.05, "{e:?}");
+    }
+
+    #[test]
+    fn a_held_gap_in_the_accelerometer_widens_sigma() {
+        // 0.15 s without acceleration samples (a logger gap) right at a brake onset: the held
+        // value is the cruise's 0, the truth −8 m/s², so v̂ is 0.09 m/s high, and σ must say so.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        for _ in 0..200 {
+            f.predict(0.01, Some(0.0));
+            f.update_wheel(0, 120.0, brake(0.0));
+        }
+        let before = f.estimate().speed_std_mps;
+        f.predict(0.15, None);
+        let e = f.estimate();
+        assert!(
+            e.speed_std_mps > 3.0 * 0.09 && e.speed_std_mps > before,
+            "{e:?}"
+        );
+    }
+
     proptest! {
         #[test]
         fn never_non_finite(steps in prop::collection::vec(
