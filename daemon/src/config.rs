@@ -1039,7 +1039,7 @@ brake_gain_nm_per_bar = 12.0
         assert_eq!(c.estimator.valid_max_stddev_mps, 0.3);
         assert_eq!(c.sensors.wheel_speed_noise_radps, 0.1);
         assert_eq!(c.sensors.accel_noise_mps2, 0.1);
-        assert_eq!(c.sensors.accel_bias_prior_mps2, 0.3);
+        assert_eq!(c.sensors.accel_bias_prior_mps2, 0.5);
         // The filter's settings are the core's defaults, on this vehicle's wheel.
         assert_eq!(
             c.fusion_settings(),

@@ -315,7 +315,7 @@ fn check_prints_the_plan() {
         "VehicleSpeedValid while 1σ <= 0.3 m/s (valid_max_stddev_mps)",
         "wheel speed noise 0.1 rad/s (wheel_speed_noise_radps)",
         "accel noise 0.1 m/s² (accel_noise_mps2)",
-        "accel bias prior 0.3 m/s² (accel_bias_prior_mps2)",
+        "accel bias prior 0.5 m/s² (accel_bias_prior_mps2)",
         "timeout 50 ms",
         "\nok\n",
     ] {
@@ -334,7 +334,7 @@ fn example_config_documents_the_fusion_keys_at_their_defaults() {
         "valid_max_stddev_mps = 0.3",
         "wheel_speed_noise_radps = 0.1",
         "accel_noise_mps2 = 0.1",
-        "accel_bias_prior_mps2 = 0.3",
+        "accel_bias_prior_mps2 = 0.5",
         "vehicle_speed_stddev_signal = \"VehicleSpeedStdDev\"",
     ] {
         let commented = format!("\n# {key}\n");
