@@ -59,8 +59,8 @@ fn wet_cobblestone_within_fifteen_centimetres_per_second() {
 /// `late-join`: the daemon starts 0.3 s into a stop, the wheel already at λ ≈ 0.2, so no wheel
 /// ever rolls free and v is known only through the held-slip fit. The bounds pinned are the
 /// ones it meets: never a wrong value flagged valid (max |error| while valid ≤ 0.5 m/s, 3σ
-/// coverage ≥ 99 %) and an RMSE below the best comparison's (measured: 2.09 m/s against the
-/// EKF's 2.92, valid 20 % of the stop, max |error| while valid 0.26 m/s).
+/// coverage ≥ 99 %) and an RMSE below the best comparison's (measured: 2.54 m/s against the
+/// EKF's 2.92, valid 13.5 % of the stop, max |error| while valid 0.12 m/s).
 #[test]
 fn late_join_is_honest_and_better_than_the_comparisons() {
     let db = dbc::Database::builtin().expect("vehicle.dbc loads");
