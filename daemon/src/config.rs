@@ -6,7 +6,6 @@
 //! `systemd/estimatord.toml` documents every key.
 
 use std::collections::BTreeMap;
-use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::time::Duration;
@@ -63,39 +62,8 @@ pub enum ConfigError {
     },
 }
 
-/// One corner of the vehicle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Deserialize)]
-pub enum WheelName {
-    /// Front left.
-    FL,
-    /// Front right.
-    FR,
-    /// Rear left.
-    RL,
-    /// Rear right.
-    RR,
-}
-
-impl WheelName {
-    /// All four, in the order the status bits use.
-    pub const ALL: [WheelName; 4] = [WheelName::FL, WheelName::FR, WheelName::RL, WheelName::RR];
-
-    /// `FL`, `FR`, `RL` or `RR`.
-    pub const fn as_str(self) -> &'static str {
-        match self {
-            WheelName::FL => "FL",
-            WheelName::FR => "FR",
-            WheelName::RL => "RL",
-            WheelName::RR => "RR",
-        }
-    }
-}
-
-impl fmt::Display for WheelName {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
+/// One corner of the vehicle: the core's corner type, shared with the simulator's scenarios.
+pub use observer::Corner as WheelName;
 
 /// Unit of a wheel speed signal in the DBC.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]

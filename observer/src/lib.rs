@@ -7,6 +7,7 @@
 //! an EKF), and the closed-loop plant with ABS and sensors that the simulator and the paper
 //! reproduction share. There is no I/O, no async and no clock: time comes in as `dt`.
 
+pub mod corner;
 pub mod estimators;
 pub mod fuzzy;
 pub mod gains;
@@ -20,6 +21,7 @@ pub mod vehicle;
 #[cfg(feature = "design")]
 pub mod design;
 
+pub use corner::Corner;
 pub use fuzzy::{Envelope, Premise, SectorBounds, TsModel};
 pub use gains::{Gains, GainsError};
 pub use tyre::{Burckhardt, Pacejka, Surface, Tyre, TyreModel};

@@ -192,54 +192,8 @@ pub enum ScenarioError {
     },
 }
 
-/// A wheel position.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-pub enum WheelPos {
-    /// Front left.
-    FL,
-    /// Front right.
-    FR,
-    /// Rear left.
-    RL,
-    /// Rear right.
-    RR,
-}
-
-impl WheelPos {
-    /// All positions in DBC order.
-    pub const ALL: [WheelPos; 4] = [WheelPos::FL, WheelPos::FR, WheelPos::RL, WheelPos::RR];
-
-    /// `"FL"`, ...
-    pub fn name(self) -> &'static str {
-        match self {
-            WheelPos::FL => "FL",
-            WheelPos::FR => "FR",
-            WheelPos::RL => "RL",
-            WheelPos::RR => "RR",
-        }
-    }
-
-    /// 0 for FL .. 3 for RR.
-    pub fn index(self) -> usize {
-        match self {
-            WheelPos::FL => 0,
-            WheelPos::FR => 1,
-            WheelPos::RL => 2,
-            WheelPos::RR => 3,
-        }
-    }
-
-    /// Whether the wheel is on the front axle (its signals are in the `...Front` messages).
-    pub fn is_front(self) -> bool {
-        matches!(self, WheelPos::FL | WheelPos::FR)
-    }
-}
-
-impl fmt::Display for WheelPos {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
+/// A wheel position: the core's corner type, shared with the daemon's config.
+pub use observer::Corner as WheelPos;
 
 /// The input messages of `vehicle.dbc` that the simulator sends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
