@@ -677,9 +677,11 @@ impl Pipeline {
             now_us.saturating_sub(last.unwrap_or(start)) > timeout_us
         };
         let mut wheel_lost = false;
-        for w in &mut self.wheels {
+        for (index, w) in self.wheels.iter_mut().enumerate() {
             if !w.speed_timed_out && older_than(w.last_speed_us, w.speed_timeout_us) {
                 w.speed_timed_out = true;
+                // The fusion forgets the wheel too: on resume it must settle again.
+                self.speed_fusion.forget_wheel(index);
                 if w.valid || w.last_speed_us.is_none() {
                     self.counters.wheel_timeouts += 1;
                     tracing::warn!(

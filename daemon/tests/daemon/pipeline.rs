@@ -80,7 +80,10 @@ fn status_starts_in_init_until_every_wheel_reported() {
         last(&db, &out, "EstimatorMode"),
         Some(StatusMode::Init as u8 as f64)
     );
-    assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(1.0));
+    // A speed from the first frames, but not a trusted one: the wheels have yet to be seen
+    // rolling freely (one may be spinning up after an ABS release).
+    assert!(last(&db, &out, "VehicleSpeed").is_some());
+    assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(0.0));
     let out = feed(&mut p, T0, &frames[4]);
     assert_eq!(
         last(&db, &out, "EstimatorMode"),

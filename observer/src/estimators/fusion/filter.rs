@@ -57,7 +57,10 @@ impl Filter {
         } else {
             self.x[0] += accel * dt;
         }
-        self.x[0] = self.x[0].max(0.0);
+        // Not `max`: a NaN must stay NaN, for the caller to see and reset.
+        if self.x[0] < 0.0 {
+            self.x[0] = 0.0;
+        }
         self.p[(0, 0)] += q_v;
         self.p[(1, 1)] += q_b;
     }

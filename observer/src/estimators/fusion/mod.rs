@@ -51,6 +51,11 @@ const PENDING: usize = 8;
 /// Variance of v at a standstill, m²/s²: the wheels say exactly 0.
 const STANDSTILL_VAR: f64 = 1e-4;
 
+/// The longest step the filter bridges as one prediction: the accelerometer hold.
+fn s_max_step(s: &FusionSettings) -> f64 {
+    s.accel_hold_s
+}
+
 /// How far, in its noise's σ, a braked wheel must be above v̂ before it lifts it: applying
 /// every noisy sample above v̂ would ratchet the estimate up by the noise.
 const BOUND_SIGMAS: f64 = 3.0;
@@ -189,6 +194,14 @@ impl SpeedFusion {
         &self.settings
     }
 
+    /// Forgets wheel `index`'s history (its speed timed out): on resume it settles again
+    /// before it is trusted.
+    pub fn forget_wheel(&mut self, index: usize) {
+        if let Some(w) = self.wheels.get_mut(index) {
+            *w = WheelReader::default();
+        }
+    }
+
     /// Forgets everything (for example after every input went stale).
     pub fn reset(&mut self) {
         *self = Self::new(self.settings);
@@ -224,13 +237,19 @@ impl SpeedFusion {
         let consistent = self
             .last_inconsistent_s
             .is_none_or(|t| self.time_s - t >= s.inconsistency_hold_s);
+        let finite = speed.is_finite() && var.is_finite();
         FusionEstimate {
-            speed_mps: speed.max(0.0),
+            speed_mps: if speed.is_finite() {
+                speed.max(0.0)
+            } else {
+                speed
+            },
             speed_std_mps,
             accel_bias_mps2: self.filter.bias(),
             initialised: self.initialised,
             valid: self.initialised
                 && consistent
+                && finite
                 && speed_std_mps.is_finite()
                 && speed_std_mps <= s.valid_max_stddev_mps,
         }
@@ -254,18 +273,32 @@ impl SpeedFusion {
 
     /// Propagates by `dt_s` with a measured acceleration (None: no accelerometer).
     pub fn predict(&mut self, dt_s: f64, long_accel_mps2: Option<f64>) {
-        let dt = finite_dt(dt_s).min(1.0);
+        let raw_dt = finite_dt(dt_s);
+        let dt = raw_dt.min(s_max_step(&self.settings));
         self.time_s += dt;
         if !self.initialised || dt == 0.0 {
             return;
         }
         let s = self.settings;
+        if raw_dt > dt {
+            // A silence longer than the filter may bridge: whatever happened in it is unknown,
+            // up to the hardest deceleration a tyre allows.
+            self.filter.widen_speed((s.max_decel_mps2 * raw_dt).powi(2));
+            self.last_inconsistent_s = Some(self.time_s);
+        }
         let accel =
             long_accel_mps2.filter(|a| a.is_finite() && a.abs() <= s.max_plausible_accel_mps2);
         self.has_accel = accel.is_some();
         match accel {
             Some(a) => {
                 self.last_accel = Some((a, self.time_s));
+                // A sample that ends a gap (samples missed, or the bus silent) stands for the
+                // whole gap, over which the deceleration may have changed.
+                let missed_s = dt - s.accel_sample_period_s;
+                if missed_s > 0.5 * s.accel_sample_period_s {
+                    self.filter
+                        .widen_speed((s.accel_hold_std_mps2 * missed_s).powi(2));
+                }
                 let corrected = a - self.filter.bias();
                 self.integral_mps += corrected * dt;
                 // Accelerometer noise integrated over dt: a white sequence of variance σ² at
@@ -275,9 +308,13 @@ impl SpeedFusion {
                 self.filter.predict(dt, a, true, q_v, q_b);
                 // A scale error or the body's pitch reads as a bias that grows with |a|.
                 self.accel_abs_mps2 = corrected.abs();
+                // Its variance is (scale·|a|)²; raised from (scale·max)², not by a sum of
+                // squared steps, which would understate it by the number of steps.
                 if self.accel_abs_mps2 > self.max_accel_abs_mps2 {
-                    let grown = self.accel_abs_mps2 - self.max_accel_abs_mps2;
-                    self.filter.widen_bias((s.accel_scale_std * grown).powi(2));
+                    let scale2 = s.accel_scale_std.powi(2);
+                    self.filter.widen_bias(
+                        scale2 * (self.accel_abs_mps2.powi(2) - self.max_accel_abs_mps2.powi(2)),
+                    );
                     self.max_accel_abs_mps2 = self.accel_abs_mps2;
                 }
             }
@@ -306,7 +343,11 @@ impl SpeedFusion {
                             * (2.0 * self.unanchored_s * dt + dt * dt);
                         // The ABS reference speed: the fastest wheel's trend, its fall
                         // limited to what a tyre can do.
-                        let slope = self.trend.slope().max(-s.max_decel_mps2);
+                        // A wheel spinning back up after the ABS must not lift it either.
+                        let slope = self
+                            .trend
+                            .slope()
+                            .clamp(-s.max_decel_mps2, s.max_trend_accel_mps2);
                         self.filter.predict(dt, slope, false, q_v, 0.0);
                     }
                 }
@@ -363,8 +404,19 @@ impl SpeedFusion {
         match reading {
             Reading::Trusted => self.fuse_due(index),
             Reading::LowerBound(m) => {
-                self.filter
-                    .bound(m.speed_mps, m.variance_mps2, BOUND_SIGMAS, max_bias);
+                let before = (self.filter.speed(), self.filter.speed_var());
+                if self
+                    .filter
+                    .bound(m.speed_mps, m.variance_mps2, BOUND_SIGMAS, max_bias)
+                {
+                    let step = self.filter.speed() - before.0;
+                    if step > BOUND_SIGMAS * before.1.sqrt() {
+                        // v̂ was wrong by more than it claimed: say so, and widen it by the
+                        // step, since the truth may be a whole slip above the bound.
+                        self.filter.widen_speed(step * step);
+                        self.last_inconsistent_s = Some(self.time_s);
+                    }
+                }
             }
         }
         self.check_standstill(fastest);
@@ -387,6 +439,9 @@ impl SpeedFusion {
         };
         self.filter = Filter::new(speed_mps, speed_var, s.initial_bias_std_mps2.powi(2));
         self.initialised = true;
+        // Even an unbraked first reading may be a wheel still spinning up: nothing is trusted
+        // before the wheels have been seen to settle.
+        self.last_inconsistent_s = Some(self.time_s);
         if brake != Brake::Released {
             self.start_excess_var = ((s.braked_start_slip_std.powi(2) - s.onset_slip_std.powi(2))
                 * speed_mps.powi(2))
@@ -439,7 +494,12 @@ impl SpeedFusion {
         let s = &self.settings;
         let dt = (self.time_s - self.standstill_checked_s).max(0.0);
         self.standstill_checked_s = self.time_s;
-        let still = fastest_mps < s.standstill_speed_mps && self.accel_abs_mps2 < 0.5;
+        // Locked wheels in a slide read 0 too: the filter must find v = 0 plausible (within
+        // its gate), and the accelerometer must show no deceleration.
+        let plausible = self.filter.nis(0.0, STANDSTILL_VAR) <= s.nis_gate;
+        let still = fastest_mps < s.standstill_speed_mps
+            && self.accel_abs_mps2 < s.standstill_max_accel_mps2
+            && plausible;
         self.standstill_for_s = if still {
             self.standstill_for_s + dt
         } else {
@@ -638,22 +698,41 @@ mod tests {
 
     #[test]
     fn a_standstill_anchors_the_speed_at_zero() {
-        // The stop ends with the wheels at rest while the estimate, carried by a biased
-        // accelerometer through a long stop, still says 0.4 m/s: 0.3 s of rest anchor v̂ = 0.
+        // The last second of a stop, 2 m/s to rest at 2 m/s² on a locked wheel, with an
+        // accelerometer bias of 0.3 m/s² never learnt: v̂ ends 0.3 m/s high. Then 0.4 s at
+        // rest, the accelerometer reading its bias: the standstill anchors v̂ = 0.
         let mut f = SpeedFusion::new(FusionSettings::default());
-        f.update_wheel(0, 8.0, brake(900.0));
-        for _ in 0..50 {
-            f.predict(0.01, Some(0.0));
-            f.update_wheel(0, 1.6, brake(900.0));
+        let (mut v, bias) = (2.0, 0.3);
+        f.update_wheel(0, v / 0.25, brake(900.0));
+        while v > 0.0 {
+            v = (v - 0.02f64).max(0.0);
+            f.predict(0.01, Some(-2.0 + bias));
+            f.update_wheel(0, 0.0, brake(900.0));
         }
-        assert!(f.estimate().speed_mps > 0.3, "{:?}", f.estimate());
+        assert!(f.estimate().speed_mps > 0.2, "{:?}", f.estimate());
         for _ in 0..40 {
-            f.predict(0.01, Some(0.02));
+            f.predict(0.01, Some(bias));
             f.update_wheel(0, 0.0, brake(900.0));
         }
         let e = f.estimate();
         assert!(e.speed_mps < 0.02, "{e:?}");
         assert!(e.valid, "a standstill is known: {e:?}");
+    }
+
+    #[test]
+    fn locked_wheels_in_a_slide_are_not_a_standstill() {
+        // Cruising at 20 m/s, then every wheel locks on ice (the accelerometer reads only
+        // 0.4 m/s² of deceleration): v̂ is carried on, not anchored at 0.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        for _ in 0..300 {
+            f.predict(0.01, Some(0.0));
+            f.update_wheel(0, 80.0, brake(0.0));
+        }
+        for _ in 0..60 {
+            f.predict(0.01, Some(-0.4));
+            f.update_wheel(0, 0.0, brake(900.0));
+        }
+        assert!(f.estimate().speed_mps > 19.0, "{:?}", f.estimate());
     }
 
     #[test]

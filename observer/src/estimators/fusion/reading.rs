@@ -1,5 +1,5 @@
 //! What one wheel's speed reading means to the fusion: a free-rolling wheel's measurement of
-//! v, only a lower bound (braked, brake unknown, or still spinning up), or nothing yet; and
+//! v, or only a lower bound (braked, brake unknown, or still spinning up); and
 //! the held-slip fit of a braked wheel. Deciding this is kept apart from the filter, which
 //! only sees measurements with their variances.
 
@@ -35,7 +35,7 @@ pub(super) struct Context {
     pub speed_mps: f64,
     /// `∫(a − b̂) dt` now.
     pub integral_mps: f64,
-    /// |a| now, m/s² (0 without an accelerometer).
+    /// |a − b̂| now, m/s² (0 without an accelerometer).
     pub accel_abs_mps2: f64,
     /// Whether an accelerometer drives the integral (the held-slip fit needs one).
     pub has_accel: bool,
@@ -132,6 +132,8 @@ impl WheelReader {
             });
             Reading::Trusted
         } else {
+            // Not trusted now: a rejection streak, if any, has ended.
+            self.rejected_since_s = None;
             Reading::LowerBound(measured)
         }
     }
@@ -180,8 +182,8 @@ impl WheelReader {
 
     fn push(&mut self, m: Measured) {
         if self.len == PENDING {
-            // Full: the oldest is dropped (only reachable with a delay longer than the
-            // buffer, which the settings' validation refuses).
+            // Full (wheel frames faster than the accelerometer's period, which the delay is
+            // validated against): the oldest is dropped.
             self.pop();
         }
         let slot = (self.head + self.len) % PENDING;

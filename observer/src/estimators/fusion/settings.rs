@@ -86,6 +86,10 @@ pub struct FusionSettings {
     pub wheel_decel_std_mps2: f64,
     /// Without an accelerometer: the fastest deceleration the wheels' trend may claim, m/s².
     pub max_decel_mps2: f64,
+    /// Without an accelerometer: the fastest rise the wheels' trend may claim, m/s².
+    pub max_trend_accel_mps2: f64,
+    /// Standstill: no more deceleration than this, m/s².
+    pub standstill_max_accel_mps2: f64,
     /// Standstill: every wheel slower than this, m/s, ...
     pub standstill_speed_mps: f64,
     /// ... for this long, s (and the accelerometer, if any, reads no deceleration).
@@ -129,6 +133,8 @@ impl Default for FusionSettings {
             accel_hold_std_mps2: 3.0,
             wheel_decel_std_mps2: 4.0,
             max_decel_mps2: 12.0,
+            max_trend_accel_mps2: 5.0,
+            standstill_max_accel_mps2: 0.5,
             standstill_speed_mps: 0.05,
             standstill_s: 0.3,
             valid_max_stddev_mps: 0.3,
@@ -170,6 +176,12 @@ impl FusionSettings {
             ("accel_hold_std_mps2", self.accel_hold_std_mps2),
             ("max_decel_mps2", self.max_decel_mps2),
             ("standstill_speed_mps", self.standstill_speed_mps),
+            ("max_trend_accel_mps2", self.max_trend_accel_mps2),
+            ("standstill_max_accel_mps2", self.standstill_max_accel_mps2),
+            ("inconsistency_hold_s", self.inconsistency_hold_s),
+            ("standstill_s", self.standstill_s),
+            ("release_settle_s", self.release_settle_s),
+            ("accel_hold_s", self.accel_hold_s),
             ("valid_max_stddev_mps", self.valid_max_stddev_mps),
         ];
         let non_negative = [
@@ -179,15 +191,11 @@ impl FusionSettings {
             ("free_rolling_slip_std", self.free_rolling_slip_std),
             ("traction_slip_per_mps2", self.traction_slip_per_mps2),
             ("rolling_radius_std", self.rolling_radius_std),
-            ("release_settle_s", self.release_settle_s),
             ("settle_timeout_s", self.settle_timeout_s),
             ("reanchor_after_s", self.reanchor_after_s),
-            ("inconsistency_hold_s", self.inconsistency_hold_s),
             ("held_slip_settle_s", self.held_slip_settle_s),
             ("held_slip_wander", self.held_slip_wander),
             ("held_slip_correlation_s", self.held_slip_correlation_s),
-            ("standstill_s", self.standstill_s),
-            ("accel_hold_s", self.accel_hold_s),
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
