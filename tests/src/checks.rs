@@ -84,13 +84,16 @@ impl Accuracy {
             ));
         }
         // From free rolling the filter knows the speed before the stop, so it must trust it
-        // all through the stop. A run that joins a stop has no such knowledge: its
-        // VehicleSpeedValid may stay 0 until the estimate is good enough.
-        if self.initial_gap_mps <= bounds::floor_mps() && self.untrusted_braking > 0 {
+        // through at least 90 % of the stop (issue 12's bound; on a long stop the integrated
+        // accelerometer's σ may cross the limit before the end). A run that joins a stop has no
+        // such knowledge: its VehicleSpeedValid may stay 0 until the estimate is good enough.
+        let untrusted_share = self.untrusted_braking as f64 / self.samples.max(1) as f64;
+        if self.initial_gap_mps <= bounds::floor_mps() && untrusted_share > 0.1 {
             problems.push(format!(
-                "VehicleSpeedValid = 0 in {} braking cycles, first at {:.2} s, after a start \
-                 from free rolling",
+                "VehicleSpeedValid = 0 in {} of {} braking cycles (over 10 %), first at {:.2} s, \
+                 after a start from free rolling",
                 self.untrusted_braking,
+                self.samples,
                 self.first_untrusted_s.unwrap_or(f64::NAN)
             ));
         }
