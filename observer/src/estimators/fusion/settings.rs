@@ -106,7 +106,7 @@ impl Default for FusionSettings {
             accel_sample_period_s: 0.01,
             bias_walk_mps2_per_sqrt_s: 0.002,
             initial_bias_std_mps2: 0.5,
-            accel_scale_std: 0.008,
+            accel_scale_std: 0.004,
             max_accel_bias_mps2: 0.8,
             max_plausible_accel_mps2: 20.0,
             wheel_speed_std_radps: 0.1,
