@@ -129,16 +129,16 @@ fn cruise_first_without_accelerometer() {
     check("cruise-no-accel", (10, false), pinned, Held::Honesty);
 }
 
-/// Not met: the valid share (0.9 %) and the absolute RMSE bound (0.15 m/s against 0.05).
+/// Not met: the valid share (0 %) and the absolute RMSE bound (0.17 m/s against 0.05).
 /// Random frame gaps of up to 0.7 s, a grade and pitch under braking widen σ past 0.3 m/s;
-/// the RMSE is 0.08 × the best comparison's.
+/// the RMSE is 0.09 × the best comparison's.
 #[test]
 fn cruise_first_dry_asphalt_with_realism() {
     let pinned = (Family::CruiseFirst, true, 4);
     check("cruise-realism", (17, true), pinned, Held::BeatsBest);
 }
 
-/// Not met: the valid share (7.5 %; RMSE 0.089). Braked from the first frame, no wheel ever rolls free
+/// Not met: the valid share (7.5 %; RMSE 0.088). Braked from the first frame, no wheel ever rolls free
 /// and the accelerometer's bias was never learnt: σ stays above 0.3 m/s (README, "Braked
 /// from the first frame").
 #[test]

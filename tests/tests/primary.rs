@@ -3,9 +3,9 @@
 //!
 //! The goals (issue 6) are RMSE ≤ 0.05 m/s on a high-friction stop and ≤ 0.15 m/s on a
 //! low-friction one, with the road unknown to the daemon and the sensor biases of the
-//! simulator's defaults. Measured (`report sweep --seeds 5`): 0.016 m/s mean (0.024 worst
-//! seed) on dry asphalt, 0.025 (0.033) on wet cobblestone. The bounds here are the goals
-//! themselves, which leaves a margin of 2× and 4.5× over the worst seed seen.
+//! simulator's defaults. Measured (`report sweep --seeds 5`): 0.021 m/s mean (0.027 worst
+//! seed) on dry asphalt, 0.023 (0.030) on wet cobblestone. The bounds here are the goals
+//! themselves, which leaves a margin of 1.9× and 5× over the worst seed seen.
 //!
 //! `late-join` (no wheel ever rolls free) misses the absolute goal; it is pinned to never
 //! flagging a wrong value valid and to an RMSE below the best comparison's.
@@ -59,8 +59,8 @@ fn wet_cobblestone_within_fifteen_centimetres_per_second() {
 /// `late-join`: the daemon starts 0.3 s into a stop, the wheel already at λ ≈ 0.2, so no wheel
 /// ever rolls free and v is known only through the held-slip fit. The bounds pinned are the
 /// ones it meets: never a wrong value flagged valid (max |error| while valid ≤ 0.5 m/s, 3σ
-/// coverage ≥ 99 %) and an RMSE below the best comparison's (measured: 2.54 m/s against the
-/// EKF's 2.92, valid 13.5 % of the stop, max |error| while valid 0.12 m/s).
+/// coverage ≥ 99 %) and an RMSE below the best comparison's (measured: 2.51 m/s against the
+/// EKF's 2.92, valid 15 % of the stop, max |error| while valid 0.15 m/s).
 #[test]
 fn late_join_is_honest_and_better_than_the_comparisons() {
     let db = dbc::Database::builtin().expect("vehicle.dbc loads");
