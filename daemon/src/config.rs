@@ -213,7 +213,7 @@ struct RawConfig {
     wheels: Vec<RawWheel>,
     accel: Option<RawAccel>,
     #[serde(default)]
-    sensors: RawSensors,
+    sensors: SensorsConfig,
     #[serde(default)]
     outputs: RawOutputs,
     #[serde(default)]
@@ -245,16 +245,6 @@ struct RawEstimator {
     braked_torque_nm: Option<f64>,
     release_s: Option<f64>,
     valid_max_stddev_mps: Option<f64>,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawSensors {
-    wheel_speed_noise_radps: Option<f64>,
-    accel_noise_mps2: Option<f64>,
-    accel_bias_prior_mps2: Option<f64>,
-    accel_scale_std: Option<f64>,
-    rolling_radius_std: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -393,8 +383,10 @@ pub struct EstimatorConfig {
     pub valid_max_stddev_mps: f64,
 }
 
-/// The sensors' noise figures the Kalman filter (`fusion = "kalman"`) is tuned with.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The sensors' noise figures the Kalman filter (`fusion = "kalman"`) is tuned with. A key
+/// left out keeps the core's default.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SensorsConfig {
     /// Wheel speed noise, 1σ per sample, rad/s.
     pub wheel_speed_noise_radps: f64,
@@ -634,29 +626,7 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
 
     let design = validate_design(raw.design, &invalid)?;
     let estimator = validate_estimator(raw.estimator, &invalid)?;
-    let defaults = SensorsConfig::default();
-    let sensors = SensorsConfig {
-        wheel_speed_noise_radps: raw
-            .sensors
-            .wheel_speed_noise_radps
-            .unwrap_or(defaults.wheel_speed_noise_radps),
-        accel_noise_mps2: raw
-            .sensors
-            .accel_noise_mps2
-            .unwrap_or(defaults.accel_noise_mps2),
-        accel_bias_prior_mps2: raw
-            .sensors
-            .accel_bias_prior_mps2
-            .unwrap_or(defaults.accel_bias_prior_mps2),
-        accel_scale_std: raw
-            .sensors
-            .accel_scale_std
-            .unwrap_or(defaults.accel_scale_std),
-        rolling_radius_std: raw
-            .sensors
-            .rolling_radius_std
-            .unwrap_or(defaults.rolling_radius_std),
-    };
+    let sensors = raw.sensors;
     // The core checks its own ranges; the error names the key the bad value came from.
     fusion_settings(&vehicle, &estimator, &sensors)
         .validate()
