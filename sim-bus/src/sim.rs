@@ -653,11 +653,11 @@ mod tests {
     use dbc::{CounterStatus, DecodeError, E2eError};
     use observer::{Surface, TyreModel};
 
-    fn builtin(name: &str) -> Scenario {
+    pub(super) fn builtin(name: &str) -> Scenario {
         Scenario::builtin(name).unwrap().unwrap()
     }
 
-    fn run_all(scenario: &Scenario) -> (Vec<Cycle>, Simulation) {
+    pub(super) fn run_all(scenario: &Scenario) -> (Vec<Cycle>, Simulation) {
         let mut sim = Simulation::new(scenario).unwrap();
         let mut cycles = Vec::new();
         while let Some(c) = sim.next_cycle().unwrap() {
@@ -1329,24 +1329,12 @@ mod tests {
 
 #[cfg(test)]
 mod realism_tests {
+    use super::tests::{builtin, run_all};
     use super::*;
     use crate::scenario::{DriveSpec, Fault, FaultKind};
     use dbc::CounterStatus;
 
     const G: f64 = 9.81;
-
-    fn builtin(name: &str) -> Scenario {
-        Scenario::builtin(name).unwrap().unwrap()
-    }
-
-    fn run_all(scenario: &Scenario) -> (Vec<Cycle>, Simulation) {
-        let mut sim = Simulation::new(scenario).unwrap();
-        let mut cycles = Vec::new();
-        while let Some(c) = sim.next_cycle().unwrap() {
-            cycles.push(c);
-        }
-        (cycles, sim)
-    }
 
     /// From standstill, drive for 6 s on the front wheels (700 N·m each, about 2.9 m/s²), then
     /// brake to a stop.
