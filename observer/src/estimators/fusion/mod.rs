@@ -51,11 +51,6 @@ const PENDING: usize = 8;
 /// Variance of v at a standstill, m²/s²: the wheels say exactly 0.
 const STANDSTILL_VAR: f64 = 1e-4;
 
-/// The longest step the filter bridges as one prediction: the accelerometer hold.
-fn s_max_step(s: &FusionSettings) -> f64 {
-    s.accel_hold_s
-}
-
 /// How far, in its noise's σ, a braked wheel must be above v̂ before it lifts it: applying
 /// every noisy sample above v̂ would ratchet the estimate up by the noise.
 const BOUND_SIGMAS: f64 = 3.0;
@@ -92,11 +87,11 @@ pub struct FusionEstimate {
 }
 
 /// The wheels' trend, for a filter without an accelerometer: the slope of the fastest wheel's
-/// speed, one point per time step (the fastest reading at that time).
+/// speed, one point per time step. A step's point enters the slope when the next step begins.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Trend {
     slope: ExpSlope,
-    /// The step being gathered: its time and its fastest reading so far.
+    /// The step not yet in `slope`: its time and the fastest reading.
     current: Option<(f64, f64)>,
     /// Time of the last point in `slope`.
     last_s: Option<f64>,
@@ -105,18 +100,12 @@ struct Trend {
 impl Trend {
     const TAU_S: f64 = 0.2;
 
+    /// The fastest reading of a new time step.
     fn add(&mut self, time_s: f64, speed_mps: f64) {
-        match self.current {
-            Some((t, fastest)) if t == time_s => {
-                self.current = Some((t, fastest.max(speed_mps)));
-            }
-            Some((t, fastest)) => {
-                let dt = self.last_s.map_or(0.0, |last| t - last);
-                self.slope.add(dt, Self::TAU_S, fastest);
-                self.last_s = Some(t);
-                self.current = Some((time_s, speed_mps));
-            }
-            None => self.current = Some((time_s, speed_mps)),
+        if let Some((t, fastest)) = self.current.replace((time_s, speed_mps)) {
+            let dt = self.last_s.map_or(0.0, |last| t - last);
+            self.slope.add(dt, Self::TAU_S, fastest);
+            self.last_s = Some(t);
         }
     }
 
@@ -274,7 +263,8 @@ impl SpeedFusion {
     /// Propagates by `dt_s` with a measured acceleration (None: no accelerometer).
     pub fn predict(&mut self, dt_s: f64, long_accel_mps2: Option<f64>) {
         let raw_dt = finite_dt(dt_s);
-        let dt = raw_dt.min(s_max_step(&self.settings));
+        // The longest step bridged as one prediction is the accelerometer hold.
+        let dt = raw_dt.min(self.settings.accel_hold_s);
         self.time_s += dt;
         if !self.initialised || dt == 0.0 {
             return;
