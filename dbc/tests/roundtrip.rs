@@ -58,7 +58,7 @@ fn every_signal_round_trips_at_its_range_ends() {
         }
     }
     assert_eq!(
-        count, 60,
+        count, 65,
         "signal count of vehicle.dbc changed: update this test"
     );
 }

@@ -59,7 +59,10 @@ use serde::{Deserialize, Serialize};
 
 pub use armed::BrakeArmed;
 pub use ekf::{Ekf, EkfNoise};
-pub use fusion::{Brake, FusionEstimate, FusionSettings, FusionSettingsError, SpeedFusion};
+pub use fusion::{
+    AccelFault, Brake, FusionEstimate, FusionSettings, FusionSettingsError, PlausibilitySettings,
+    PlausibilitySettingsError, ScaleEstimate, SensorFaults, SpeedFusion, WheelFault,
+};
 pub use fuzzy::FuzzyObserver;
 pub use linear::LinearObserver;
 pub use nonlinear::{NonlinearObserver, NonlinearSchedule};

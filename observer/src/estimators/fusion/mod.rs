@@ -32,14 +32,20 @@
 
 mod filter;
 mod held_slip;
+mod plausibility;
 mod reading;
 mod settings;
 mod trend;
 
+pub use plausibility::{
+    AccelFault, PlausibilitySettings, PlausibilitySettingsError, ScaleEstimate, SensorFaults,
+    WheelFault,
+};
 pub use settings::{FusionSettings, FusionSettingsError};
 
 use filter::{Filter, Gate};
 use held_slip::HeldSlipFix;
+use plausibility::Plausibility;
 use reading::{Context, Reading, WheelReader};
 use trend::ExpSlope;
 
@@ -149,6 +155,12 @@ pub struct SpeedFusion {
     standstill_checked_s: f64,
     trend: Trend,
     wheels: [WheelReader; 4],
+    /// The sensors' cross-checks: which are left out.
+    plausibility: Plausibility,
+    /// The accelerometer's latest value and since when it has repeated it exactly.
+    accel_repeat: Option<(f64, f64)>,
+    /// How far each wheel has lifted v̂ as a lower bound, in an unbroken run of lifts, m/s.
+    lifted_mps: [f64; 4],
 }
 
 impl SpeedFusion {
@@ -175,6 +187,9 @@ impl SpeedFusion {
             standstill_checked_s: 0.0,
             trend: Trend::default(),
             wheels: [WheelReader::default(); 4],
+            plausibility: Plausibility::new(settings.plausibility),
+            accel_repeat: None,
+            lifted_mps: [0.0; 4],
         }
     }
 
@@ -191,9 +206,33 @@ impl SpeedFusion {
         }
     }
 
-    /// Forgets everything (for example after every input went stale).
+    /// Forgets the speed (for example after every input went stale). What the cross-checks
+    /// learnt of the sensors (faults, calibration) is kept: the sensors are the same.
     pub fn reset(&mut self) {
+        let plausibility = self.plausibility;
         *self = Self::new(self.settings);
+        self.plausibility = plausibility;
+    }
+
+    /// The sensors left out now.
+    pub fn faults(&self) -> SensorFaults {
+        self.plausibility.faults()
+    }
+
+    /// How many times a sensor has been isolated since the start.
+    pub fn isolations(&self) -> u32 {
+        self.plausibility.isolations()
+    }
+
+    /// The accelerometer's scale and offset as estimated from the free-rolling wheels, once a
+    /// drive has shown them.
+    pub fn accel_scale(&self) -> Option<ScaleEstimate> {
+        self.plausibility.accel_scale()
+    }
+
+    /// Each wheel's learnt rolling radius relative to the configured one.
+    pub fn radius_scales(&self) -> [f64; 4] {
+        self.plausibility.radius_scales()
     }
 
     /// The current estimate: the filter, fused with the best current held-slip fix.
@@ -276,8 +315,38 @@ impl SpeedFusion {
             self.filter.widen_speed((s.max_decel_mps2 * raw_dt).powi(2));
             self.last_inconsistent_s = Some(self.time_s);
         }
-        let accel =
+        let mut accel =
             long_accel_mps2.filter(|a| a.is_finite() && a.abs() <= s.max_plausible_accel_mps2);
+        if let Some(a) = accel {
+            let bias = self.filter.bias();
+            if let Some(suspect_mps) = self.plausibility.observe_accel(self.time_s, dt, a, bias) {
+                // It carried v̂ while it was suspected: v̂ may be wrong by that much.
+                self.filter.widen_speed(suspect_mps * suspect_mps);
+                self.last_inconsistent_s = Some(self.time_s);
+                self.last_accel = None;
+            }
+            if self.plausibility.accel_suspected() {
+                self.last_inconsistent_s = Some(self.time_s);
+            }
+            // A value repeated exactly while the wheels' trend disagrees with it is no
+            // evidence the sensor still follows the body: past a few samples its error grows
+            // as through a gap, until it changes again (or the wheels bear it out).
+            let since = match self.accel_repeat {
+                Some((last, since)) if last.to_bits() == a.to_bits() => since,
+                _ => self.time_s,
+            };
+            self.accel_repeat = Some((a, since));
+            let age = self.time_s - since;
+            if age >= s.accel_repeat_after_s && self.plausibility.accel_repeat_contradicted() {
+                self.filter
+                    .widen_speed(s.accel_repeat_std_mps2.powi(2) * (2.0 * age * dt + dt * dt));
+            }
+            if self.plausibility.accel_isolated() {
+                accel = None;
+                // Its last value is not to be held either.
+                self.last_accel = None;
+            }
+        }
         self.has_accel = accel.is_some();
         match accel {
             Some(a) => {
@@ -351,7 +420,26 @@ impl SpeedFusion {
             return;
         }
         // No copy of the settings here: this runs four times a cycle.
-        let speed_mps = (wheel_speed_radps * self.settings.wheel_radius_m).max(0.0);
+        let raw_mps = (wheel_speed_radps * self.settings.wheel_radius_m).max(0.0);
+        let verdict = self.plausibility.observe_wheel(
+            index,
+            self.time_s,
+            raw_mps,
+            brake == Brake::Released,
+            self.has_accel.then_some(self.integral_mps),
+        );
+        if verdict.newly_isolated {
+            // Its queued measurements go with it; what it did to v̂ as a lower bound is undone
+            // in the variance (the value may be that much too high).
+            let lifted = self.lifted_mps.get(index).copied().unwrap_or(0.0);
+            self.filter.widen_speed(lifted * lifted);
+            self.forget_wheel(index);
+            self.last_inconsistent_s = Some(self.time_s);
+        }
+        if verdict.isolated {
+            return;
+        }
+        let speed_mps = verdict.speed_mps;
         let max_bias = self.settings.max_accel_bias_mps2;
         // Only a free wheel's measurement (and the anchor it makes) needs the spread.
         if brake == Brake::Released {
@@ -395,10 +483,17 @@ impl SpeedFusion {
             Reading::Trusted => self.fuse_due(index),
             Reading::LowerBound(m) => {
                 let before = (self.filter.speed(), self.filter.speed_var());
-                if self
-                    .filter
-                    .bound(m.speed_mps, m.variance_mps2, BOUND_SIGMAS, max_bias)
-                {
+                let lifted =
+                    self.filter
+                        .bound(m.speed_mps, m.variance_mps2, BOUND_SIGMAS, max_bias);
+                if let Some(run) = self.lifted_mps.get_mut(index) {
+                    *run = if lifted {
+                        *run + (self.filter.speed() - before.0).max(0.0)
+                    } else {
+                        0.0
+                    };
+                }
+                if lifted {
                     let step = self.filter.speed() - before.0;
                     if step > BOUND_SIGMAS * before.1.sqrt() {
                         // v̂ was wrong by more than it claimed: say so, and widen it by the
@@ -676,9 +771,12 @@ mod tests {
         let mut f = SpeedFusion::new(FusionSettings::default());
         let (mut v, dt, bias) = (30.0, 0.01, 0.3);
         f.update_wheel(0, v / 0.25, brake(0.0));
-        for _ in 0..150 {
+        for k in 0..150 {
             v -= 9.0 * dt;
-            f.predict(dt, Some(-9.0 + bias));
+            // A live sensor's least noise: a reading repeated exactly under braking looks
+            // stuck, and is no longer trusted to carry v̂.
+            let noise = if k % 2 == 0 { 0.01 } else { -0.01 };
+            f.predict(dt, Some(-9.0 + bias + noise));
             f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
         }
         // Integrating the bias alone: 0.3 · 1.5 = 0.45 m/s. A fix would add v₀·b/|a| ≈ 1 m/s.

@@ -81,6 +81,11 @@ pub struct FusionSettings {
     pub accel_hold_s: f64,
     /// How fast the held value's error grows, m/s² (1σ of the change of the deceleration).
     pub accel_hold_std_mps2: f64,
+    /// An accelerometer value repeated exactly for this long, s, counts as held ...
+    pub accel_repeat_after_s: f64,
+    /// ... and its error grows this fast, m/s² (a stuck sensor may miss a full stop's
+    /// deceleration, so faster than a gap's).
+    pub accel_repeat_std_mps2: f64,
     /// Without an accelerometer: the uncertainty of the deceleration taken from the wheels,
     /// m/s². It grows the speed's variance like a persistent error, `(σ·t)²`.
     pub wheel_decel_std_mps2: f64,
@@ -96,6 +101,8 @@ pub struct FusionSettings {
     pub standstill_s: f64,
     /// `valid` needs the speed's 1σ at or below this, m/s.
     pub valid_max_stddev_mps: f64,
+    /// The cross-checks between the sensors.
+    pub plausibility: super::PlausibilitySettings,
 }
 
 impl Default for FusionSettings {
@@ -131,6 +138,8 @@ impl Default for FusionSettings {
             held_slip_correlation_s: 0.05,
             accel_hold_s: 1.0,
             accel_hold_std_mps2: 3.0,
+            accel_repeat_after_s: 0.02,
+            accel_repeat_std_mps2: 8.0,
             wheel_decel_std_mps2: 4.0,
             max_decel_mps2: 12.0,
             max_trend_accel_mps2: 5.0,
@@ -138,6 +147,7 @@ impl Default for FusionSettings {
             standstill_speed_mps: 0.05,
             standstill_s: 0.3,
             valid_max_stddev_mps: 0.3,
+            plausibility: super::PlausibilitySettings::default(),
         }
     }
 }
@@ -174,6 +184,8 @@ impl FusionSettings {
             ("held_slip_min_spread_mps", self.held_slip_min_spread_mps),
             ("wheel_decel_std_mps2", self.wheel_decel_std_mps2),
             ("accel_hold_std_mps2", self.accel_hold_std_mps2),
+            ("accel_repeat_after_s", self.accel_repeat_after_s),
+            ("accel_repeat_std_mps2", self.accel_repeat_std_mps2),
             ("max_decel_mps2", self.max_decel_mps2),
             ("standstill_speed_mps", self.standstill_speed_mps),
             ("max_trend_accel_mps2", self.max_trend_accel_mps2),
@@ -215,6 +227,13 @@ impl FusionSettings {
                 });
             }
         }
+        self.plausibility
+            .validate()
+            .map_err(|e| FusionSettingsError {
+                name: e.name,
+                value: e.value,
+                expected: e.expected,
+            })?;
         let max_delay = super::PENDING as f64 * self.accel_sample_period_s;
         if !(self.trust_delay_s.is_finite() && (0.0..=max_delay).contains(&self.trust_delay_s)) {
             return Err(FusionSettingsError {

@@ -1,0 +1,271 @@
+//! The accelerometer checked against the wheels.
+//!
+//! - Sign: while every wheel decelerates hard, the body cannot feel a forward specific force
+//!   (every tyre force points back). A reading that does is reversed, or stuck forward.
+//! - Scale: while the wheels roll free and the speed changes, the accelerometer's smoothed
+//!   reading regressed on the wheels' smoothed derivative gives its scale (and offset). Both
+//!   sides are smoothed by the same filter, so neither lags the other.
+//! - Stuck: the same value over many samples while the fastest wheel's speed moves.
+
+use super::super::trend::ExpSlope;
+use super::PlausibilitySettings;
+use super::frozen::Frozen;
+
+/// Why the accelerometer is left out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AccelFault {
+    /// It reads forward while every wheel decelerates, or its estimated scale is negative.
+    Sign,
+    /// Its estimated scale is off 1 by more than `accel_scale_tolerance`.
+    Scale,
+    /// Its reading repeats one value while the wheels' speed moves.
+    Stuck,
+}
+
+/// What the wheels say at the time of an accelerometer sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct WheelsView {
+    /// The mean of the current wheels' own trends, m/s² (averaged, the ABS cycles of the
+    /// wheels partly cancel).
+    pub mean_trend_mps2: Option<f64>,
+    /// Whether every current wheel is braked.
+    pub all_braked: bool,
+    /// The median calibrated speed of the current wheels, when every one of them rolls free.
+    pub free_median_mps: Option<f64>,
+    /// The fastest current wheel, m/s.
+    pub fastest_mps: Option<f64>,
+}
+
+/// Sums of an exponentially forgetting regression of a on d.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Regression {
+    n: f64,
+    d: f64,
+    a: f64,
+    dd: f64,
+    da: f64,
+    aa: f64,
+    /// Time covered, s (up to the memory).
+    span_s: f64,
+}
+
+/// The accelerometer's scale as the regression sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScaleEstimate {
+    /// Reading per m/s² of true acceleration (−1: mounted backwards).
+    pub scale: f64,
+    /// 1σ of that.
+    pub scale_std: f64,
+    /// Reading at zero acceleration, m/s² (mounting tilt, grade and bias).
+    pub offset_mps2: f64,
+}
+
+impl Regression {
+    fn add(&mut self, dt: f64, tau_s: f64, d: f64, a: f64) {
+        let f = (-dt / tau_s).exp();
+        self.n = f * self.n + 1.0;
+        self.d = f * self.d + d;
+        self.a = f * self.a + a;
+        self.dd = f * self.dd + d * d;
+        self.da = f * self.da + d * a;
+        self.aa = f * self.aa + a * a;
+        self.span_s = (self.span_s + dt).min(tau_s);
+    }
+
+    /// The scale, once the wheels' derivative has varied by `min_excitation` (1σ) and the
+    /// regression spans at least 4 of the smoothing's memories.
+    fn estimate(&self, min_excitation: f64, slope_tau_s: f64) -> Option<ScaleEstimate> {
+        if self.n < 3.0 {
+            return None;
+        }
+        let (md, ma) = (self.d / self.n, self.a / self.n);
+        let var_d = self.dd / self.n - md * md;
+        let cov = self.da / self.n - md * ma;
+        let var_a = self.aa / self.n - ma * ma;
+        // The smoothed samples are correlated over the smoothing's memory.
+        let independent = self.span_s / slope_tau_s;
+        if var_d < min_excitation * min_excitation || independent < 4.0 {
+            return None;
+        }
+        let scale = cov / var_d;
+        let residual = (var_a - scale * cov).max(0.0);
+        Some(ScaleEstimate {
+            scale,
+            scale_std: (residual / (independent * var_d)).sqrt(),
+            offset_mps2: ma - scale * md,
+        })
+    }
+}
+
+/// The accelerometer's cross-check state.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct AccelCheck {
+    frozen: Frozen,
+    /// CUSUM of the forward reading beyond the slack while braked, m/s.
+    forward_evidence_mps: f64,
+    /// ∫(a − b̂ − the wheels' trend) dt while it read forward: how far it may have carried v̂.
+    suspect_mps: f64,
+    /// ∫a dt while the wheels roll free, the input of `accel_slope`.
+    integral_mps: f64,
+    accel_slope: ExpSlope,
+    speed_slope: ExpSlope,
+    /// How long both slopes have been fed, s.
+    smoothed_for_s: f64,
+    regression: Regression,
+    agree_since_s: Option<f64>,
+    pub fault: Option<AccelFault>,
+    /// The latest sample contradicted the wheels (not yet for long enough to isolate).
+    pub suspected: bool,
+    /// The latest sample repeats the one before, and the wheels' trend disagrees with it.
+    pub repeat_contradicted: bool,
+}
+
+impl AccelCheck {
+    /// The latest scale estimate, if the drive so far has shown one.
+    pub fn scale(&self, s: &PlausibilitySettings) -> Option<ScaleEstimate> {
+        self.regression
+            .estimate(s.accel_cal_min_excitation_mps2, s.accel_slope_tau_s)
+    }
+
+    /// Takes a sample `accel_mps2` over `dt_s` (the filter's bias estimate `bias_mps2`).
+    /// On a new isolation returns how far v̂ may have been carried wrong by it, m/s.
+    pub fn observe(
+        &mut self,
+        s: &PlausibilitySettings,
+        time_s: f64,
+        dt_s: f64,
+        accel_mps2: f64,
+        bias_mps2: f64,
+        view: &WheelsView,
+    ) -> Option<f64> {
+        let before = self.fault;
+        let forward = accel_mps2 - bias_mps2;
+        self.frozen
+            .observe(time_s, accel_mps2, view.fastest_mps, s.stuck_settle_s);
+        // A constant deceleration read without noise repeats too: stuck only if the wheels
+        // moved at a rate the repeated value does not explain.
+        let stuck = self
+            .frozen
+            .stuck(
+                time_s,
+                view.fastest_mps,
+                s.stuck_after_s,
+                s.stuck_min_samples,
+                s.stuck_motion_mps,
+            )
+            .is_some_and(|(moved, span)| (forward - moved / span).abs() > s.stuck_rate_mps2);
+        let braking_hard = view
+            .mean_trend_mps2
+            .is_some_and(|t| t < -s.braked_decel_mps2);
+        // Braked and decelerating, yet read forward: a CUSUM of the reading beyond a slack,
+        // suspected at once, isolated once it sums to `forward_evidence_mps`. A hard stop's
+        // reversed reading gets there in two samples, an icy one's (0.5 m/s²) in half a second.
+        let decelerating = view.mean_trend_mps2.is_some_and(|t| t < 0.0);
+        if braking_hard || (view.all_braked && decelerating) {
+            self.forward_evidence_mps =
+                (self.forward_evidence_mps + (forward - s.forward_slack_mps2) * dt_s).max(0.0);
+        } else {
+            self.forward_evidence_mps = 0.0;
+        }
+        if self.forward_evidence_mps > 0.0 {
+            // Reversed, it carried v̂ the wrong way by twice what it read.
+            self.suspect_mps += 2.0 * forward.max(0.0) * dt_s;
+        } else {
+            self.suspect_mps = 0.0;
+        }
+        let reads_forward = self.forward_evidence_mps >= s.forward_evidence_mps;
+        self.suspected = self.forward_evidence_mps >= 0.25 * s.forward_evidence_mps;
+        // A repeated value the wheels' trend does not bear out may be a stuck one; so may one
+        // repeated while every wheel is braked (at a brake onset the trend has yet to show).
+        self.repeat_contradicted = self.frozen.repeats() >= 2
+            && (view.all_braked
+                || view
+                    .mean_trend_mps2
+                    .is_some_and(|t| (forward - t).abs() > s.stuck_rate_mps2));
+        self.learn_scale(s, dt_s, accel_mps2, view);
+        let scale = self.scale(s);
+        let tolerance = s.accel_scale_tolerance;
+        let scale_fault = scale.and_then(|e| {
+            if e.scale + 3.0 * e.scale_std < 0.0 {
+                Some(AccelFault::Sign)
+            } else if (e.scale - 1.0).abs() - 3.0 * e.scale_std > tolerance {
+                Some(AccelFault::Scale)
+            } else {
+                None
+            }
+        });
+        let scale_agrees =
+            scale.is_some_and(|e| (e.scale - 1.0).abs() + 3.0 * e.scale_std < tolerance);
+        match self.fault {
+            None => {
+                if reads_forward {
+                    self.fault = Some(AccelFault::Sign);
+                }
+                if stuck {
+                    self.fault = Some(AccelFault::Stuck);
+                    self.suspect_mps = self.suspect_mps.max(s.stuck_motion_mps);
+                } else if let Some(fault) = scale_fault {
+                    self.fault.get_or_insert(fault);
+                }
+            }
+            Some(AccelFault::Stuck) => {
+                if stuck {
+                    self.agree_since_s = None;
+                } else if self.frozen.changed() || self.agree_since_s.is_some() {
+                    self.readmit_after(s, time_s);
+                }
+            }
+            Some(AccelFault::Sign | AccelFault::Scale) => {
+                // Agreement: a regression inside the tolerance, or a hard deceleration read as
+                // one.
+                let braking_agrees = braking_hard && forward < -0.5 * s.braked_decel_mps2;
+                if scale_agrees || (braking_agrees && self.fault == Some(AccelFault::Sign)) {
+                    self.readmit_after(s, time_s);
+                } else if reads_forward || scale_fault.is_some() {
+                    self.agree_since_s = None;
+                }
+            }
+        }
+        (before.is_none() && self.fault.is_some()).then_some(self.suspect_mps)
+    }
+
+    fn readmit_after(&mut self, s: &PlausibilitySettings, time_s: f64) {
+        let since = *self.agree_since_s.get_or_insert(time_s);
+        if time_s - since >= s.readmit_after_s {
+            self.fault = None;
+            self.agree_since_s = None;
+            self.forward_evidence_mps = 0.0;
+            self.suspect_mps = 0.0;
+        }
+    }
+
+    /// Feeds the scale regression while the wheels roll free; forgets the smoothing when they
+    /// do not (a braked wheel's derivative is not the body's).
+    fn learn_scale(
+        &mut self,
+        s: &PlausibilitySettings,
+        dt: f64,
+        accel_mps2: f64,
+        view: &WheelsView,
+    ) {
+        let Some(speed) = view.free_median_mps else {
+            self.accel_slope.clear();
+            self.speed_slope.clear();
+            self.integral_mps = 0.0;
+            self.smoothed_for_s = 0.0;
+            return;
+        };
+        self.integral_mps += accel_mps2 * dt;
+        self.smoothed_for_s += dt;
+        self.accel_slope
+            .add(dt, s.accel_slope_tau_s, self.integral_mps);
+        self.speed_slope.add(dt, s.accel_slope_tau_s, speed);
+        // A slope over less than its memory is mostly the noise of its first points.
+        if self.smoothed_for_s < s.accel_slope_tau_s {
+            return;
+        }
+        if let (Some(a), Some(d)) = (self.accel_slope.slope(), self.speed_slope.slope()) {
+            self.regression.add(dt, s.accel_cal_tau_s, d, a);
+        }
+    }
+}

@@ -1,0 +1,414 @@
+//! Which sensors agree with the others, decided from the sensors alone (never from v̂, which
+//! the accelerometer drives: checking the wheels against v̂ would distrust four agreeing
+//! wheels in favour of one wrong accelerometer).
+//!
+//! - [`wheels`]: each wheel against the median of the others (ratio while all roll free,
+//!   with a learnt rolling-radius calibration of up to ±3 %; a reading stuck while they move).
+//! - [`accel`]: the accelerometer against the wheels (a forward reading while every wheel
+//!   decelerates; a scale regressed on the free wheels' derivative; a stuck reading).
+//!
+//! A sensor that disagrees is isolated: the fusion leaves it out until it agrees again for
+//! `readmit_after_s`, and [`SensorFaults`] says which.
+
+mod accel;
+mod frozen;
+mod settings;
+mod wheels;
+
+pub use accel::{AccelFault, ScaleEstimate};
+pub use settings::{PlausibilitySettings, PlausibilitySettingsError};
+pub use wheels::WheelFault;
+
+use accel::{AccelCheck, WheelsView};
+use wheels::{Others, WheelCheck};
+
+/// How long a wheel's reading counts as current, s.
+const FRESH_S: f64 = 0.1;
+
+/// Which sensors are left out now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SensorFaults {
+    /// The accelerometer's fault, if isolated.
+    pub accel: Option<AccelFault>,
+    /// Each wheel's fault, if isolated (FL, FR, RL, RR).
+    pub wheels: [Option<WheelFault>; 4],
+}
+
+impl SensorFaults {
+    /// Whether any sensor is isolated.
+    pub fn any(&self) -> bool {
+        self.accel.is_some() || self.wheels.iter().any(Option::is_some)
+    }
+}
+
+/// The cross-checks of up to four wheels and an accelerometer.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct Plausibility {
+    settings: PlausibilitySettings,
+    wheels: [WheelCheck; 4],
+    accel: AccelCheck,
+    /// Isolations so far (every sensor, counted at each new isolation).
+    isolations: u32,
+}
+
+/// What a wheel reading turned out to be.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct WheelVerdict {
+    /// The reading with the wheel's radius calibration applied, m/s.
+    pub speed_mps: f64,
+    /// Whether the wheel is left out.
+    pub isolated: bool,
+    /// Whether it was isolated by this reading.
+    pub newly_isolated: bool,
+}
+
+impl Plausibility {
+    pub fn new(settings: PlausibilitySettings) -> Self {
+        Self {
+            settings,
+            ..Self::default()
+        }
+    }
+
+    pub fn faults(&self) -> SensorFaults {
+        SensorFaults {
+            accel: self.accel.fault,
+            wheels: self.wheels.map(|w| w.fault),
+        }
+    }
+
+    pub fn isolations(&self) -> u32 {
+        self.isolations
+    }
+
+    pub fn accel_isolated(&self) -> bool {
+        self.accel.fault.is_some()
+    }
+
+    /// Whether the latest accelerometer sample repeats the one before while the wheels'
+    /// trend disagrees with it.
+    pub fn accel_repeat_contradicted(&self) -> bool {
+        self.accel.repeat_contradicted
+    }
+
+    /// Whether the latest accelerometer sample contradicted the wheels.
+    pub fn accel_suspected(&self) -> bool {
+        self.accel.suspected
+    }
+
+    pub fn accel_scale(&self) -> Option<ScaleEstimate> {
+        self.accel.scale(&self.settings)
+    }
+
+    /// Each wheel's learnt radius relative to the configured one.
+    pub fn radius_scales(&self) -> [f64; 4] {
+        self.wheels.map(|w| w.radius_scale())
+    }
+
+    /// Checks wheel `index`'s reading `raw_mps` (R·ω) at `time_s`. `accel_integral_mps`, the
+    /// accelerometer's integral while it is used, tells whether the vehicle's speed moved
+    /// while the reading stood still (else the other wheels do).
+    pub fn observe_wheel(
+        &mut self,
+        index: usize,
+        time_s: f64,
+        raw_mps: f64,
+        released: bool,
+        accel_integral_mps: Option<f64>,
+    ) -> WheelVerdict {
+        let mut others = self.others(index, time_s);
+        others.motion_mps = accel_integral_mps.or(others.median_mps);
+        let s = self.settings;
+        let Some(wheel) = self.wheels.get_mut(index) else {
+            return WheelVerdict {
+                speed_mps: raw_mps,
+                isolated: true,
+                newly_isolated: false,
+            };
+        };
+        let before = wheel.fault.is_some();
+        let speed_mps = wheel.observe(&s, time_s, raw_mps, released, &others);
+        let isolated = wheel.fault.is_some();
+        let newly_isolated = isolated && !before;
+        if newly_isolated {
+            self.isolations = self.isolations.saturating_add(1);
+        }
+        WheelVerdict {
+            speed_mps,
+            isolated,
+            newly_isolated,
+        }
+    }
+
+    /// Checks an accelerometer sample; on a new isolation returns how far v̂ may have been
+    /// carried wrong by it, m/s.
+    pub fn observe_accel(
+        &mut self,
+        time_s: f64,
+        dt_s: f64,
+        accel_mps2: f64,
+        bias_mps2: f64,
+    ) -> Option<f64> {
+        let view = self.wheels_view(time_s);
+        let s = self.settings;
+        let suspect = self
+            .accel
+            .observe(&s, time_s, dt_s, accel_mps2, bias_mps2, &view);
+        if suspect.is_some() {
+            self.isolations = self.isolations.saturating_add(1);
+        }
+        suspect
+    }
+
+    fn current(&self, time_s: f64) -> impl Iterator<Item = (usize, &WheelCheck)> {
+        self.wheels.iter().enumerate().filter(move |(_, w)| {
+            w.fault.is_none() && w.last_time_s.is_some_and(|t| time_s - t <= FRESH_S)
+        })
+    }
+
+    /// The other current, not isolated wheels.
+    fn others(&self, index: usize, time_s: f64) -> Others {
+        let mut speeds = [0.0; 4];
+        let mut count = 0;
+        let mut all_released = true;
+        for (_, w) in self.current(time_s).filter(|(i, _)| *i != index) {
+            if let (Some(v), Some(slot)) = (w.speed_mps, speeds.get_mut(count)) {
+                *slot = v;
+                count += 1;
+                all_released &= w.released;
+            }
+        }
+        let median_mps = median(speeds.get_mut(..count).unwrap_or_default());
+        Others {
+            median_mps,
+            count,
+            all_released,
+            motion_mps: median_mps,
+        }
+    }
+
+    fn wheels_view(&self, time_s: f64) -> WheelsView {
+        let mut speeds = [0.0; 4];
+        let mut count = 0;
+        let mut all_released = true;
+        let mut all_braked = true;
+        let mut trend_sum = 0.0;
+        let mut trends_known = true;
+        for (_, w) in self.current(time_s) {
+            if let (Some(v), Some(slot)) = (w.speed_mps, speeds.get_mut(count)) {
+                *slot = v;
+                count += 1;
+                all_released &= w.released;
+                all_braked &= !w.released;
+                match w.trend.slope() {
+                    Some(t) => trend_sum += t,
+                    None => trends_known = false,
+                }
+            }
+        }
+        let fastest = speeds
+            .get(..count)
+            .unwrap_or_default()
+            .iter()
+            .copied()
+            .reduce(f64::max);
+        WheelsView {
+            mean_trend_mps2: (trends_known && count > 0).then(|| trend_sum / count as f64),
+            all_braked: all_braked && count > 0,
+            free_median_mps: if all_released {
+                median(speeds.get_mut(..count).unwrap_or_default())
+            } else {
+                None
+            },
+            fastest_mps: fastest,
+        }
+    }
+}
+
+/// The median of a few values (the mean of the middle two for an even count).
+fn median(values: &mut [f64]) -> Option<f64> {
+    values.sort_unstable_by(f64::total_cmp);
+    let n = values.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => values.get(n / 2).copied(),
+        _ => Some(0.5 * (values.get(n / 2 - 1)? + values.get(n / 2)?)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The cross-checks through the fusion, on a four-wheel stop with noisy sensors: cruise,
+    //! then an ABS stop at 8 m/s² with each wheel's slip cycling on its own phase.
+
+    use super::super::{Brake, FusionSettings, SpeedFusion};
+    use super::*;
+
+    const R: f64 = 0.3;
+    const DT: f64 = 0.01;
+
+    /// A fault of one sensor from `from_s` on.
+    #[derive(Clone, Copy)]
+    enum Fault {
+        None,
+        AccelScale(f64),
+        AccelStuck(f64),
+        WheelScale(usize, f64),
+        WheelStuck(usize, f64),
+    }
+
+    struct Run {
+        /// Max |v̂ − v| while valid, m/s.
+        max_valid_error: f64,
+        /// First time the faults (any) were set, s.
+        isolated_at: Option<f64>,
+        faults_seen: SensorFaults,
+        valid_share: f64,
+    }
+
+    /// A deterministic noise source (xorshift), uniform in ±√3 (unit variance).
+    struct Noise(u64);
+    impl Noise {
+        fn next(&mut self) -> f64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            ((self.0 >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * 3f64.sqrt()
+        }
+    }
+
+    fn run(fault: Fault, cruise_s: f64, seed: u64) -> Run {
+        let mut f = SpeedFusion::new(FusionSettings {
+            wheel_radius_m: R,
+            ..FusionSettings::default()
+        });
+        let mut noise = Noise(seed.max(1));
+        let (mut v, mut t) = (25.0f64, 0.0f64);
+        let mut held_accel = None;
+        let mut held_wheel = None;
+        let (mut worst, mut valid, mut steps) = (0.0f64, 0, 0);
+        let mut isolated_at = None;
+        let mut seen = SensorFaults::default();
+        while v > 1.0 {
+            let braking = t >= cruise_s;
+            let a = if braking { -8.0 } else { 0.0 };
+            v += a * DT;
+            t += DT;
+            let mut accel = a + 0.05 + 0.1 * noise.next();
+            match fault {
+                Fault::AccelScale(k) => accel = k * a + 0.05 + 0.1 * noise.next(),
+                Fault::AccelStuck(from) if t >= from => {
+                    accel = *held_accel.get_or_insert(accel);
+                }
+                _ => {}
+            }
+            f.predict(DT, Some(accel));
+            for i in 0..4 {
+                let slip = if braking {
+                    0.08 + 0.03 * (t * 50.0 + i as f64 * 1.7).sin()
+                } else {
+                    0.0
+                };
+                let mut omega = v * (1.0 - slip) / R + 0.1 * noise.next();
+                match fault {
+                    Fault::WheelScale(w, k) if w == i => omega *= k,
+                    Fault::WheelStuck(w, from) if w == i && t >= from => {
+                        omega = *held_wheel.get_or_insert(omega);
+                    }
+                    _ => {}
+                }
+                let brake = if braking {
+                    Brake::Applied
+                } else {
+                    Brake::Released
+                };
+                f.update_wheel(i, omega, brake);
+            }
+            let e = f.estimate();
+            steps += 1;
+            if e.valid {
+                valid += 1;
+                worst = worst.max((e.speed_mps - v).abs());
+            }
+            let faults = f.faults();
+            if faults.any() {
+                isolated_at.get_or_insert(t);
+                seen.accel = seen.accel.or(faults.accel);
+                for (s, w) in seen.wheels.iter_mut().zip(faults.wheels) {
+                    *s = s.or(w);
+                }
+            }
+        }
+        Run {
+            max_valid_error: worst,
+            isolated_at,
+            faults_seen: seen,
+            valid_share: f64::from(valid) / f64::from(steps),
+        }
+    }
+
+    #[test]
+    fn without_a_fault_nothing_is_isolated() {
+        for (cruise_s, seed) in [(2.0, 1), (0.0, 2), (5.0, 3)] {
+            let r = run(Fault::None, cruise_s, seed);
+            assert_eq!(r.faults_seen, SensorFaults::default(), "cruise {cruise_s}");
+            assert!(r.max_valid_error <= 0.5, "{}", r.max_valid_error);
+            // Braked from the first sample, the speed is known only from the fits (issue 12).
+            if cruise_s > 0.0 {
+                assert!(r.valid_share > 0.5, "{}", r.valid_share);
+            }
+        }
+    }
+
+    #[test]
+    fn a_reversed_accelerometer_is_isolated_at_the_brake_onset() {
+        let r = run(Fault::AccelScale(-1.0), 2.0, 4);
+        assert_eq!(r.faults_seen.accel, Some(AccelFault::Sign));
+        let at = r.isolated_at.expect("isolated");
+        assert!((2.0..2.5).contains(&at), "isolated at {at}");
+        assert!(r.max_valid_error <= 0.5, "{}", r.max_valid_error);
+    }
+
+    #[test]
+    fn a_stuck_accelerometer_is_isolated_soon_after_the_brake_onset() {
+        let r = run(Fault::AccelStuck(2.0), 2.0, 5);
+        assert_eq!(r.faults_seen.accel, Some(AccelFault::Stuck));
+        let at = r.isolated_at.expect("isolated");
+        assert!((2.0..2.5).contains(&at), "isolated at {at}");
+        assert!(r.max_valid_error <= 0.5, "{}", r.max_valid_error);
+    }
+
+    #[test]
+    fn a_wrong_tyre_is_isolated_while_cruising() {
+        for k in [0.9, 1.1] {
+            let r = run(Fault::WheelScale(2, k), 2.0, 6);
+            assert_eq!(
+                r.faults_seen.wheels,
+                [None, None, Some(WheelFault::Ratio), None]
+            );
+            let at = r.isolated_at.expect("isolated");
+            assert!(at < 1.0, "isolated at {at}");
+            assert!(r.max_valid_error <= 0.5, "{k}: {}", r.max_valid_error);
+        }
+    }
+
+    #[test]
+    fn a_stuck_wheel_is_isolated_soon_after_the_brake_onset() {
+        let r = run(Fault::WheelStuck(1, 2.0), 2.0, 7);
+        assert_eq!(
+            r.faults_seen.wheels,
+            [None, Some(WheelFault::Stuck), None, None]
+        );
+        let at = r.isolated_at.expect("isolated");
+        assert!((2.0..2.5).contains(&at), "isolated at {at}");
+        assert!(r.max_valid_error <= 0.5, "{}", r.max_valid_error);
+    }
+
+    #[test]
+    fn the_median_of_a_few() {
+        assert_eq!(median(&mut []), None);
+        assert_eq!(median(&mut [3.0]), Some(3.0));
+        assert_eq!(median(&mut [4.0, 1.0, 3.0]), Some(3.0));
+        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), Some(2.5));
+    }
+}
