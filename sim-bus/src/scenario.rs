@@ -56,6 +56,8 @@
 //! | `pressure_gain` | `1.0` | brake pressure gain (1.05 = reads 5 % high) |
 //! | `accel_noise_mps2` | `0.1` | accelerometer noise std, m/s² |
 //! | `accel_bias_mps2` | `0.05` | accelerometer bias, m/s² |
+//! | `accel_scale` | `1.0` | accelerometer gain: it reads `accel_scale · true + bias + noise` (−1.0: mounted backwards; 1.15: a scale error). Non-zero, within ±2 |
+//! | `accel_stuck_after_s` | none | from this time on (s, ≥ 0) every accelerometer sample repeats the last one taken before it, bit for bit (a frozen signal; the first sample if there is none before) |
 //! | `send_accel` | `true` | send `VehicleAccel` at all |
 //!
 //! `[[wheel]]`: one to four braked wheels, each name at most once.
@@ -67,6 +69,8 @@
 //! | `brake_gain_nm_per_bar` | `20.0` | K_b of this wheel: T_b = K_b·P_b (> 0) |
 //! | `rolling_radius_m` | `vehicle.wheel_radius_m` | this wheel's true rolling radius R_true, m (> 0). The plant uses it (free rolling ω = v_g/R_true; slip and torque arm use R_true; the truth CSV's slip is the true slip); the daemon keeps its nominal radius, so a different value is a tyre-size error it does not know about |
 //! | `driven` | `false` | the wheel gets the `[drive]` torque |
+//! | `speed_scale` | `1.0` | this wheel's speed sensor gain: it reads `speed_scale · ω + bias + noise` (0.9 or 1.1: a wrong tyre size the ECU does not know about; the plant is unchanged). In (0, 2] |
+//! | `speed_stuck_after_s` | none | from this time on (s, ≥ 0) this wheel's speed samples repeat the last one taken before it, bit for bit (the first sample if there is none before) |
 //!
 //! `[drive]`: a traction phase (none by default). While `from_s ≤ t < until_s` every driven
 //! wheel gets `torque_nm` of drive torque (a step, no actuator lag): it spins faster than its
@@ -438,6 +442,11 @@ checked!(a_bias, "accel_bias_mps2", "finite", |_| true);
 checked!(p_noise, "pressure_noise_bar", "non-negative", |v| v >= 0.0);
 checked!(p_gain, "pressure_gain", "positive", |v| v > 0.0);
 checked!(a_noise, "accel_noise_mps2", "non-negative", |v| v >= 0.0);
+checked!(a_scale, "accel_scale", "non-zero and within ±2", |v| v
+    != 0.0
+    && v.abs() <= 2.0);
+checked!(ws_scale, "speed_scale", "in (0, 2]", |v| v > 0.0
+    && v <= 2.0);
 checked!(brake_gain, "brake_gain_nm_per_bar", "positive", |v| v > 0.0);
 checked!(start, "start_s", "non-negative", |v| v >= 0.0);
 checked!(duration, "duration_s", "non-negative", |v| v >= 0.0);
@@ -455,6 +464,12 @@ checked!(pitch, "pitch_deg_per_mps2", "within ±10", |v| v.abs()
 
 fn opt_rolling_radius<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
     check(d, "rolling_radius_m", "positive", |v| v > 0.0).map(Some)
+}
+fn opt_accel_stuck<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    check(d, "accel_stuck_after_s", "non-negative", |v| v >= 0.0).map(Some)
+}
+fn opt_speed_stuck<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    check(d, "speed_stuck_after_s", "non-negative", |v| v >= 0.0).map(Some)
 }
 fn opt_gap_rate<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
     check(d, "rate_hz", "positive", |v| v > 0.0).map(Some)
@@ -712,6 +727,12 @@ pub struct SensorSpec {
     /// Accelerometer bias, m/s².
     #[serde(default = "default_a_bias", deserialize_with = "a_bias")]
     pub accel_bias_mps2: f64,
+    /// Accelerometer gain (−1: mounted backwards).
+    #[serde(default = "one", deserialize_with = "a_scale")]
+    pub accel_scale: f64,
+    /// From this time on, s, the accelerometer repeats its last earlier sample.
+    #[serde(default, deserialize_with = "opt_accel_stuck")]
+    pub accel_stuck_after_s: Option<f64>,
     /// Whether `VehicleAccel` is sent.
     #[serde(default = "yes")]
     pub send_accel: bool,
@@ -753,6 +774,8 @@ impl Default for SensorSpec {
             pressure_gain: 1.0,
             accel_noise_mps2: default_a_noise(),
             accel_bias_mps2: default_a_bias(),
+            accel_scale: 1.0,
+            accel_stuck_after_s: None,
             send_accel: true,
         }
     }
@@ -769,6 +792,8 @@ impl SensorSpec {
             pressure_gain: 1.0,
             accel_noise_mps2: 0.0,
             accel_bias_mps2: 0.0,
+            accel_scale: 1.0,
+            accel_stuck_after_s: None,
             ..self
         }
     }
@@ -791,6 +816,12 @@ pub struct WheelSpec {
     /// Whether the `[drive]` torque acts on this wheel.
     #[serde(default)]
     pub driven: bool,
+    /// Speed sensor gain (a tyre-size error the ECU does not know about).
+    #[serde(default = "one", deserialize_with = "ws_scale")]
+    pub speed_scale: f64,
+    /// From this time on, s, the speed sensor repeats its last earlier sample.
+    #[serde(default, deserialize_with = "opt_speed_stuck")]
+    pub speed_stuck_after_s: Option<f64>,
 }
 
 impl WheelSpec {
@@ -1517,6 +1548,92 @@ road = "dry-asphalt"
         assert_eq!(s.wheels[0].rolling_radius_m, None);
         assert_eq!(s.wheels[0].rolling_radius(&s.vehicle), 0.25);
         assert!(!s.wheels[0].driven);
+        assert_eq!(s.sensors.accel_scale, 1.0);
+        assert_eq!(s.sensors.accel_stuck_after_s, None);
+        assert_eq!(s.wheels[0].speed_scale, 1.0);
+        assert_eq!(s.wheels[0].speed_stuck_after_s, None);
+    }
+
+    /// The sensor-fault keys of issue 16, on top of [`MINIMAL`].
+    const SENSOR_FAULTS: &str = "
+[sensors]
+accel_scale = -1.0
+accel_stuck_after_s = 2.5
+[[wheel]]
+name = \"RR\"
+road = \"ice\"
+speed_scale = 1.1
+speed_stuck_after_s = 0.0
+";
+
+    #[test]
+    fn sensor_fault_keys_parse() {
+        let s = parse(&format!("{MINIMAL}{SENSOR_FAULTS}")).unwrap();
+        assert_eq!(s.sensors.accel_scale, -1.0);
+        assert_eq!(s.sensors.accel_stuck_after_s, Some(2.5));
+        assert_eq!(s.wheels[1].speed_scale, 1.1);
+        assert_eq!(s.wheels[1].speed_stuck_after_s, Some(0.0));
+        // The other wheel keeps the defaults.
+        assert_eq!(s.wheels[0].speed_scale, 1.0);
+        assert_eq!(s.wheels[0].speed_stuck_after_s, None);
+        // Spelling the defaults out is the same scenario as leaving them out.
+        let explicit = MINIMAL.replace(
+            "road = \"dry-asphalt\"",
+            "road = \"dry-asphalt\"\nspeed_scale = 1.0",
+        );
+        assert_eq!(
+            parse(&format!("{explicit}\n[sensors]\naccel_scale = 1.0\n")).unwrap(),
+            parse(MINIMAL).unwrap()
+        );
+    }
+
+    #[test]
+    fn sensor_fault_keys_are_validated_and_named() {
+        let text = format!("{MINIMAL}{SENSOR_FAULTS}");
+        let bad = |from: &str, to: &str, expect: &str| {
+            assert!(text.contains(from), "{from}");
+            let e = error(&text.replace(from, to));
+            assert!(e.contains(expect) && e.contains("test.toml"), "{to}: {e}");
+        };
+        for v in ["0.0", "2.5", "-2.01", "nan", "inf"] {
+            bad(
+                "accel_scale = -1.0",
+                &format!("accel_scale = {v}"),
+                "accel_scale must be non-zero and within ±2",
+            );
+        }
+        for v in ["0.0", "-1.0", "2.1", "nan"] {
+            bad(
+                "speed_scale = 1.1",
+                &format!("speed_scale = {v}"),
+                "speed_scale must be in (0, 2]",
+            );
+        }
+        bad(
+            "accel_stuck_after_s = 2.5",
+            "accel_stuck_after_s = -0.1",
+            "accel_stuck_after_s must be non-negative",
+        );
+        bad(
+            "speed_stuck_after_s = 0.0",
+            "speed_stuck_after_s = nan",
+            "speed_stuck_after_s must be non-negative",
+        );
+        // The bounds themselves are allowed.
+        for (from, to) in [
+            ("accel_scale = -1.0", "accel_scale = -2.0"),
+            ("accel_scale = -1.0", "accel_scale = 2.0"),
+            ("speed_scale = 1.1", "speed_scale = 2.0"),
+        ] {
+            parse(&text.replace(from, to)).unwrap_or_else(|e| panic!("{to}: {e}"));
+        }
+        // Each key belongs to its own table.
+        bad(
+            "accel_scale = -1.0",
+            "accel_scale = -1.0\nspeed_scale = 1.0",
+            "speed_scale",
+        );
+        bad("speed_scale = 1.1", "accel_scale = 1.1", "accel_scale");
     }
 
     const REALISM: &str = r#"

@@ -10,7 +10,9 @@
 //!    accumulates the true value (wheel speed ω, brake pressure T_b/K_b from the actuator's
 //!    output torque, and the accelerometer's reading: body acceleration plus gravity along the
 //!    grade and the pitched body, see [`Plant::accelerometer_mps2`]).
-//! 2. Every sensor closes its window: mean × gain + bias + noise.
+//! 2. Every sensor closes its window: mean × gain + bias + noise (the gain is `accel_scale` or
+//!    a wheel's `speed_scale` for those sensors); a stuck sensor (`*_stuck_after_s`) then
+//!    sends its last sample from before the stuck time instead.
 //! 3. The messages are encoded through `vehicle.dbc` (a missing wheel's signal is SNA), given
 //!    their alive counter and checksum with the DBC's E2E, and the scenario's faults are applied.
 //! 4. The truth row is the true state at the end of the window, i.e. at the frames' timestamp.
@@ -149,7 +151,37 @@ struct WheelSim {
     brake_gain_nm_per_bar: f64,
     driven: bool,
     speed_sensor: Sensor,
+    speed_freeze: Freeze,
     pressure_sensor: Sensor,
+}
+
+/// A stuck sensor (`accel_stuck_after_s`, `speed_stuck_after_s`): from `from_us` on, its
+/// output repeats the last sample taken before that time. The sensor is still sampled every
+/// cycle, so its noise stream advances exactly as without the fault.
+#[derive(Debug, Clone, Copy)]
+struct Freeze {
+    from_us: Option<u64>,
+    last: Option<f64>,
+}
+
+impl Freeze {
+    fn new(after_s: Option<f64>) -> Self {
+        Self {
+            from_us: after_s.map(seconds_to_us),
+            last: None,
+        }
+    }
+
+    /// The value sent for `sample`, taken at `t_us`. Stuck from before the first sample, the
+    /// first sample is the one that freezes.
+    fn apply(&mut self, t_us: u64, sample: f64) -> f64 {
+        if self.from_us.is_some_and(|from| t_us >= from) {
+            *self.last.get_or_insert(sample)
+        } else {
+            self.last = Some(sample);
+            sample
+        }
+    }
 }
 
 /// A running scenario.
@@ -160,6 +192,7 @@ pub struct Simulation {
     abs: BangBangAbs,
     wheels: Vec<WheelSim>,
     accel_sensor: Sensor,
+    accel_freeze: Freeze,
     messages: Vec<TxMessage>,
     road_changes: Vec<(RoadChange, bool)>,
     commands_nm: Vec<f64>,
@@ -216,11 +249,12 @@ impl Simulation {
                     SensorError {
                         noise_std: s.wheel_speed_noise_radps,
                         bias: s.wheel_speed_bias_radps,
-                        gain: 1.0,
+                        gain: spec.speed_scale,
                     },
                     scenario.seed,
                     speed_stream(*pos),
                 ),
+                speed_freeze: Freeze::new(spec.speed_stuck_after_s),
                 pressure_sensor: Sensor::new(
                     SensorError {
                         noise_std: s.pressure_noise_bar,
@@ -262,7 +296,7 @@ impl Simulation {
             SensorError {
                 noise_std: s.accel_noise_mps2,
                 bias: s.accel_bias_mps2,
-                gain: 1.0,
+                gain: s.accel_scale,
             },
             scenario.seed,
             ACCEL_STREAM,
@@ -279,6 +313,7 @@ impl Simulation {
             gaps,
             wheels,
             accel_sensor,
+            accel_freeze: Freeze::new(s.accel_stuck_after_s),
             messages,
             road_changes: scenario
                 .road_changes
@@ -344,11 +379,12 @@ impl Simulation {
         for w in &mut self.wheels {
             let i = w.pos.index();
             if let (Some(speed), Some(pressure)) = (speeds.get_mut(i), pressures.get_mut(i)) {
-                *speed = Some(w.speed_sensor.sample());
+                let sample = w.speed_sensor.sample();
+                *speed = Some(w.speed_freeze.apply(t_us, sample));
                 *pressure = Some(w.pressure_sensor.sample());
             }
         }
-        let accel = self.accel_sensor.sample();
+        let accel = self.accel_freeze.apply(t_us, self.accel_sensor.sample());
 
         let mut frames = Vec::with_capacity(self.messages.len());
         for tx in &mut self.messages {
@@ -1643,6 +1679,208 @@ road = "dry-asphalt"
                     proptest::prop_assert!(db.message(f.id()).unwrap().check(f.data()).is_ok());
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod sensor_fault_tests {
+    //! Issue 16's sensor faults: `accel_scale`, `accel_stuck_after_s`, `[[wheel]] speed_scale`
+    //! and `speed_stuck_after_s`.
+    use super::tests::{builtin, run_all};
+    use super::*;
+
+    const ACCEL_ID: u32 = 0x1C0;
+    const FRONT_ID: u32 = 0x1A0;
+
+    /// (cycle time, decoded `signal` of message `id`) over the run.
+    fn decoded(cycles: &[Cycle], id: u32, signal: &str) -> Vec<(f64, f64)> {
+        let db = Database::builtin().unwrap();
+        let signal = db.message(id).unwrap().signal(signal).unwrap().clone();
+        cycles
+            .iter()
+            .flat_map(|c| {
+                c.frames
+                    .iter()
+                    .filter(|f| f.id() == id)
+                    .map(|f| (c.truth.time_s, signal.decode(f.data()).unwrap()))
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+
+    /// Every frame of every cycle except those of message `id`.
+    fn frames_except(cycles: &[Cycle], id: u32) -> Vec<Frame> {
+        cycles
+            .iter()
+            .flat_map(|c| c.frames.iter().filter(|f| f.id() != id).copied())
+            .collect()
+    }
+
+    fn truth(cycles: &[Cycle]) -> Vec<TruthRow> {
+        cycles.iter().map(|c| c.truth.clone()).collect()
+    }
+
+    #[test]
+    fn accel_scale_multiplies_the_reading_and_nothing_else() {
+        let mut exact = builtin("dry-asphalt");
+        exact.sensors = exact.sensors.exact();
+        let (reference, _) = run_all(&exact);
+        for scale in [-1.0, 1.15] {
+            let mut s = exact.clone();
+            s.sensors.accel_scale = scale;
+            let (cycles, _) = run_all(&s);
+            let (a, b) = (
+                decoded(&cycles, ACCEL_ID, "LongAccel"),
+                decoded(&reference, ACCEL_ID, "LongAccel"),
+            );
+            assert_eq!(a.len(), b.len());
+            // One LSB (0.001 m/s²) of quantisation on each side.
+            for (x, y) in a.iter().zip(&b) {
+                assert!(
+                    (x.1 - scale * y.1).abs() <= 0.0021,
+                    "{scale}: {x:?} vs {y:?}"
+                );
+            }
+            assert!(b.iter().any(|y| y.1.abs() > 5.0), "the stop decelerates");
+            assert_eq!(
+                frames_except(&cycles, ACCEL_ID),
+                frames_except(&reference, ACCEL_ID)
+            );
+            assert_eq!(
+                truth(&cycles),
+                truth(&reference),
+                "the truth stays the physics"
+            );
+        }
+    }
+
+    #[test]
+    fn speed_scale_scales_that_wheel_only() {
+        let mut exact = builtin("four-wheel");
+        exact.sensors = exact.sensors.exact();
+        exact.max_duration_s = 7.0;
+        let (reference, _) = run_all(&exact);
+        let mut s = exact.clone();
+        let fl = s
+            .wheels
+            .iter_mut()
+            .find(|w| w.name == WheelPos::FL)
+            .unwrap();
+        fl.speed_scale = 0.9;
+        let (cycles, _) = run_all(&s);
+        let (a, b) = (
+            decoded(&cycles, FRONT_ID, "WheelSpeed_FL"),
+            decoded(&reference, FRONT_ID, "WheelSpeed_FL"),
+        );
+        assert!(b.iter().any(|y| y.1 > 100.0));
+        for (x, y) in a.iter().zip(&b) {
+            // 0.01 rad/s quantisation on each side.
+            assert!((x.1 - 0.9 * y.1).abs() <= 0.011, "{x:?} vs {y:?}");
+        }
+        assert_eq!(
+            decoded(&cycles, FRONT_ID, "WheelSpeed_FR"),
+            decoded(&reference, FRONT_ID, "WheelSpeed_FR")
+        );
+        assert_eq!(
+            frames_except(&cycles, FRONT_ID),
+            frames_except(&reference, FRONT_ID)
+        );
+        assert_eq!(truth(&cycles), truth(&reference));
+    }
+
+    /// Checks that `stuck` repeats `reference`'s last value before `from_s` exactly from
+    /// `from_s` on and equals it before.
+    fn assert_frozen_from(stuck: &[(f64, f64)], reference: &[(f64, f64)], from_s: f64) {
+        assert_eq!(stuck.len(), reference.len());
+        let first = stuck.iter().position(|x| x.0 >= from_s - 1e-9).unwrap();
+        let held = reference[first.saturating_sub(1)].1;
+        for (i, (x, y)) in stuck.iter().zip(reference).enumerate() {
+            if i < first {
+                assert_eq!(x.1.to_bits(), y.1.to_bits(), "before the stuck time, {x:?}");
+            } else {
+                assert_eq!(x.1.to_bits(), held.to_bits(), "stuck, {x:?}");
+            }
+        }
+        // The reference moves on, so the check above can fail.
+        assert!(reference[first..].iter().any(|y| y.1 != held));
+    }
+
+    #[test]
+    fn a_stuck_accelerometer_repeats_its_last_sample_from_the_given_time() {
+        // Default (noisy) sensors: the noise must freeze too, and the others' noise not move.
+        let reference_s = builtin("dry-asphalt");
+        let (reference, _) = run_all(&reference_s);
+        let onset = reference_s.controller.brake_start_s;
+        let mut s = reference_s.clone();
+        s.sensors.accel_stuck_after_s = Some(onset);
+        let (cycles, _) = run_all(&s);
+        assert_frozen_from(
+            &decoded(&cycles, ACCEL_ID, "LongAccel"),
+            &decoded(&reference, ACCEL_ID, "LongAccel"),
+            onset,
+        );
+        assert_eq!(
+            frames_except(&cycles, ACCEL_ID),
+            frames_except(&reference, ACCEL_ID)
+        );
+        assert_eq!(truth(&cycles), truth(&reference));
+    }
+
+    #[test]
+    fn a_stuck_wheel_speed_repeats_its_last_sample_and_the_other_wheel_moves_on() {
+        let mut reference_s = builtin("four-wheel");
+        reference_s.max_duration_s = 8.0;
+        let (reference, _) = run_all(&reference_s);
+        let from_s = 5.2;
+        let mut s = reference_s.clone();
+        s.wheels
+            .iter_mut()
+            .find(|w| w.name == WheelPos::FL)
+            .unwrap()
+            .speed_stuck_after_s = Some(from_s);
+        let (cycles, _) = run_all(&s);
+        assert_frozen_from(
+            &decoded(&cycles, FRONT_ID, "WheelSpeed_FL"),
+            &decoded(&reference, FRONT_ID, "WheelSpeed_FL"),
+            from_s,
+        );
+        assert_eq!(
+            decoded(&cycles, FRONT_ID, "WheelSpeed_FR"),
+            decoded(&reference, FRONT_ID, "WheelSpeed_FR")
+        );
+        assert_eq!(
+            frames_except(&cycles, FRONT_ID),
+            frames_except(&reference, FRONT_ID)
+        );
+        assert_eq!(truth(&cycles), truth(&reference));
+    }
+
+    #[test]
+    fn stuck_from_zero_freezes_the_first_sample() {
+        let mut s = builtin("dry-asphalt");
+        s.max_duration_s = 1.0;
+        s.sensors.accel_stuck_after_s = Some(0.0);
+        let (cycles, _) = run_all(&s);
+        let a = decoded(&cycles, ACCEL_ID, "LongAccel");
+        assert_eq!(a.len(), 100);
+        assert!(a.iter().all(|x| x.1.to_bits() == a[0].1.to_bits()), "{a:?}");
+    }
+
+    #[test]
+    fn the_defaults_and_a_stuck_time_after_the_run_change_no_frame() {
+        for name in ["dry-asphalt", "four-wheel", "bus-faults"] {
+            let reference = builtin(name);
+            let (expected, _) = run_all(&reference);
+            let mut s = reference.clone();
+            s.sensors.accel_scale = 1.0;
+            s.sensors.accel_stuck_after_s = Some(s.max_duration_s + 1.0);
+            for w in &mut s.wheels {
+                w.speed_scale = 1.0;
+                w.speed_stuck_after_s = Some(s.max_duration_s + 1.0);
+            }
+            let (cycles, _) = run_all(&s);
+            assert_eq!(cycles, expected, "{name}");
         }
     }
 }
