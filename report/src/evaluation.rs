@@ -8,6 +8,11 @@
 //! `VehicleSpeed` is decoded whatever `VehicleSpeedValid` says, with the valid bit and
 //! `VehicleSpeedStdDev` beside it: the primary's RMSE covers every row with a value, and
 //! [`PrimaryStats`] adds max |error| while valid, the valid share and the 3σ coverage.
+//!
+//! The sensor fault bits of `EstimatorStatus` ([`FAULT_BITS`], issue 16) are decoded over the
+//! whole run, not only the braking phase (a scale fault is there from t = 0): [`FaultFlags`]
+//! keeps when each was set, and [`FaultFlags::isolation`] turns that into the latency from a
+//! fault's onset and whether a healthy sensor was flagged.
 
 use std::collections::BTreeMap;
 
@@ -17,6 +22,26 @@ use observer::paper::ErrorStats;
 
 /// What the outputs are compared on: one series per estimator.
 pub const ESTIMATORS: [&str; 5] = ["primary", "fuzzy", "linear", "nonlinear", "ekf"];
+
+/// The sensor fault bits of `EstimatorStatus`: the accelerometer, then the wheels FL, FR, RL,
+/// RR. [`OutputRow::faults`] and [`FaultFlags::set_us`] are indexed the same way.
+pub const FAULT_BITS: [&str; 5] = [
+    "AccelFault",
+    "WheelFault_FL",
+    "WheelFault_FR",
+    "WheelFault_RL",
+    "WheelFault_RR",
+];
+
+/// Index of the accelerometer's bit in [`FAULT_BITS`].
+pub const ACCEL_FAULT: usize = 0;
+
+/// Index in [`FAULT_BITS`] of the wheel `corner` (`"FL"`, `"FR"`, `"RL"`, `"RR"`).
+pub fn wheel_fault_bit(corner: &str) -> Option<usize> {
+    FAULT_BITS
+        .iter()
+        .position(|b| b.strip_prefix("WheelFault_") == Some(corner))
+}
 
 /// Errors reading the inputs.
 #[derive(Debug, thiserror::Error)]
@@ -61,6 +86,9 @@ pub struct OutputRow {
     pub nonlinear: Option<f64>,
     /// EkfSpeed.
     pub ekf: Option<f64>,
+    /// The [`FAULT_BITS`] of the EstimatorStatus frame at this timestamp (false when there is
+    /// no such frame, or the DBC lacks the signal: a daemon that does not set them yet).
+    pub faults: [bool; 5],
 }
 
 impl OutputRow {
@@ -90,6 +118,82 @@ pub struct Evaluation {
     pub rows: usize,
     /// The primary's validity and uncertainty over the same rows.
     pub primary: PrimaryStats,
+    /// When each sensor fault bit was set, over the whole run.
+    pub flags: FaultFlags,
+}
+
+/// When the daemon flagged each sensor ([`FAULT_BITS`]), on the logs' time base.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FaultFlags {
+    /// The run's t = 0, µs: one sensor period before the first truth row (sim-bus stamps its
+    /// first cycle one period after t = 0).
+    pub start_us: u64,
+    /// Per bit, the timestamps (µs, ascending) of the EstimatorStatus frames that set it.
+    pub set_us: [Vec<u64>; 5],
+}
+
+/// How the daemon isolated one injected fault (or, with none injected, whether it flagged
+/// anything).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Isolation {
+    /// Time from the fault's onset to the first frame at or after it with the faulty
+    /// sensor's bit set, s (None: never, or no fault).
+    pub latency_s: Option<f64>,
+    /// A healthy sensor was flagged: another sensor's bit was ever set, or the faulty
+    /// sensor's before the onset (it was healthy then). With no fault: any bit at all.
+    pub false_isolation: bool,
+    /// Per [`FAULT_BITS`] entry: set at least once.
+    pub flagged: [bool; 5],
+}
+
+impl Isolation {
+    /// Isolated within `bound_s` of the onset.
+    pub fn within(&self, bound_s: f64) -> bool {
+        self.latency_s.is_some_and(|l| l <= bound_s + 1e-9)
+    }
+}
+
+impl FaultFlags {
+    /// The isolation of a fault on sensor `faulty` (an index into [`FAULT_BITS`]; None: no
+    /// fault injected) that began `onset_s` seconds after the run's t = 0.
+    pub fn isolation(&self, faulty: Option<usize>, onset_s: f64) -> Isolation {
+        let onset_us = self
+            .start_us
+            .saturating_add((onset_s.max(0.0) * 1e6).round() as u64);
+        let flagged = std::array::from_fn(|i| !self.set_us[i].is_empty());
+        let latency_s = faulty
+            .and_then(|f| self.set_us.get(f))
+            .and_then(|set| set.iter().find(|t| **t >= onset_us))
+            .map(|t| (t - onset_us) as f64 * 1e-6);
+        let false_isolation = self.set_us.iter().enumerate().any(|(i, set)| {
+            if Some(i) == faulty {
+                set.first().is_some_and(|t| *t < onset_us)
+            } else {
+                !set.is_empty()
+            }
+        });
+        Isolation {
+            latency_s,
+            false_isolation,
+            flagged,
+        }
+    }
+
+    /// From decoded rows and the run's t = 0.
+    pub fn of(rows: &BTreeMap<u64, OutputRow>, start_us: u64) -> Self {
+        let mut flags = Self {
+            start_us,
+            ..Self::default()
+        };
+        for (us, row) in rows {
+            for (set, on) in flags.set_us.iter_mut().zip(row.faults) {
+                if on {
+                    set.push(*us);
+                }
+            }
+        }
+        flags
+    }
 }
 
 /// The primary `VehicleSpeed` over the braking phase: accuracy, validity and its own σ.
@@ -190,6 +294,8 @@ pub fn decode_outputs(
     let linear = find("LinearObserverSpeed")?;
     let nonlinear = find("NonlinearObserverSpeed")?;
     let ekf = find("EkfSpeed")?;
+    // Optional: a DBC from before issue 16 still scores, with every fault bit 0.
+    let fault_bits = FAULT_BITS.map(|name| db.lookup_signal(name).ok());
     let mut rows: BTreeMap<u64, OutputRow> = BTreeMap::new();
     for (i, line) in log.lines().enumerate() {
         if line.trim().is_empty() {
@@ -203,6 +309,12 @@ pub fn decode_outputs(
         let data = record.frame.data();
         let row = rows.entry(record.timestamp.as_micros()).or_default();
         let value = |r: dbc::SignalRef| db.signal(r).and_then(|s| s.decode(data).ok());
+        // EstimatorStatus; looked up by signal, wherever the DBC puts the bits.
+        for (bit, signal) in row.faults.iter_mut().zip(&fault_bits) {
+            if let Some(signal) = signal.filter(|s| s.message_id == id) {
+                *bit = value(signal) == Some(1.0);
+            }
+        }
         if id == speed.message_id {
             row.primary = value(speed);
             row.primary_valid = value(valid).map(|v| v == 1.0);
@@ -240,6 +352,16 @@ pub fn parse_truth(csv: &str) -> Result<Vec<(u64, f64, bool)>, EvaluationError> 
         .iter()
         .map(|r| (r.time_us(), r.vehicle_speed_mps, r.braking(1.0)))
         .collect())
+}
+
+/// The run's t = 0 on the truth's time base: sim-bus stamps cycle k at k sensor periods, so it
+/// is one period (the first rows' spacing) before the first row.
+fn run_start_us(truth: &[(u64, f64, bool)]) -> u64 {
+    match truth {
+        [first, second, ..] => first.0.saturating_sub(second.0.saturating_sub(first.0)),
+        [first] => first.0,
+        [] => 0,
+    }
 }
 
 /// Scores the outputs against the truth over the braking phase.
@@ -282,6 +404,7 @@ pub fn evaluate(db: &Database, truth_csv: &str, log: &str) -> Result<Evaluation,
         stats,
         rows: scored.len(),
         primary,
+        flags: FaultFlags::of(&outputs, run_start_us(&truth)),
     })
 }
 
@@ -345,6 +468,89 @@ mod tests {
         assert_eq!(s.rmse, None);
         assert_eq!(s.max_abs_valid, None);
         assert_eq!(s.coverage_3sigma(), None);
+    }
+
+    fn flags(start_us: u64, set_us: [&[u64]; 5]) -> FaultFlags {
+        FaultFlags {
+            start_us,
+            set_us: set_us.map(<[u64]>::to_vec),
+        }
+    }
+
+    #[test]
+    fn isolation_latency_runs_from_the_onset_to_the_first_flag_at_or_after_it() {
+        let t0 = 1_000_000;
+        // RL (bit 3) flagged 0.43 s and 0.44 s after a 5 s onset.
+        let f = flags(t0, [&[], &[], &[], &[t0 + 5_430_000, t0 + 5_440_000], &[]]);
+        let i = f.isolation(Some(3), 5.0);
+        assert!((i.latency_s.unwrap() - 0.43).abs() < 1e-9, "{i:?}");
+        assert!(!i.false_isolation);
+        assert_eq!(i.flagged, [false, false, false, true, false]);
+        assert!(i.within(0.5) && !i.within(0.4));
+        // Flagged exactly at the onset: latency 0.
+        let at = flags(t0, [&[t0 + 200_000], &[], &[], &[], &[]]);
+        assert_eq!(at.isolation(Some(ACCEL_FAULT), 0.2).latency_s, Some(0.0));
+        // The wrong bit: no latency, a false isolation.
+        let i = f.isolation(Some(1), 5.0);
+        assert_eq!(i.latency_s, None);
+        assert!(i.false_isolation && !i.within(10.0));
+        // Flagged before the onset, when the sensor was still healthy: false, and the latency
+        // is that of the first flag after the onset.
+        let early = flags(t0, [&[t0 + 1_000_000, t0 + 6_000_000], &[], &[], &[], &[]]);
+        let i = early.isolation(Some(ACCEL_FAULT), 5.0);
+        assert!(i.false_isolation);
+        assert!((i.latency_s.unwrap() - 1.0).abs() < 1e-9);
+        // Never flagged: no latency, nothing false.
+        let none = flags(t0, [&[], &[], &[], &[], &[]]);
+        let i = none.isolation(Some(ACCEL_FAULT), 0.0);
+        assert_eq!((i.latency_s, i.false_isolation), (None, false));
+        // No fault injected: any flag is false.
+        assert!(!none.isolation(None, 0.0).false_isolation);
+        assert!(f.isolation(None, 0.0).false_isolation);
+    }
+
+    #[test]
+    fn fault_bits_decode_from_estimator_status_and_time_from_the_run_start() {
+        let db = Database::builtin().unwrap();
+        let status = db.message_by_name("EstimatorStatus").unwrap();
+        let frame = |bits: &[&str]| {
+            let mut data = [0u8; 8];
+            for name in FAULT_BITS {
+                let on = bits.contains(&name);
+                let s = status.signal(name).unwrap();
+                s.encode(if on { 1.0 } else { 0.0 }, &mut data).unwrap();
+            }
+            data.iter().map(|b| format!("{b:02X}")).collect::<String>()
+        };
+        let log = format!(
+            "(1700000000.010000) vcan0 304#{}\n(1700000000.020000) vcan0 304#{}\n\
+             (1700000000.030000) vcan0 304#{}\n",
+            frame(&[]),
+            frame(&["AccelFault", "WheelFault_RR"]),
+            frame(&["WheelFault_FR"]),
+        );
+        let rows = decode_outputs(&db, &log).unwrap();
+        assert_eq!(rows[&1_700_000_000_010_000].faults, [false; 5]);
+        assert_eq!(
+            rows[&1_700_000_000_020_000].faults,
+            [true, false, false, false, true]
+        );
+        let truth = [
+            (1_700_000_000_010_000, 20.0, false),
+            (1_700_000_000_020_000, 20.0, false),
+        ];
+        let f = FaultFlags::of(&rows, run_start_us(&truth));
+        assert_eq!(f.start_us, 1_700_000_000_000_000);
+        assert_eq!(f.set_us[2], vec![1_700_000_000_030_000]);
+        assert_eq!(f.set_us[4], vec![1_700_000_000_020_000]);
+        let i = f.isolation(wheel_fault_bit("FR"), 0.025);
+        assert!((i.latency_s.unwrap() - 0.005).abs() < 1e-9);
+        assert!(
+            i.false_isolation,
+            "AccelFault and WheelFault_RR were set too"
+        );
+        assert_eq!(wheel_fault_bit("RL"), Some(3));
+        assert_eq!(wheel_fault_bit("XX"), None);
     }
 
     #[test]

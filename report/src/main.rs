@@ -1,6 +1,7 @@
 //! `report`: the paper's Section IV reproduced (`paper`), one daemon run scored against the
 //! simulator's truth (`evaluate`), and every built-in scenario over a sweep of seeds, through
-//! the real `sim-bus` and `estimatord` binaries (`sweep`).
+//! the real `sim-bus` and `estimatord` binaries (`sweep`), random stops (`montecarlo`), and
+//! sensor faults on both (`faults`, `montecarlo --fault`).
 
 use std::path::{Path, PathBuf};
 use std::process::Command as Process;
@@ -9,6 +10,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use observer::Surface;
 use report::evaluation::{ESTIMATORS, Evaluation, evaluate};
+use report::montecarlo::faults::SensorFault;
 use report::plot::{Series, line_chart};
 use report::reproduction::{SurfaceRun, run_surface, table};
 
@@ -52,6 +54,9 @@ enum Command {
     Sweep(SweepArgs),
     /// Random stops (issue 12) through estimatord design, sim-bus and estimatord replay.
     Montecarlo(MontecarloArgs),
+    /// Sensor faults (issue 16): every fault kind on the built-in scenarios and on a Monte
+    /// Carlo subset, each subject also run without the fault; one markdown table.
+    Faults(FaultsArgs),
 }
 
 fn main() -> Result<()> {
@@ -73,6 +78,7 @@ fn main() -> Result<()> {
         }
         Command::Sweep(args) => sweep(&args),
         Command::Montecarlo(args) => montecarlo(&args),
+        Command::Faults(args) => faults(&args),
     }
 }
 
@@ -331,28 +337,54 @@ struct MontecarloArgs {
     /// The daemon binary.
     #[arg(long, default_value = "target/release/estimatord")]
     estimatord: PathBuf,
+    /// Inject this sensor fault (issue 16; repeat for several): accel-reversed (accel_scale
+    /// −1), accel-scale (1.15), accel-stuck (frozen from the brake onset, 0.2 s if braked
+    /// from the first frame), wheel-scale-low (speed_scale 0.9 on one wheel),
+    /// wheel-scale-high (1.1), wheel-stuck (one wheel frozen from the brake onset). Every
+    /// stop is then also run without the fault, and the output is the faults table instead
+    /// of the summary.
+    #[arg(long = "fault", value_name = "KIND")]
+    faults: Vec<SensorFault>,
 }
 
-fn montecarlo(args: &MontecarloArgs) -> Result<()> {
-    use report::montecarlo::runner::{Tools, copy_inputs, run_all};
-    use report::montecarlo::{RunResult, generate, summary, worst};
-
-    std::fs::create_dir_all(&args.work)
-        .with_context(|| format!("creating {}", args.work.display()))?;
-    let tools = Tools {
-        sim_bus: args.sim_bus.clone(),
-        estimatord: args.estimatord.clone(),
-    };
-    for bin in [&tools.sim_bus, &tools.estimatord] {
+fn tools(sim_bus: &Path, estimatord: &Path) -> Result<report::montecarlo::runner::Tools> {
+    for bin in [sim_bus, estimatord] {
         anyhow::ensure!(
             bin.is_file(),
             "{} not found (cargo build --release -p sim-bus -p estimatord)",
             bin.display()
         );
     }
+    Ok(report::montecarlo::runner::Tools {
+        sim_bus: sim_bus.to_path_buf(),
+        estimatord: estimatord.to_path_buf(),
+    })
+}
+
+fn montecarlo(args: &MontecarloArgs) -> Result<()> {
+    use report::montecarlo::runner::{copy_inputs, run_all};
+    use report::montecarlo::{RunResult, generate, summary, worst};
+
+    std::fs::create_dir_all(&args.work)
+        .with_context(|| format!("creating {}", args.work.display()))?;
+    let tools = tools(&args.sim_bus, &args.estimatord)?;
     let stops: Vec<_> = (0..args.runs)
         .map(|i| generate(args.seed, i, args.realism))
         .collect();
+    if !args.faults.is_empty() {
+        use report::montecarlo::faults::Subject;
+        let subjects: Vec<Subject> = stops
+            .into_iter()
+            .map(|s| Subject::Stop(Box::new(s)))
+            .collect();
+        println!(
+            "# Sensor faults on {} Monte Carlo stops, seed {}{}\n",
+            args.runs,
+            args.seed,
+            if args.realism { ", realism" } else { "" }
+        );
+        return run_faults(&subjects, &args.faults, &tools, &args.work, args.jobs);
+    }
     let finished = std::sync::atomic::AtomicUsize::new(0);
     let total = stops.len();
     let records = run_all(&stops, &tools, &args.work, args.jobs, &|r| {
@@ -408,6 +440,126 @@ fn montecarlo(args: &MontecarloArgs) -> Result<()> {
          rejects is a generator bug",
         failed.len(),
         records.len()
+    );
+    Ok(())
+}
+
+#[derive(Debug, clap::Args)]
+struct FaultsArgs {
+    /// Only these fault kinds (repeatable; default all): accel-reversed, accel-scale,
+    /// accel-stuck, wheel-scale-low, wheel-scale-high, wheel-stuck.
+    #[arg(long = "fault", value_name = "KIND")]
+    faults: Vec<SensorFault>,
+    /// Daemon config for the built-in scenarios (its gains must exist).
+    #[arg(long, default_value = "report/eval.toml")]
+    config: PathBuf,
+    /// Only these scenarios, built-in names or files (default: all built-in).
+    #[arg(long = "scenario")]
+    scenarios: Vec<String>,
+    /// Built-in scenarios over noise seeds 1..=N.
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
+    /// Monte Carlo stops, each with its own design (0: none).
+    #[arg(long, default_value_t = 40)]
+    runs: u64,
+    /// Monte Carlo seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Monte Carlo stops with the realism keys.
+    #[arg(long)]
+    realism: bool,
+    /// Scratch directory: every run's scenario, config, logs and truth.
+    #[arg(long, default_value = "out/faults")]
+    work: PathBuf,
+    /// Subjects in parallel.
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// The simulator binary.
+    #[arg(long, default_value = "target/release/sim-bus")]
+    sim_bus: PathBuf,
+    /// The daemon binary.
+    #[arg(long, default_value = "target/release/estimatord")]
+    estimatord: PathBuf,
+}
+
+fn faults(args: &FaultsArgs) -> Result<()> {
+    use report::montecarlo::faults::Subject;
+    use report::montecarlo::generate;
+
+    let tools = tools(&args.sim_bus, &args.estimatord)?;
+    let kinds = if args.faults.is_empty() {
+        SensorFault::ALL.to_vec()
+    } else {
+        args.faults.clone()
+    };
+    let scenarios: Vec<String> = if args.scenarios.is_empty() {
+        sim_bus::BUILTIN
+            .iter()
+            .map(|(n, _)| (*n).to_owned())
+            .collect()
+    } else {
+        args.scenarios.clone()
+    };
+    let mut subjects: Vec<Subject> = Vec::new();
+    for scenario in &scenarios {
+        for seed in 1..=args.seeds {
+            subjects.push(Subject::Scenario {
+                scenario: scenario.clone(),
+                seed,
+                config: args.config.clone(),
+            });
+        }
+    }
+    subjects.extend(
+        (0..args.runs).map(|i| Subject::Stop(Box::new(generate(args.seed, i, args.realism)))),
+    );
+    println!(
+        "# Sensor faults: {} scenario(s) × seeds 1..={} with {}; {} Monte Carlo stops, seed {}{}\n",
+        scenarios.len(),
+        args.seeds,
+        args.config.display(),
+        args.runs,
+        args.seed,
+        if args.realism { ", realism" } else { "" }
+    );
+    run_faults(&subjects, &kinds, &tools, &args.work, args.jobs)
+}
+
+/// Runs `subjects` with and without each of `kinds`, prints the table, and fails if a run
+/// failed outside `estimatord design`.
+fn run_faults(
+    subjects: &[report::montecarlo::faults::Subject],
+    kinds: &[SensorFault],
+    tools: &report::montecarlo::runner::Tools,
+    work: &Path,
+    jobs: usize,
+) -> Result<()> {
+    use report::montecarlo::faults::{FaultResult, fault_table, run_subjects};
+
+    std::fs::create_dir_all(work).with_context(|| format!("creating {}", work.display()))?;
+    let finished = std::sync::atomic::AtomicUsize::new(0);
+    let total = subjects.len();
+    let runs = run_subjects(subjects, kinds, tools, work, jobs, &|runs| {
+        let n = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        let scored = runs
+            .iter()
+            .filter(|r| matches!(r.result, FaultResult::Scored(_)))
+            .count();
+        let name = runs.first().map_or("?", |r| r.name.as_str());
+        eprintln!(
+            "[{n}/{total}] {name}: {scored} of {} runs scored",
+            runs.len()
+        );
+    });
+    print!("{}", fault_table(&runs));
+    let failed = runs
+        .iter()
+        .filter(|r| matches!(r.result, FaultResult::Failed(_)))
+        .count();
+    anyhow::ensure!(
+        failed == 0,
+        "{failed} of {} runs failed outside the design (listed above)",
+        runs.len()
     );
     Ok(())
 }

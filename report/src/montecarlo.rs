@@ -6,7 +6,8 @@
 //! ChaCha8 stream (`seed`, stream `index`), so any run can be reproduced alone, without
 //! drawing the ones before it. Every value is rounded when drawn, so the [`Stop`] equals the
 //! TOML written from it. The processes (design, simulate, replay, score) are in [`runner`];
-//! the markdown summary is [`summary`].
+//! the markdown summary is [`summary`]. Sensor faults (issue 16, `--fault`) are injected into a
+//! stop with [`Stop::with_fault`] and tabled by [`faults`].
 //!
 //! Ranges (per corner, as the simulator's quarter vehicle: each wheel carries `mass_kg`):
 //!
@@ -40,7 +41,10 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::evaluation::{Evaluation, PrimaryStats};
 
+pub mod faults;
 pub mod runner;
+
+use faults::{Injection, SensorFault};
 
 /// The corners, in the simulator's and the daemon's order.
 pub const CORNERS: [&str; 4] = ["FL", "FR", "RL", "RR"];
@@ -264,7 +268,13 @@ pub struct Stop {
     pub realism: Option<Realism>,
     /// The design envelope's top speed, m/s (covers every speed the stop reaches).
     pub design_speed_max_mps: f64,
+    /// An injected sensor fault (issue 16; None as drawn, see [`Stop::with_fault`]).
+    pub fault: Option<Injection>,
 }
+
+/// The ChaCha stream a stop's faulty wheel is drawn from: its own stream plus 2^63, so the
+/// draw changes nothing in the stop (which uses stream `index`).
+const FAULT_STREAM: u64 = 1 << 63;
 
 fn round(x: f64, decimals: i32) -> f64 {
     let scale = 10f64.powi(decimals);
@@ -451,6 +461,7 @@ pub fn generate(seed: u64, index: u64, realism: bool) -> Stop {
         sensors,
         realism,
         design_speed_max_mps: (top_speed + 2.0).ceil().max(34.0),
+        fault: None,
     }
 }
 
@@ -477,9 +488,30 @@ impl Stop {
         self.peak_mu() >= HIGH_MU
     }
 
-    /// The scenario's name and the stem of its files.
+    /// The scenario's name and the stem of its files (with the fault's name after it).
     pub fn name(&self) -> String {
-        format!("mc-{}-{:04}", self.master_seed, self.index)
+        let base = format!("mc-{}-{:04}", self.master_seed, self.index);
+        match &self.fault {
+            Some(f) => format!("{base}-{}", f.kind.name()),
+            None => base,
+        }
+    }
+
+    /// The same stop with sensor fault `kind` injected (None: an accelerometer fault on a stop
+    /// without one). A wheel fault goes on a wheel drawn from the stop's own fault stream
+    /// ([`FAULT_STREAM`]), the same wheel for every wheel fault of the stop; a stuck fault
+    /// starts at the brake onset ([`Injection::new`]).
+    pub fn with_fault(&self, kind: SensorFault) -> Option<Stop> {
+        if kind.on_accel() && !self.sensors.send_accel {
+            return None;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(self.master_seed);
+        rng.set_stream(FAULT_STREAM | self.index);
+        let wheel = self.wheels.choose(&mut rng)?.name;
+        Some(Stop {
+            fault: Some(Injection::new(kind, wheel, self.brake_start_s, true)),
+            ..self.clone()
+        })
     }
 
     /// The roads, left side first for split-μ.
@@ -498,7 +530,7 @@ impl Stop {
     pub fn describe(&self) -> String {
         let wheels: Vec<&str> = self.wheels.iter().map(|w| w.name).collect();
         format!(
-            "{}, {}{}, μ {:.2}, v0 {:.1} m/s, {} {}, M {:.0} kg, J {:.2} kg·m², R {:.3} m, λ* {:.3}, {}{}{}",
+            "{}, {}{}, μ {:.2}, v0 {:.1} m/s, {} {}, M {:.0} kg, J {:.2} kg·m², R {:.3} m, λ* {:.3}, {}{}{}{}",
             self.family().name(),
             self.roads_label(),
             if self.split_mu { " (split-μ)" } else { "" },
@@ -527,6 +559,10 @@ impl Stop {
                     r.yaw_rate_radps,
                     if r.drive.is_some() { ", traction" } else { "" }
                 ),
+                None => String::new(),
+            },
+            match &self.fault {
+                Some(f) => format!(", fault {}", f.label()),
                 None => String::new(),
             }
         )
@@ -581,6 +617,13 @@ impl Stop {
         let _ = writeln!(s, "accel_noise_mps2 = {:?}", c.accel_noise_mps2);
         let _ = writeln!(s, "accel_bias_mps2 = {:?}", c.accel_bias_mps2);
         let _ = writeln!(s, "send_accel = {}", c.send_accel);
+        // Issue 16's pinned keys: an accelerometer fault in [sensors], a wheel's in its table.
+        let fault_key = self.fault.as_ref().map(Injection::key);
+        if let (Some(f), Some((key, value))) = (&self.fault, fault_key) {
+            if f.wheel.is_none() {
+                let _ = writeln!(s, "{key} = {value:?}");
+            }
+        }
         if let Some(r) = &self.realism {
             let _ = writeln!(s, "\n[motion]");
             let _ = writeln!(s, "yaw_rate_radps = {:?}", r.yaw_rate_radps);
@@ -603,6 +646,11 @@ impl Stop {
             }
             if w.driven {
                 let _ = writeln!(s, "driven = true");
+            }
+            if let (Some(f), Some((key, value))) = (&self.fault, fault_key) {
+                if f.wheel == Some(w.name) {
+                    let _ = writeln!(s, "{key} = {value:?}");
+                }
             }
         }
         if let Some(r) = &self.realism {

@@ -13,7 +13,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use super::{Outcome, RunRecord, RunResult, Stop};
-use crate::evaluation::evaluate;
+use crate::evaluation::{Evaluation, evaluate};
 
 /// The binaries a run uses.
 #[derive(Debug, Clone)]
@@ -44,7 +44,11 @@ pub struct RunFiles {
 impl RunFiles {
     /// The files of `stop` in `dir`.
     pub fn new(dir: &Path, stop: &Stop) -> Self {
-        let name = stop.name();
+        Self::named(dir, &stop.name())
+    }
+
+    /// The files of run `name` in `dir`.
+    pub fn named(dir: &Path, name: &str) -> Self {
         let file = |suffix: &str| dir.join(format!("{name}{suffix}"));
         Self {
             scenario: file(".toml"),
@@ -108,26 +112,45 @@ fn run_in(stop: &Stop, tools: &Tools, dir: &Path) -> RunResult {
     if let Err(e) = written {
         return RunResult::Failed(format!("writing the run's files in {}: {e}", dir.display()));
     }
-    if let Err(e) = run(Command::new(&tools.estimatord)
+    if let Err(e) = design(tools, &files) {
+        return RunResult::DesignFailed(e);
+    }
+    match simulate_and_score(tools, &files, None) {
+        Ok(eval) => RunResult::Scored(Outcome::from_evaluation(&eval)),
+        Err(e) => RunResult::Failed(e),
+    }
+}
+
+/// `estimatord design` of `files.config` into `files.gains`; Err(what it said).
+pub fn design(tools: &Tools, files: &RunFiles) -> Result<(), String> {
+    run(Command::new(&tools.estimatord)
         .arg("design")
         .arg("--config")
         .arg(&files.config)
         .arg("--output")
         .arg(&files.gains))
-    {
-        return RunResult::DesignFailed(e);
-    }
-    if let Err(e) = run(Command::new(&tools.sim_bus)
-        .args(["run", "--scenario"])
+}
+
+/// `sim-bus run` of `files.scenario` (with `--seed` when given), `estimatord replay` of its
+/// log with `files.config`, and the output scored against the truth. Err says which step
+/// failed and why.
+pub fn simulate_and_score(
+    tools: &Tools,
+    files: &RunFiles,
+    seed: Option<u64>,
+) -> Result<Evaluation, String> {
+    let mut sim = Command::new(&tools.sim_bus);
+    sim.args(["run", "--scenario"])
         .arg(&files.scenario)
         .arg("--bus")
         .arg(format!("log:{}", files.bus_log.display()))
         .arg("--truth")
-        .arg(&files.truth))
-    {
-        return RunResult::Failed(format!("sim-bus rejected or failed the scenario: {e}"));
+        .arg(&files.truth);
+    if let Some(seed) = seed {
+        sim.arg("--seed").arg(seed.to_string());
     }
-    if let Err(e) = run(Command::new(&tools.estimatord)
+    run(&mut sim).map_err(|e| format!("sim-bus rejected or failed the scenario: {e}"))?;
+    run(Command::new(&tools.estimatord)
         .arg("replay")
         .arg("--config")
         .arg(&files.config)
@@ -135,21 +158,40 @@ fn run_in(stop: &Stop, tools: &Tools, dir: &Path) -> RunResult {
         .arg(&files.bus_log)
         .arg("--output")
         .arg(&files.output))
-    {
-        return RunResult::Failed(format!("estimatord replay: {e}"));
-    }
+    .map_err(|e| format!("estimatord replay: {e}"))?;
     let read = |p: &Path| std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()));
-    let scored = dbc::Database::builtin()
+    dbc::Database::builtin()
         .map_err(|e| e.to_string())
         .and_then(|db| {
-            let eval = evaluate(&db, &read(&files.truth)?, &read(&files.output)?)
-                .map_err(|e| e.to_string())?;
-            Ok(Outcome::from_evaluation(&eval))
-        });
-    match scored {
-        Ok(o) => RunResult::Scored(o),
-        Err(e) => RunResult::Failed(format!("scoring: {e}")),
-    }
+            evaluate(&db, &read(&files.truth)?, &read(&files.output)?).map_err(|e| e.to_string())
+        })
+        .map_err(|e| format!("scoring: {e}"))
+}
+
+/// `f` on every item on `jobs` threads (at least one); the results come back in the items'
+/// order (None only if a worker thread died).
+pub fn parallel_map<T: Sync, R: Send>(
+    items: &[T],
+    jobs: usize,
+    f: &(dyn Fn(&T) -> R + Sync),
+) -> Vec<Option<R>> {
+    let next = AtomicUsize::new(0);
+    let done: Mutex<Vec<Option<R>>> = Mutex::new(items.iter().map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(item) = items.get(i) else { break };
+                    let result = f(item);
+                    if let Ok(mut d) = done.lock() {
+                        d[i] = Some(result);
+                    }
+                }
+            });
+        }
+    });
+    done.into_inner().unwrap_or_default()
 }
 
 /// Runs every stop on `jobs` threads (at least one); the records come back in the stops'
