@@ -492,6 +492,12 @@ impl SpeedFusion {
                     } else {
                         0.0
                     };
+                    // One wheel holding v̂ up sample after sample, by more than v̂'s 3σ in all:
+                    // v̂ falls below it faster than σ allows (the wheel is stuck or reads
+                    // high, or the accelerometer overreads). Not to be trusted until it ends.
+                    if *run > BOUND_SIGMAS * before.1.sqrt() {
+                        self.last_inconsistent_s = Some(self.time_s);
+                    }
                 }
                 if lifted {
                     let step = self.filter.speed() - before.0;

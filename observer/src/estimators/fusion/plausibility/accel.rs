@@ -28,6 +28,9 @@ pub(super) struct WheelsView {
     /// The mean of the current wheels' own trends, m/s² (averaged, the ABS cycles of the
     /// wheels partly cancel).
     pub mean_trend_mps2: Option<f64>,
+    /// The least deceleration among the current wheels' own trends, m/s² (a wheel spinning
+    /// down from wheelspin decelerates while the body does not; the undriven ones do not).
+    pub max_trend_mps2: Option<f64>,
     /// Whether every current wheel is braked.
     pub all_braked: bool,
     /// The median calibrated speed of the current wheels, when every one of them rolls free.
@@ -111,6 +114,8 @@ pub(super) struct AccelCheck {
     speed_slope: ExpSlope,
     /// How long both slopes have been fed, s.
     smoothed_for_s: f64,
+    /// When the last sample came.
+    last_time_s: Option<f64>,
     regression: Regression,
     agree_since_s: Option<f64>,
     pub fault: Option<AccelFault>,
@@ -155,7 +160,7 @@ impl AccelCheck {
             )
             .is_some_and(|(moved, span)| (forward - moved / span).abs() > s.stuck_rate_mps2);
         let braking_hard = view
-            .mean_trend_mps2
+            .max_trend_mps2
             .is_some_and(|t| t < -s.braked_decel_mps2);
         // Braked and decelerating, yet read forward: a CUSUM of the reading beyond a slack,
         // suspected at once, isolated once it sums to `forward_evidence_mps`. A hard stop's
@@ -182,7 +187,12 @@ impl AccelCheck {
                 || view
                     .mean_trend_mps2
                     .is_some_and(|t| (forward - t).abs() > s.stuck_rate_mps2));
-        self.learn_scale(s, dt_s, accel_mps2, view);
+        // A gap in the samples (a lossy bus) leaves the integral short of the motion the
+        // wheels saw in it: the smoothing starts again after one.
+        let gap = self.last_time_s.is_some_and(|t| time_s - t > s.accel_gap_s);
+        self.last_time_s = Some(time_s);
+        let none = WheelsView::default();
+        self.learn_scale(s, dt_s, accel_mps2, if gap { &none } else { view });
         let scale = self.scale(s);
         let tolerance = s.accel_scale_tolerance;
         let scale_fault = scale.and_then(|e| {

@@ -171,18 +171,24 @@ impl Plausibility {
         let mut speeds = [0.0; 4];
         let mut count = 0;
         let mut all_released = true;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for (_, w) in self.current(time_s).filter(|(i, _)| *i != index) {
             if let (Some(v), Some(slot)) = (w.speed_mps, speeds.get_mut(count)) {
                 *slot = v;
                 count += 1;
                 all_released &= w.released;
+                (lo, hi) = (lo.min(v), hi.max(v));
             }
         }
         let median_mps = median(speeds.get_mut(..count).unwrap_or_default());
+        // The others must agree among themselves to be a consensus: two driven wheels
+        // spinning against two rolling ones leave no majority to judge by.
+        let agree = count > 0 && hi <= lo * (self.settings.wheel_fault_ratio).exp();
         Others {
             median_mps,
             count,
             all_released,
+            agree,
             motion_mps: median_mps,
         }
     }
@@ -193,6 +199,7 @@ impl Plausibility {
         let mut all_released = true;
         let mut all_braked = true;
         let mut trend_sum = 0.0;
+        let mut max_trend = f64::NEG_INFINITY;
         let mut trends_known = true;
         for (_, w) in self.current(time_s) {
             if let (Some(v), Some(slot)) = (w.speed_mps, speeds.get_mut(count)) {
@@ -201,7 +208,10 @@ impl Plausibility {
                 all_released &= w.released;
                 all_braked &= !w.released;
                 match w.trend.slope() {
-                    Some(t) => trend_sum += t,
+                    Some(t) => {
+                        trend_sum += t;
+                        max_trend = max_trend.max(t);
+                    }
                     None => trends_known = false,
                 }
             }
@@ -214,6 +224,7 @@ impl Plausibility {
             .reduce(f64::max);
         WheelsView {
             mean_trend_mps2: (trends_known && count > 0).then(|| trend_sum / count as f64),
+            max_trend_mps2: (trends_known && count > 0).then_some(max_trend),
             all_braked: all_braked && count > 0,
             free_median_mps: if all_released {
                 median(speeds.get_mut(..count).unwrap_or_default())

@@ -42,6 +42,9 @@ pub struct PlausibilitySettings {
     pub forward_slack_mps2: f64,
     /// ... by this much summed over time (a CUSUM), m/s, isolates the accelerometer.
     pub forward_evidence_mps: f64,
+    /// Scale check: a silence of the accelerometer longer than this, s, restarts the
+    /// smoothing (its integral missed the motion in the gap).
+    pub accel_gap_s: f64,
     /// Scale check: memory of the smoothed derivatives compared, s.
     pub accel_slope_tau_s: f64,
     /// Scale check: memory of the regression of the accelerometer on the wheels, s.
@@ -71,6 +74,7 @@ impl Default for PlausibilitySettings {
             braked_decel_mps2: 2.0,
             forward_slack_mps2: 0.3,
             forward_evidence_mps: 0.08,
+            accel_gap_s: 0.05,
             accel_slope_tau_s: 0.5,
             accel_cal_tau_s: 10.0,
             accel_cal_min_excitation_mps2: 0.5,
@@ -110,6 +114,7 @@ impl PlausibilitySettings {
             ("braked_decel_mps2", self.braked_decel_mps2),
             ("forward_slack_mps2", self.forward_slack_mps2),
             ("forward_evidence_mps", self.forward_evidence_mps),
+            ("accel_gap_s", self.accel_gap_s),
             ("accel_slope_tau_s", self.accel_slope_tau_s),
             ("accel_cal_tau_s", self.accel_cal_tau_s),
             (

@@ -24,6 +24,8 @@ pub(super) struct Others {
     pub count: usize,
     /// Whether each of them rolls free (unbraked).
     pub all_released: bool,
+    /// Whether they agree among themselves within `wheel_fault_ratio` (a consensus).
+    pub agree: bool,
     /// Something that moves with the vehicle's speed (the accelerometer's integral, or the
     /// others' median), m/s: a stuck reading stands still while it moves.
     pub motion_mps: Option<f64>,
@@ -42,7 +44,11 @@ pub(super) struct WheelCheck {
     /// ln of this wheel's rolling radius relative to the others'.
     log_radius: f64,
     frozen: Frozen,
-    disagree_since_s: Option<f64>,
+    /// Time spent disagreeing over the comparable readings since the last agreeing one, s
+    /// (a reading that cannot be compared, braked or alone, neither adds nor resets).
+    disagree_s: f64,
+    /// Time spent agreeing over the comparable readings while isolated, s.
+    agree_s: f64,
     agree_since_s: Option<f64>,
     pub fault: Option<WheelFault>,
 }
@@ -83,6 +89,7 @@ impl WheelCheck {
                 .is_some();
         let comparable = released
             && others.all_released
+            && others.agree
             && others.count >= 2
             && others
                 .median_mps
@@ -96,7 +103,7 @@ impl WheelCheck {
                 self.fault = Some(WheelFault::Stuck);
                 self.agree_since_s = None;
             }
-            None => self.check_ratio(s, time_s, dt, log_ratio),
+            None => self.check_ratio(s, dt, log_ratio),
             // Alive again once it has kept changing (not frozen anew) for `readmit_after_s`.
             Some(WheelFault::Stuck) => {
                 if stuck {
@@ -110,14 +117,14 @@ impl WheelCheck {
             }
             Some(WheelFault::Ratio) => match log_ratio {
                 Some(r) if (r - self.log_radius).abs() < 0.5 * s.wheel_fault_ratio => {
-                    let since = *self.agree_since_s.get_or_insert(time_s);
-                    if time_s - since >= s.readmit_after_s {
+                    self.agree_s += dt;
+                    if self.agree_s >= s.readmit_after_s {
                         self.readmit();
                     }
                 }
                 // Braked, or no others to compare with: it stays out until it is seen to agree.
                 None => {}
-                Some(_) => self.agree_since_s = None,
+                Some(_) => self.agree_s = 0.0,
             },
         }
         let speed = raw_mps * (-self.log_radius).exp();
@@ -125,25 +132,18 @@ impl WheelCheck {
         speed
     }
 
-    fn check_ratio(
-        &mut self,
-        s: &PlausibilitySettings,
-        time_s: f64,
-        dt: f64,
-        log_ratio: Option<f64>,
-    ) {
+    fn check_ratio(&mut self, s: &PlausibilitySettings, dt: f64, log_ratio: Option<f64>) {
         let Some(r) = log_ratio else {
-            self.disagree_since_s = None;
             return;
         };
         if (r - self.log_radius).abs() > s.wheel_fault_ratio {
-            let since = *self.disagree_since_s.get_or_insert(time_s);
-            if time_s - since >= s.wheel_isolate_after_s {
+            self.disagree_s += dt;
+            if self.disagree_s >= s.wheel_isolate_after_s {
                 self.fault = Some(WheelFault::Ratio);
-                self.agree_since_s = None;
+                self.agree_s = 0.0;
             }
         } else {
-            self.disagree_since_s = None;
+            self.disagree_s = 0.0;
             // Learn the radius slowly (cornering averages out), within what a tyre explains.
             let k = (dt / s.radius_cal_tau_s).min(1.0);
             self.log_radius = (self.log_radius + k * (r - self.log_radius))
@@ -154,6 +154,7 @@ impl WheelCheck {
     fn readmit(&mut self) {
         self.fault = None;
         self.agree_since_s = None;
-        self.disagree_since_s = None;
+        self.agree_s = 0.0;
+        self.disagree_s = 0.0;
     }
 }
