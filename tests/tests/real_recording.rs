@@ -139,9 +139,9 @@ fn run(inputs: &[Input], accel_scale: Option<f64>) -> Outcome {
                     n += 1;
                     // Where the wheels spread by more than 2 % (a tight turn, the front
                     // wheels' traction slip) their median is no reference for the body.
-                    let (lo, hi) = speeds
-                        .iter()
-                        .fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+                    let (lo, hi) = speeds.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| {
+                        (lo.min(v), hi.max(v))
+                    });
                     let agree = hi - lo <= 0.02 * wheel_median(speeds);
                     if e.valid {
                         valid += 1;
@@ -184,7 +184,9 @@ fn a_reversed_accelerometer_on_a_real_car_is_found_out_and_left_out() {
     eprintln!("without accelerometer:  {without:?}");
 
     // As the DBC says: the scale regression on the free-rolling wheels finds the sign.
-    let (at_s, fault) = as_mapped.accel_isolated.expect("the reversed accelerometer isolated");
+    let (at_s, fault) = as_mapped
+        .accel_isolated
+        .expect("the reversed accelerometer isolated");
     assert_eq!(fault, AccelFault::Sign);
     assert!(at_s < 5.0, "isolated after {at_s} s");
     assert!(as_mapped.estimated_scale.is_some_and(|k| k < -0.5));

@@ -75,27 +75,37 @@ impl Regression {
         self.span_s = (self.span_s + dt).min(tau_s);
     }
 
-    /// The scale, once the wheels' derivative has varied by `min_excitation` (1σ) and the
-    /// regression spans at least 4 of the smoothing's memories.
-    fn estimate(&self, min_excitation: f64, slope_tau_s: f64) -> Option<ScaleEstimate> {
-        if self.n < 3.0 {
-            return None;
-        }
-        let (md, ma) = (self.d / self.n, self.a / self.n);
-        let var_d = self.dd / self.n - md * md;
-        let cov = self.da / self.n - md * ma;
-        let var_a = self.aa / self.n - ma * ma;
-        // The smoothed samples are correlated over the smoothing's memory.
+    /// The scale and offset of `a = scale·d + offset`, by least squares with a prior on the
+    /// offset (0 ± `offset_prior`: mounting tilt, grade and bias are bounded), so a steady
+    /// acceleration already tells a sign: a reading of −1.6 m/s² while the wheels gain
+    /// 1.8 m/s² would need an offset of −3.4. `residual_std` is the scatter of one smoothed
+    /// pair; the pairs are correlated over the smoothing's memory `slope_tau_s`. `None` until
+    /// the regression spans 4 memories.
+    fn estimate(
+        &self,
+        residual_std: f64,
+        offset_prior: f64,
+        slope_tau_s: f64,
+    ) -> Option<ScaleEstimate> {
         let independent = self.span_s / slope_tau_s;
-        if var_d < min_excitation * min_excitation || independent < 4.0 {
+        if self.n < 3.0 || independent < 4.0 {
             return None;
         }
-        let scale = cov / var_d;
-        let residual = (var_a - scale * cov).max(0.0);
+        // Each pair weighs as 1/(n/independent) of an independent one, in units of 1/σ_r².
+        let c = independent / self.n;
+        let prior = (residual_std / offset_prior).powi(2);
+        let (m00, m01, m11) = (c * self.dd, c * self.d, c * self.n + prior);
+        let (b0, b1) = (c * self.da, c * self.a);
+        let det = m00 * m11 - m01 * m01;
+        if !(det.is_finite() && det > 1e-12) {
+            return None;
+        }
+        let scale = (m11 * b0 - m01 * b1) / det;
+        let offset = (m00 * b1 - m01 * b0) / det;
         Some(ScaleEstimate {
             scale,
-            scale_std: (residual / (independent * var_d)).sqrt(),
-            offset_mps2: ma - scale * md,
+            scale_std: residual_std * (m11 / det).sqrt(),
+            offset_mps2: offset,
         })
     }
 }
@@ -128,8 +138,11 @@ pub(super) struct AccelCheck {
 impl AccelCheck {
     /// The latest scale estimate, if the drive so far has shown one.
     pub fn scale(&self, s: &PlausibilitySettings) -> Option<ScaleEstimate> {
-        self.regression
-            .estimate(s.accel_cal_min_excitation_mps2, s.accel_slope_tau_s)
+        self.regression.estimate(
+            s.accel_cal_residual_std_mps2,
+            s.accel_offset_prior_mps2,
+            s.accel_slope_tau_s,
+        )
     }
 
     /// Takes a sample `accel_mps2` over `dt_s` (the filter's bias estimate `bias_mps2`).
@@ -196,9 +209,10 @@ impl AccelCheck {
         let scale = self.scale(s);
         let tolerance = s.accel_scale_tolerance;
         let scale_fault = scale.and_then(|e| {
-            if e.scale + 3.0 * e.scale_std < 0.0 {
+            let off = (e.scale - 1.0).abs() - 3.0 * e.scale_std > tolerance;
+            if e.scale + 3.0 * e.scale_std < 0.0 || (off && e.scale < 0.0) {
                 Some(AccelFault::Sign)
-            } else if (e.scale - 1.0).abs() - 3.0 * e.scale_std > tolerance {
+            } else if off {
                 Some(AccelFault::Scale)
             } else {
                 None

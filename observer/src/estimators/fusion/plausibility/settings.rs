@@ -49,9 +49,12 @@ pub struct PlausibilitySettings {
     pub accel_slope_tau_s: f64,
     /// Scale check: memory of the regression of the accelerometer on the wheels, s.
     pub accel_cal_tau_s: f64,
-    /// Scale check: spread of the wheels' deceleration (1σ) needed before a scale is
-    /// estimated, m/s² (at constant speed the scale is unobservable).
-    pub accel_cal_min_excitation_mps2: f64,
+    /// Scale check: scatter of the smoothed reading about `scale·d + offset`, m/s² (noise,
+    /// pitch, traction slip), 1σ.
+    pub accel_cal_residual_std_mps2: f64,
+    /// Scale check: prior on the reading's offset (mounting tilt, grade, bias), m/s², 1σ. At
+    /// a constant speed the scale stays unknown (its σ says so).
+    pub accel_offset_prior_mps2: f64,
     /// Scale check: a scale further from 1 than this, with its 3σ inside, is a fault.
     pub accel_scale_tolerance: f64,
 }
@@ -77,7 +80,8 @@ impl Default for PlausibilitySettings {
             accel_gap_s: 0.05,
             accel_slope_tau_s: 0.5,
             accel_cal_tau_s: 10.0,
-            accel_cal_min_excitation_mps2: 0.5,
+            accel_cal_residual_std_mps2: 0.3,
+            accel_offset_prior_mps2: 0.5,
             accel_scale_tolerance: 0.1,
         }
     }
@@ -118,9 +122,10 @@ impl PlausibilitySettings {
             ("accel_slope_tau_s", self.accel_slope_tau_s),
             ("accel_cal_tau_s", self.accel_cal_tau_s),
             (
-                "accel_cal_min_excitation_mps2",
-                self.accel_cal_min_excitation_mps2,
+                "accel_cal_residual_std_mps2",
+                self.accel_cal_residual_std_mps2,
             ),
+            ("accel_offset_prior_mps2", self.accel_offset_prior_mps2),
             ("accel_scale_tolerance", self.accel_scale_tolerance),
         ];
         for (name, value) in positive {
