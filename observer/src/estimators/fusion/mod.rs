@@ -320,10 +320,15 @@ impl SpeedFusion {
         if let Some(a) = accel {
             let bias = self.filter.bias();
             if let Some(suspect_mps) = self.plausibility.observe_accel(self.time_s, dt, a, bias) {
-                // It carried v̂ while it was suspected: v̂ may be wrong by that much.
+                // It carried v̂ while it was suspected: v̂ may be wrong by that much, and what
+                // was fitted or learnt on its integral (held slips, its bias) is not known.
                 self.filter.widen_speed(suspect_mps * suspect_mps);
+                self.filter.widen_bias(s.initial_bias_std_mps2.powi(2));
                 self.last_inconsistent_s = Some(self.time_s);
                 self.last_accel = None;
+                for wheel in &mut self.wheels {
+                    wheel.restart_fit();
+                }
             }
             if self.plausibility.accel_suspected() {
                 self.last_inconsistent_s = Some(self.time_s);
@@ -345,6 +350,8 @@ impl SpeedFusion {
                 accel = None;
                 // Its last value is not to be held either.
                 self.last_accel = None;
+            } else if self.plausibility.accel_reversed() {
+                accel = Some(-a);
             }
         }
         self.has_accel = accel.is_some();

@@ -20,6 +20,9 @@ pub enum AccelFault {
     Scale,
     /// Its reading repeats one value while the wheels' speed moves.
     Stuck,
+    /// It reads backwards (a sign fault that the reading turned round explains): used with its
+    /// sign turned. The mounting belongs in the config (`[accel] scale = -1.0`).
+    Reversed,
 }
 
 /// What the wheels say at the time of an accelerometer sample.
@@ -131,6 +134,8 @@ pub(super) struct AccelCheck {
     pub fault: Option<AccelFault>,
     /// The latest sample contradicted the wheels (not yet for long enough to isolate).
     pub suspected: bool,
+    /// Sign fault: how long the reading turned round has read what the braked wheels do, s.
+    reversal_agree_s: f64,
     /// The latest sample repeats the one before, and the wheels' trend disagrees with it.
     pub repeat_contradicted: bool,
 }
@@ -152,11 +157,18 @@ impl AccelCheck {
         s: &PlausibilitySettings,
         time_s: f64,
         dt_s: f64,
-        accel_mps2: f64,
+        reading_mps2: f64,
         bias_mps2: f64,
         view: &WheelsView,
     ) -> Option<f64> {
         let before = self.fault;
+        let was_reversed = self.reversed();
+        // Once found reversed, every check runs on the reading turned round.
+        let accel_mps2 = if was_reversed {
+            -reading_mps2
+        } else {
+            reading_mps2
+        };
         let forward = accel_mps2 - bias_mps2;
         self.frozen
             .observe(time_s, accel_mps2, view.fastest_mps, s.stuck_settle_s);
@@ -221,7 +233,7 @@ impl AccelCheck {
         let scale_agrees =
             scale.is_some_and(|e| (e.scale - 1.0).abs() + 3.0 * e.scale_std < tolerance);
         match self.fault {
-            None => {
+            None | Some(AccelFault::Reversed) => {
                 if reads_forward {
                     self.fault = Some(AccelFault::Sign);
                 }
@@ -231,12 +243,37 @@ impl AccelCheck {
                 } else if let Some(fault) = scale_fault {
                     self.fault.get_or_insert(fault);
                 }
+                if was_reversed && self.fault == Some(AccelFault::Sign) {
+                    // Wrong the other way round too: left out.
+                    self.reversal_agree_s = 0.0;
+                }
             }
             Some(AccelFault::Stuck) => {
                 if stuck {
                     self.agree_since_s = None;
                 } else if self.frozen.changed() || self.agree_since_s.is_some() {
                     self.readmit_after(s, time_s);
+                }
+            }
+            Some(AccelFault::Sign) if !was_reversed => {
+                // Turned round, does it read what the braked wheels do, for a while? Then it is
+                // mounted backwards, and of use again; else (stuck forward) it stays out.
+                let turned = -accel_mps2 - bias_mps2;
+                if view.all_braked && decelerating {
+                    let explained = view
+                        .mean_trend_mps2
+                        .is_some_and(|t| (turned - t).abs() < s.stuck_rate_mps2);
+                    self.reversal_agree_s = if explained {
+                        self.reversal_agree_s + dt_s
+                    } else {
+                        0.0
+                    };
+                }
+                let regression_reversed = scale.is_some_and(|e| {
+                    (e.scale + 1.0).abs() + 3.0 * e.scale_std < s.accel_scale_tolerance
+                });
+                if self.reversal_agree_s >= s.readmit_after_s || regression_reversed {
+                    self.reverse();
                 }
             }
             Some(AccelFault::Sign | AccelFault::Scale) => {
@@ -250,7 +287,36 @@ impl AccelCheck {
                 }
             }
         }
-        (before.is_none() && self.fault.is_some()).then_some(self.suspect_mps)
+        let newly = self.fault.is_some() && self.fault != before;
+        let suspect = self.suspect_mps;
+        if newly {
+            self.suspect_mps = 0.0;
+        }
+        newly.then_some(suspect)
+    }
+
+    /// From now on the reading is turned round; what was learnt of it so far was learnt
+    /// backwards.
+    fn reverse(&mut self) {
+        self.fault = Some(AccelFault::Reversed);
+        self.regression = Regression::default();
+        self.accel_slope.clear();
+        self.speed_slope.clear();
+        self.integral_mps = 0.0;
+        self.smoothed_for_s = 0.0;
+        self.forward_evidence_mps = 0.0;
+        self.reversal_agree_s = 0.0;
+        self.agree_since_s = None;
+    }
+
+    /// Whether the reading is turned round before use.
+    pub fn reversed(&self) -> bool {
+        self.fault == Some(AccelFault::Reversed)
+    }
+
+    /// Whether the accelerometer is left out.
+    pub fn isolated(&self) -> bool {
+        self.fault.is_some() && !self.reversed()
     }
 
     fn readmit_after(&mut self, s: &PlausibilitySettings, time_s: f64) {

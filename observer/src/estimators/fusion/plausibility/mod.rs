@@ -82,7 +82,12 @@ impl Plausibility {
     }
 
     pub fn accel_isolated(&self) -> bool {
-        self.accel.fault.is_some()
+        self.accel.isolated()
+    }
+
+    /// Whether the accelerometer is found to read backwards (used with its sign turned).
+    pub fn accel_reversed(&self) -> bool {
+        self.accel.reversed()
     }
 
     /// Whether the latest accelerometer sample repeats the one before while the wheels'
@@ -274,6 +279,8 @@ mod tests {
         /// First time the faults (any) were set, s.
         isolated_at: Option<f64>,
         faults_seen: SensorFaults,
+        /// The faults at the end of the run.
+        faults_at_end: SensorFaults,
         valid_share: f64,
     }
 
@@ -354,6 +361,7 @@ mod tests {
             max_valid_error: worst,
             isolated_at,
             faults_seen: seen,
+            faults_at_end: f.faults(),
             valid_share: f64::from(valid) / f64::from(steps),
         }
     }
@@ -372,9 +380,11 @@ mod tests {
     }
 
     #[test]
-    fn a_reversed_accelerometer_is_isolated_at_the_brake_onset() {
+    fn a_reversed_accelerometer_is_isolated_at_the_brake_onset_then_used_turned_round() {
         let r = run(Fault::AccelScale(-1.0), 2.0, 4);
         assert_eq!(r.faults_seen.accel, Some(AccelFault::Sign));
+        // Turned round it reads what the braked wheels do: mounted backwards, used again.
+        assert_eq!(r.faults_at_end.accel, Some(AccelFault::Reversed));
         let at = r.isolated_at.expect("isolated");
         assert!((2.0..2.5).contains(&at), "isolated at {at}");
         assert!(r.max_valid_error <= 0.5, "{}", r.max_valid_error);
