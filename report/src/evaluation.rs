@@ -12,7 +12,9 @@
 //! The sensor fault bits of `EstimatorStatus` ([`FAULT_BITS`], issue 16) are decoded over the
 //! whole run, not only the braking phase (a scale fault is there from t = 0): [`FaultFlags`]
 //! keeps when each was set, and [`FaultFlags::isolation`] turns that into the latency from a
-//! fault's onset and whether a healthy sensor was flagged.
+//! fault's onset and whether a healthy sensor was flagged. The whole run's truth, with the true
+//! acceleration differenced from the speed, is kept too ([`Evaluation::run_truth`]): a scale
+//! or sign error of the accelerometer only shows once the vehicle accelerates or brakes.
 
 use std::collections::BTreeMap;
 
@@ -120,6 +122,49 @@ pub struct Evaluation {
     pub primary: PrimaryStats,
     /// When each sensor fault bit was set, over the whole run.
     pub flags: FaultFlags,
+    /// Every truth row of the run (not only the braking phase), on the run's own clock: where
+    /// a fault's onset is looked for ([`crate::montecarlo::faults::Injection::onset`]).
+    pub run_truth: Vec<TruthSample>,
+}
+
+/// One truth row on the run's clock, with the true acceleration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthSample {
+    /// Seconds since the run's t = 0 ([`FaultFlags::start_us`]).
+    pub t_s: f64,
+    /// True vehicle speed, m/s.
+    pub speed_mps: f64,
+    /// True longitudinal acceleration, m/s²: the truth CSV has no acceleration column, so the
+    /// vehicle speed differenced over ±1 sample (one-sided at the first and last row).
+    pub accel_mps2: f64,
+    /// A true brake torque above 1 N·m on any wheel.
+    pub braking: bool,
+}
+
+/// `truth` (timestamp µs, speed, braking; see [`parse_truth`]) on the clock of a run that
+/// starts at `start_us`, with the speed differenced into the true acceleration.
+pub fn truth_samples(truth: &[(u64, f64, bool)], start_us: u64) -> Vec<TruthSample> {
+    let secs = |us: u64| (us as f64 - start_us as f64) * 1e-6;
+    (0..truth.len())
+        .map(|i| {
+            let (before, after) = (
+                truth[i.saturating_sub(1)],
+                truth[(i + 1).min(truth.len() - 1)],
+            );
+            let dt = secs(after.0) - secs(before.0);
+            let (us, speed_mps, braking) = truth[i];
+            TruthSample {
+                t_s: secs(us),
+                speed_mps,
+                accel_mps2: if dt > 0.0 {
+                    (after.1 - before.1) / dt
+                } else {
+                    0.0
+                },
+                braking,
+            }
+        })
+        .collect()
 }
 
 /// When the daemon flagged each sensor ([`FAULT_BITS`]), on the logs' time base.
@@ -157,17 +202,34 @@ impl FaultFlags {
     /// The isolation of a fault on sensor `faulty` (an index into [`FAULT_BITS`]; None: no
     /// fault injected) that began `onset_s` seconds after the run's t = 0.
     pub fn isolation(&self, faulty: Option<usize>, onset_s: f64) -> Isolation {
-        let onset_us = self
-            .start_us
-            .saturating_add((onset_s.max(0.0) * 1e6).round() as u64);
+        self.isolation_from(faulty, onset_s, Some(onset_s))
+    }
+
+    /// The isolation of a fault on sensor `faulty` that was there from `present_s` but only
+    /// showed from `onset_s` (None: it never showed, and there is no latency). The latency runs
+    /// from `onset_s`; the faulty sensor's bit is a false isolation only before `present_s`,
+    /// when the sensor was still healthy.
+    pub fn isolation_from(
+        &self,
+        faulty: Option<usize>,
+        present_s: f64,
+        onset_s: Option<f64>,
+    ) -> Isolation {
+        let to_us = |s: f64| {
+            self.start_us
+                .saturating_add((s.max(0.0) * 1e6).round() as u64)
+        };
+        let present_us = to_us(present_s);
         let flagged = std::array::from_fn(|i| !self.set_us[i].is_empty());
-        let latency_s = faulty
-            .and_then(|f| self.set_us.get(f))
-            .and_then(|set| set.iter().find(|t| **t >= onset_us))
-            .map(|t| (t - onset_us) as f64 * 1e-6);
+        let latency_s = onset_s.map(to_us).and_then(|onset_us| {
+            faulty
+                .and_then(|f| self.set_us.get(f))
+                .and_then(|set| set.iter().find(|t| **t >= onset_us))
+                .map(|t| (t - onset_us) as f64 * 1e-6)
+        });
         let false_isolation = self.set_us.iter().enumerate().any(|(i, set)| {
             if Some(i) == faulty {
-                set.first().is_some_and(|t| *t < onset_us)
+                set.first().is_some_and(|t| *t < present_us)
             } else {
                 !set.is_empty()
             }
@@ -405,6 +467,7 @@ pub fn evaluate(db: &Database, truth_csv: &str, log: &str) -> Result<Evaluation,
         rows: scored.len(),
         primary,
         flags: FaultFlags::of(&outputs, run_start_us(&truth)),
+        run_truth: truth_samples(&truth, run_start_us(&truth)),
     })
 }
 
@@ -507,6 +570,52 @@ mod tests {
         // No fault injected: any flag is false.
         assert!(!none.isolation(None, 0.0).false_isolation);
         assert!(f.isolation(None, 0.0).false_isolation);
+    }
+
+    #[test]
+    fn a_fault_present_before_it_shows_is_timed_from_when_it_shows() {
+        let t0 = 1_000_000;
+        // AccelFault set 2.0 s and 3.2 s in; the fault was there from t = 0, showed at 3.0 s.
+        let f = flags(t0, [&[t0 + 2_000_000, t0 + 3_200_000], &[], &[], &[], &[]]);
+        let i = f.isolation_from(Some(ACCEL_FAULT), 0.0, Some(3.0));
+        assert!((i.latency_s.unwrap() - 0.2).abs() < 1e-9, "{i:?}");
+        assert!(
+            !i.false_isolation,
+            "flagging a sensor already wrong is not false"
+        );
+        // It never showed: no latency, and still nothing false.
+        let i = f.isolation_from(Some(ACCEL_FAULT), 0.0, None);
+        assert_eq!((i.latency_s, i.false_isolation), (None, false));
+        // Another sensor's bit is false either way.
+        let other = flags(t0, [&[], &[t0], &[], &[], &[]]);
+        assert!(
+            other
+                .isolation_from(Some(ACCEL_FAULT), 0.0, None)
+                .false_isolation
+        );
+    }
+
+    #[test]
+    fn truth_samples_difference_the_speed_over_one_sample_each_side() {
+        // 10 ms rows: cruise at 20 m/s, then −5 m/s² from the fourth row, braking from it.
+        let start = 1_000_000;
+        let speeds = [20.0, 20.0, 20.0, 19.95, 19.9, 19.85];
+        let truth: Vec<(u64, f64, bool)> = speeds
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (start + 10_000 * (i as u64 + 1), *v, i >= 3))
+            .collect();
+        let s = truth_samples(&truth, start);
+        let a: Vec<f64> = s.iter().map(|x| x.accel_mps2).collect();
+        let expected = [0.0, 0.0, -2.5, -5.0, -5.0, -5.0];
+        for (got, want) in a.iter().zip(expected) {
+            assert!((got - want).abs() < 1e-6, "{a:?}");
+        }
+        assert!((s[0].t_s - 0.01).abs() < 1e-12 && (s[5].t_s - 0.06).abs() < 1e-12);
+        assert_eq!(s.iter().filter(|x| x.braking).count(), 3);
+        assert_eq!(s[4].speed_mps, 19.9);
+        assert!(truth_samples(&[], 0).is_empty());
+        assert_eq!(truth_samples(&truth[..1], start)[0].accel_mps2, 0.0);
     }
 
     #[test]

@@ -3,24 +3,34 @@
 //! Carlo subset (`report faults`), every subject also run without the fault, and the runs
 //! tabled by fault kind × group ([`fault_table`]).
 //!
-//! | kind | scenario key | value | onset |
-//! |---|---|---|---|
-//! | `accel-reversed` | `[sensors] accel_scale` | −1.0 (mounted backwards) | t = 0 |
-//! | `accel-scale` | `[sensors] accel_scale` | 1.15 | t = 0 |
-//! | `accel-stuck` | `[sensors] accel_stuck_after_s` | T | T |
-//! | `wheel-scale-low` | `[[wheel]] speed_scale` | 0.9 (wrong tyre size) | t = 0 |
-//! | `wheel-scale-high` | `[[wheel]] speed_scale` | 1.1 | t = 0 |
-//! | `wheel-stuck` | `[[wheel]] speed_stuck_after_s` | T | T |
+//! | kind | scenario key | value | wrong from | onset |
+//! |---|---|---|---|---|
+//! | `accel-reversed` | `[sensors] accel_scale` | −1.0 (mounted backwards) | t = 0 | A |
+//! | `accel-scale` | `[sensors] accel_scale` | 1.15 | t = 0 | A |
+//! | `accel-stuck` | `[sensors] accel_stuck_after_s` | T | T | T |
+//! | `wheel-scale-low` | `[[wheel]] speed_scale` | 0.9 (wrong tyre size) | t = 0 | t = 0 |
+//! | `wheel-scale-high` | `[[wheel]] speed_scale` | 1.1 | t = 0 | t = 0 |
+//! | `wheel-stuck` | `[[wheel]] speed_stuck_after_s` | T | T | T |
 //!
 //! T is the brake onset (`brake_start_s`), or [`STUCK_AT_START_S`] for a stop braked from the
-//! first frame. A wheel fault goes on one wheel: the first `[[wheel]]` of a scenario, or one
-//! drawn for a Monte Carlo stop ([`Stop::with_fault`]). An accelerometer fault is not run on a
-//! subject without an accelerometer.
+//! first frame. A is the first truth row at which |scale − 1| · |true acceleration| ≥
+//! [`OBSERVABLE_ACCEL_ERROR_MPS2`] ([`accel_scale_onset`]): a scaled or reversed accelerometer
+//! reads exactly like a healthy one while the true acceleration is 0, so its fault only shows
+//! once the vehicle accelerates or brakes; a run where that never happens is
+//! [`Onset::NotObservable`] (no latency, not counted in the isolations in time). A wrong tyre
+//! shows at once, from the wheels rolling free. A wheel fault goes on one wheel: the first
+//! `[[wheel]]` of a scenario, or one drawn for a Monte Carlo stop ([`Stop::with_fault`]). An
+//! accelerometer fault is not run on a subject without an accelerometer.
 //!
 //! The daemon is isolated in time when the faulty sensor's `EstimatorStatus` bit is set within
 //! [`BOUND_CRUISING_S`] of the onset if the vehicle was not braking then, [`BOUND_BRAKING_S`]
 //! if it was; a false isolation is any other sensor's bit set (on a run without a fault: any
-//! bit), see [`crate::evaluation::FaultFlags::isolation`].
+//! bit), or the faulty sensor's before it went wrong, see
+//! [`crate::evaluation::FaultFlags::isolation_from`].
+//!
+//! The table's groups are split by wheel count ([`wheel_band`]): a wheel can only be checked
+//! against the others when there are at least [`MIN_CROSS_CHECKED_WHEELS`] (with 2, a
+//! disagreement cannot say which one is wrong; with 1 there is nothing to compare).
 
 use std::fmt::{self, Write as _};
 use std::path::{Path, PathBuf};
@@ -28,7 +38,9 @@ use std::str::FromStr;
 
 use super::Stop;
 use super::runner::{RunFiles, Tools, design, parallel_map, simulate_and_score};
-use crate::evaluation::{ACCEL_FAULT, Evaluation, FAULT_BITS, Isolation, PrimaryStats};
+use crate::evaluation::{
+    ACCEL_FAULT, Evaluation, FAULT_BITS, FaultFlags, Isolation, PrimaryStats, TruthSample,
+};
 
 /// A sensor fault kind, as `--fault` names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -82,6 +94,15 @@ impl SensorFault {
     pub fn stuck(self) -> bool {
         matches!(self, SensorFault::AccelStuck | SensorFault::WheelStuck)
     }
+
+    /// The accelerometer's `accel_scale` for a scale or sign error of it (None: another kind).
+    pub fn accel_scale(self) -> Option<f64> {
+        match self {
+            SensorFault::AccelReversed => Some(ACCEL_REVERSED_SCALE),
+            SensorFault::AccelScale => Some(ACCEL_SCALE_ERROR),
+            _ => None,
+        }
+    }
 }
 
 impl fmt::Display for SensorFault {
@@ -127,6 +148,72 @@ pub const WHEEL_SCALE_HIGH: f64 = 1.1;
 pub const BOUND_CRUISING_S: f64 = 1.0;
 /// Isolation bound when it was braking at the onset, s.
 pub const BOUND_BRAKING_S: f64 = 0.5;
+/// The error a scaled or reversed accelerometer must make, |scale − 1| · |true acceleration|,
+/// m/s², for its fault to show ([`accel_scale_onset`]).
+pub const OBSERVABLE_ACCEL_ERROR_MPS2: f64 = 0.5;
+/// Wheels needed to tell which one lies: with 2, a disagreement cannot say which is wrong;
+/// with 1 there is nothing to compare.
+pub const MIN_CROSS_CHECKED_WHEELS: usize = 3;
+
+/// When a fault showed in a run: what the isolation latency runs from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Onset {
+    /// At `s` seconds since t = 0, the vehicle braking then or not (which sets the bound).
+    At {
+        /// Since t = 0, s.
+        s: f64,
+        /// The brake was on (the bound is then [`BOUND_BRAKING_S`]).
+        braking: bool,
+    },
+    /// Never: nothing in the run tells the faulty sensor from a healthy one.
+    NotObservable,
+}
+
+impl Onset {
+    /// When, s since t = 0 (None: never).
+    pub fn time_s(&self) -> Option<f64> {
+        match self {
+            Onset::At { s, .. } => Some(*s),
+            Onset::NotObservable => None,
+        }
+    }
+
+    /// How soon after the onset the daemon must flag the fault, s (None: it never showed).
+    pub fn bound_s(&self) -> Option<f64> {
+        match self {
+            Onset::At { braking: true, .. } => Some(BOUND_BRAKING_S),
+            Onset::At { braking: false, .. } => Some(BOUND_CRUISING_S),
+            Onset::NotObservable => None,
+        }
+    }
+}
+
+/// The onset of an accelerometer scale or sign error (`accel_scale = scale`) in a run with
+/// `truth`: the first row at which |scale − 1| · |true acceleration| ≥
+/// [`OBSERVABLE_ACCEL_ERROR_MPS2`]; [`Onset::NotObservable`] if none. It is braking when that
+/// row or the next is: the acceleration at a row is differenced up to the next row's speed,
+/// so a deceleration first seen at the last row before the brake is the brake's.
+pub fn accel_scale_onset(scale: f64, truth: &[TruthSample]) -> Onset {
+    truth
+        .iter()
+        .position(|t| {
+            (scale - 1.0).abs() * t.accel_mps2.abs() >= OBSERVABLE_ACCEL_ERROR_MPS2 - 1e-9
+        })
+        .map_or(Onset::NotObservable, |i| Onset::At {
+            s: truth[i].t_s,
+            braking: truth[i..].iter().take(2).any(|t| t.braking),
+        })
+}
+
+/// The wheel-count half of a table group: `3–4 wheels` when the wheels can be checked
+/// against each other ([`MIN_CROSS_CHECKED_WHEELS`]), else `1–2 wheels`.
+pub fn wheel_band(wheels: usize) -> &'static str {
+    if wheels >= MIN_CROSS_CHECKED_WHEELS {
+        "3–4 wheels"
+    } else {
+        "1–2 wheels"
+    }
+}
 
 /// One fault injected into one subject.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -135,10 +222,11 @@ pub struct Injection {
     pub kind: SensorFault,
     /// The faulty wheel (None for an accelerometer fault).
     pub wheel: Option<&'static str>,
-    /// When the fault begins, s since t = 0.
-    pub onset_s: f64,
-    /// The brake was on at the onset (the bound is then [`BOUND_BRAKING_S`]).
-    pub braking_at_onset: bool,
+    /// When the sensor goes wrong, s since t = 0: T for a stuck fault, 0 for a scale or sign
+    /// error. When it shows is [`Injection::onset`].
+    pub from_s: f64,
+    /// The brake was on at `from_s`.
+    pub braking_from: bool,
 }
 
 impl Injection {
@@ -150,12 +238,25 @@ impl Injection {
         } else {
             STUCK_AT_START_S
         };
-        let onset_s = if kind.stuck() { stuck_at_s } else { 0.0 };
+        let from_s = if kind.stuck() { stuck_at_s } else { 0.0 };
         Self {
             kind,
             wheel: (!kind.on_accel()).then_some(wheel),
-            onset_s,
-            braking_at_onset: brakes && onset_s >= brake_start_s,
+            from_s,
+            braking_from: brakes && from_s >= brake_start_s,
+        }
+    }
+
+    /// When the fault shows in a run with `truth`: for `accel-reversed` and `accel-scale`
+    /// once the true acceleration makes the scale error big enough ([`accel_scale_onset`]),
+    /// for every other kind when the sensor goes wrong ([`Injection::from_s`]).
+    pub fn onset(&self, truth: &[TruthSample]) -> Onset {
+        match self.kind.accel_scale() {
+            Some(scale) => accel_scale_onset(scale, truth),
+            None => Onset::At {
+                s: self.from_s,
+                braking: self.braking_from,
+            },
         }
     }
 
@@ -165,10 +266,10 @@ impl Injection {
         match self.kind {
             SensorFault::AccelReversed => ("accel_scale", ACCEL_REVERSED_SCALE),
             SensorFault::AccelScale => ("accel_scale", ACCEL_SCALE_ERROR),
-            SensorFault::AccelStuck => ("accel_stuck_after_s", self.onset_s),
+            SensorFault::AccelStuck => ("accel_stuck_after_s", self.from_s),
             SensorFault::WheelScaleLow => ("speed_scale", WHEEL_SCALE_LOW),
             SensorFault::WheelScaleHigh => ("speed_scale", WHEEL_SCALE_HIGH),
-            SensorFault::WheelStuck => ("speed_stuck_after_s", self.onset_s),
+            SensorFault::WheelStuck => ("speed_stuck_after_s", self.from_s),
         }
     }
 
@@ -180,15 +281,6 @@ impl Injection {
         }
     }
 
-    /// How soon after the onset the daemon must flag it, s.
-    pub fn bound_s(&self) -> f64 {
-        if self.braking_at_onset {
-            BOUND_BRAKING_S
-        } else {
-            BOUND_CRUISING_S
-        }
-    }
-
     /// E.g. `wheel-stuck on RL from 3.71 s`.
     pub fn label(&self) -> String {
         let mut out = self.kind.name().to_owned();
@@ -196,7 +288,7 @@ impl Injection {
             let _ = write!(out, " on {w}");
         }
         if self.kind.stuck() {
-            let _ = write!(out, " from {:.2} s", self.onset_s);
+            let _ = write!(out, " from {:.2} s", self.from_s);
         }
         out
     }
@@ -272,8 +364,27 @@ pub struct FaultScore {
     pub primary: PrimaryStats,
     /// The primary's RMSE on the same subject without the fault (None: that run has none).
     pub baseline_rmse: Option<f64>,
+    /// When the fault showed (None: the run without a fault).
+    pub onset: Option<Onset>,
     /// How the fault was isolated.
     pub isolation: Isolation,
+}
+
+/// The isolation of `injection` (None: no fault) that showed at `onset`, from `flags`: the
+/// latency from the onset, the faulty sensor's bit false only before it went wrong.
+pub fn isolation_of(
+    flags: &FaultFlags,
+    injection: Option<&Injection>,
+    onset: Option<Onset>,
+) -> Isolation {
+    match injection {
+        None => flags.isolation(None, 0.0),
+        Some(i) => flags.isolation_from(
+            i.fault_bit(),
+            i.from_s,
+            onset.map_or(Some(i.from_s), |o| o.time_s()),
+        ),
+    }
 }
 
 impl FaultScore {
@@ -283,13 +394,12 @@ impl FaultScore {
         injection: Option<&Injection>,
         baseline_rmse: Option<f64>,
     ) -> Self {
+        let onset = injection.map(|i| i.onset(&eval.run_truth));
         Self {
             primary: eval.primary,
             baseline_rmse,
-            isolation: eval.flags.isolation(
-                injection.and_then(Injection::fault_bit),
-                injection.map_or(0.0, |i| i.onset_s),
-            ),
+            onset,
+            isolation: isolation_of(&eval.flags, injection, onset),
         }
     }
 
@@ -313,8 +423,11 @@ pub enum FaultResult {
 /// One run of a subject, with a fault or without.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FaultRun {
-    /// The table group (`built-in`, `MC braked at start`, `MC cruise first`).
+    /// The subject's group (`built-in`, `MC braked at start`, `MC cruise first`), which the
+    /// table splits by `wheels` ([`FaultRun::table_group`]).
     pub group: String,
+    /// The subject's wheels (0: unknown, the run failed before its scenario was read).
+    pub wheels: usize,
     /// The run's name (the stem of its files).
     pub name: String,
     /// The subject's parameters, one line.
@@ -334,11 +447,57 @@ impl FaultRun {
         }
     }
 
-    /// Isolated within its bound (None: no fault, or not scored).
+    /// Isolated within its bound (None: no fault, not scored, or the fault never showed).
     pub fn isolated_in_time(&self) -> Option<bool> {
-        let i = self.injection.as_ref()?;
-        Some(self.score()?.isolation.within(i.bound_s()))
+        self.injection.as_ref()?;
+        let score = self.score()?;
+        Some(score.isolation.within(score.onset?.bound_s()?))
     }
+
+    /// Scored, with a fault that never showed ([`Onset::NotObservable`]).
+    pub fn not_observable(&self) -> bool {
+        self.score().and_then(|s| s.onset) == Some(Onset::NotObservable)
+    }
+
+    /// The table group: the subject's group and its [`wheel_band`], e.g. `built-in, 3–4
+    /// wheels` (just the group when the wheels are unknown).
+    pub fn table_group(&self) -> String {
+        if self.wheels == 0 {
+            self.group.clone()
+        } else {
+            format!("{}, {}", self.group, wheel_band(self.wheels))
+        }
+    }
+}
+
+/// The table groups of `runs`: the subjects' groups in order of appearance, each split into
+/// `3–4 wheels` then `1–2 wheels` (only those with runs).
+pub fn table_groups(runs: &[FaultRun]) -> Vec<String> {
+    let mut bases: Vec<&str> = Vec::new();
+    for r in runs {
+        if !bases.contains(&r.group.as_str()) {
+            bases.push(&r.group);
+        }
+    }
+    let mut groups: Vec<String> = Vec::new();
+    for base in bases {
+        let mut of_base: Vec<(usize, String)> = runs
+            .iter()
+            .filter(|r| r.group == base)
+            .map(|r| {
+                let rank = match r.wheels {
+                    0 => 2,
+                    n if n >= MIN_CROSS_CHECKED_WHEELS => 0,
+                    _ => 1,
+                };
+                (rank, r.table_group())
+            })
+            .collect();
+        of_base.sort();
+        of_base.dedup();
+        groups.extend(of_base.into_iter().map(|(_, g)| g));
+    }
+    groups
 }
 
 /// What one unit of work runs, without a fault and then with each kind.
@@ -390,6 +549,7 @@ pub fn run_subject(
     if let Err(e) = std::fs::create_dir_all(dir) {
         return vec![FaultRun {
             group: String::new(),
+            wheels: 0,
             name: format!("{subject:?}"),
             description: String::new(),
             injection: None,
@@ -414,6 +574,7 @@ fn run_stop(stop: &Stop, kinds: &[SensorFault], tools: &Tools, dir: &Path) -> Ve
         .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
     let run = |stop: &Stop, result: FaultResult| FaultRun {
         group: stop_group(stop),
+        wheels: stop.wheels.len(),
         name: stop.name(),
         description: stop.describe(),
         injection: stop.fault,
@@ -464,6 +625,7 @@ fn run_scenario(
     let fail = |e: String| {
         vec![FaultRun {
             group: SCENARIO_GROUP.to_owned(),
+            wheels: 0,
             name: base_name.clone(),
             description: scenario.to_owned(),
             injection: None,
@@ -492,6 +654,7 @@ fn run_scenario(
     let baseline_rmse = base_result.as_ref().ok().and_then(|e| e.primary.rmse);
     let mut runs = vec![FaultRun {
         group: SCENARIO_GROUP.to_owned(),
+        wheels: parsed.wheels.len(),
         name: base_name.clone(),
         description: description.clone(),
         injection: None,
@@ -509,6 +672,7 @@ fn run_scenario(
             .and_then(|()| simulate_and_score(tools, &files, Some(seed)));
         runs.push(FaultRun {
             group: SCENARIO_GROUP.to_owned(),
+            wheels: parsed.wheels.len(),
             name,
             description: description.clone(),
             injection: Some(injection),
@@ -539,6 +703,7 @@ pub fn run_subjects(
         runs.unwrap_or_else(|| {
             vec![FaultRun {
                 group: String::new(),
+                wheels: 0,
                 name: format!("{s:?}"),
                 description: String::new(),
                 injection: None,
@@ -553,37 +718,41 @@ fn cell(v: Option<f64>, decimals: usize) -> String {
     v.map_or_else(|| "–".to_owned(), |v| format!("{v:.decimals$}"))
 }
 
-/// The markdown table: one row per fault kind (none first) × group (in order of appearance),
+/// The markdown table: one row per fault kind (none first) × table group ([`table_groups`]),
 /// then the runs with a false isolation and the runs not scored.
 pub fn fault_table(runs: &[FaultRun]) -> String {
     use crate::stats::{max, median};
-    let mut groups: Vec<&str> = Vec::new();
-    for r in runs {
-        if !groups.contains(&r.group.as_str()) {
-            groups.push(&r.group);
-        }
-    }
+    let groups = table_groups(runs);
     let kinds: Vec<Option<SensorFault>> = std::iter::once(None)
         .chain(SensorFault::ALL.map(Some))
         .collect();
     let mut out = String::new();
     out.push_str(
         "Primary VehicleSpeed over the braking phase, m/s; every subject is also run without \
-         the fault (`none`). RMSE ratio = RMSE / the same subject's RMSE without the fault. \
-         Latency = onset to the first EstimatorStatus frame with the faulty sensor's bit set \
-         (over the runs where it ever was); isolated in time = within 1.0 s of the onset, \
-         0.5 s if braking at it. False isolations: runs where another sensor's bit was set (without a fault: any \
-         bit), or the faulty one's before the onset.\n\n",
+         the fault (`none`). Groups are split by wheel count, because a wheel can only be \
+         checked against the other wheels when there are at least 3 (with 2, a disagreement \
+         cannot say which one is wrong; with 1 there is nothing to compare). RMSE ratio = RMSE \
+         / the same subject's RMSE without the fault. Onset = the brake start for the stuck \
+         faults (0.2 s for stops braked from the first frame), t = 0 for the wheel-scale \
+         faults, and for accel-reversed and accel-scale the first truth sample with \
+         |scale − 1| · |true acceleration| ≥ 0.5 m/s² (a scaled or reversed accelerometer \
+         reads like a healthy one while the true acceleration is 0); not observable = runs \
+         where that never happens, left out of the latency and of isolated in time. Latency \
+         = onset to the first EstimatorStatus frame with the faulty sensor's bit set (over the \
+         runs where it ever was); isolated in time = within 1.0 s of the onset, 0.5 s if \
+         braking at it, of the runs where the fault showed. False isolations: runs where \
+         another sensor's bit was set (without a fault: any bit), or the faulty one's before \
+         the sensor went wrong (a stuck fault's onset).\n\n",
     );
     out.push_str(
-        "| fault | group | runs (scored) | max \\|error\\| while valid, worst | RMSE ratio median / worst | valid share median | latency median / worst (s) | isolated in time | false isolations |\n",
+        "| fault | group | runs (scored) | max \\|error\\| while valid, worst | RMSE ratio median / worst | valid share median | latency median / worst (s) | isolated in time | not observable | false isolations |\n",
     );
-    out.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    out.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
     for kind in &kinds {
         for group in &groups {
             let rows: Vec<&FaultRun> = runs
                 .iter()
-                .filter(|r| r.group == *group && r.injection.map(|i| i.kind) == *kind)
+                .filter(|r| r.table_group() == *group && r.injection.map(|i| i.kind) == *kind)
                 .collect();
             if rows.is_empty() {
                 continue;
@@ -600,22 +769,25 @@ pub fn fault_table(runs: &[FaultRun]) -> String {
                 .iter()
                 .filter(|s| s.isolation.false_isolation)
                 .count();
-            let (ratio_cell, latency_cell, isolated_cell) = if kind.is_some() {
+            let (ratio_cell, latency_cell, isolated_cell, unobservable_cell) = if kind.is_some() {
                 let isolated = rows
                     .iter()
                     .filter(|r| r.isolated_in_time() == Some(true))
                     .count();
+                let unobservable = rows.iter().filter(|r| r.not_observable()).count();
                 (
                     format!("{} / {}", cell(median(&ratio), 2), cell(max(&ratio), 2)),
                     format!("{} / {}", cell(median(&latency), 2), cell(max(&latency), 2)),
-                    format!("{isolated} of {}", scores.len()),
+                    format!("{isolated} of {}", scores.len() - unobservable),
+                    unobservable.to_string(),
                 )
             } else {
-                ("–".to_owned(), "–".to_owned(), "–".to_owned())
+                let dash = || "–".to_owned();
+                (dash(), dash(), dash(), dash())
             };
             let _ = writeln!(
                 out,
-                "| {} | {group} | {} ({}) | {} | {ratio_cell} | {} | {latency_cell} | {isolated_cell} | {false_count} |",
+                "| {} | {group} | {} ({}) | {} | {ratio_cell} | {} | {latency_cell} | {isolated_cell} | {unobservable_cell} | {false_count} |",
                 kind.map_or("none", SensorFault::name),
                 rows.len(),
                 scores.len(),
@@ -685,28 +857,109 @@ mod tests {
         );
     }
 
+    /// 10 ms truth rows: a cruise at 20 m/s for `cruise_s`, then a brake at `decel_mps2`.
+    fn cruise_then_brake(cruise_s: f64, decel_mps2: f64, len_s: f64) -> Vec<TruthSample> {
+        let truth: Vec<(u64, f64, bool)> = (1..=(len_s * 100.0).round() as u64)
+            .map(|k| {
+                let t = k as f64 * 0.01;
+                let braking = t > cruise_s + 1e-9;
+                let v = 20.0 - decel_mps2 * (t - cruise_s).max(0.0);
+                (1_000_000 + k * 10_000, v, braking)
+            })
+            .collect();
+        crate::evaluation::truth_samples(&truth, 1_000_000)
+    }
+
+    #[test]
+    fn a_scale_fault_shows_once_the_truth_accelerates_and_not_at_a_constant_cruise() {
+        // Cruise for 3 s, then brake at 4 m/s²: a reversed accelerometer is off by 8 m/s², a
+        // 1.15 one by 0.6 m/s², both ≥ 0.5 from the first row braked (the central difference
+        // there already sees half the deceleration: 2 m/s², an error of 4 or 0.3 m/s²).
+        let truth = cruise_then_brake(3.0, 4.0, 5.0);
+        let onset = |kind| Injection::new(kind, "FL", 3.0, true).onset(&truth);
+        let Onset::At { s, braking } = onset(SensorFault::AccelReversed) else {
+            panic!("{:?}", onset(SensorFault::AccelReversed));
+        };
+        assert!((s - 3.0).abs() < 1e-9, "the last cruise row: {s}");
+        assert!(braking, "the deceleration seen there is the brake's");
+        let Onset::At { s, braking } = onset(SensorFault::AccelScale) else {
+            panic!("{:?}", onset(SensorFault::AccelScale));
+        };
+        assert!(
+            (s - 3.01).abs() < 1e-9 && braking,
+            "the first braked row: {s}"
+        );
+        assert_eq!(
+            onset(SensorFault::AccelScale).bound_s(),
+            Some(BOUND_BRAKING_S)
+        );
+        // A gentle brake, 2 m/s²: 0.3 m/s² of error at 1.15 never shows; reversed, 4 does.
+        let gentle = cruise_then_brake(3.0, 2.0, 5.0);
+        assert_eq!(
+            accel_scale_onset(ACCEL_SCALE_ERROR, &gentle),
+            Onset::NotObservable
+        );
+        assert!(matches!(
+            accel_scale_onset(ACCEL_REVERSED_SCALE, &gentle),
+            Onset::At { .. }
+        ));
+        // Never decelerates: neither shows, and there is no bound to be late against.
+        let cruise = cruise_then_brake(10.0, 4.0, 5.0);
+        assert!(cruise.iter().all(|t| t.accel_mps2 == 0.0));
+        for kind in [SensorFault::AccelReversed, SensorFault::AccelScale] {
+            let o = Injection::new(kind, "FL", 0.0, false).onset(&cruise);
+            assert_eq!(
+                (o, o.bound_s(), o.time_s()),
+                (Onset::NotObservable, None, None)
+            );
+        }
+        assert_eq!(
+            accel_scale_onset(ACCEL_SCALE_ERROR, &[]),
+            Onset::NotObservable
+        );
+        // Every other kind shows when it goes wrong, whatever the truth.
+        let stuck = Injection::new(SensorFault::AccelStuck, "FL", 3.0, true);
+        assert_eq!(
+            stuck.onset(&cruise),
+            Onset::At {
+                s: 3.0,
+                braking: true
+            }
+        );
+        let tyre = Injection::new(SensorFault::WheelScaleHigh, "FL", 3.0, true);
+        assert_eq!(
+            tyre.onset(&truth),
+            Onset::At {
+                s: 0.0,
+                braking: false
+            }
+        );
+    }
+
     #[test]
     fn onsets_keys_and_bounds() {
-        // Cruise first: stuck faults start at the brake, scale faults at t = 0 while cruising.
+        let bound = |i: &Injection| i.onset(&[]).bound_s();
+        // Cruise first: stuck faults start at the brake, wheel-scale faults at t = 0 while
+        // cruising.
         let stuck = Injection::new(SensorFault::WheelStuck, "RL", 3.71, true);
         assert_eq!(stuck.key(), ("speed_stuck_after_s", 3.71));
-        assert_eq!((stuck.onset_s, stuck.braking_at_onset), (3.71, true));
-        assert_eq!(stuck.bound_s(), BOUND_BRAKING_S);
+        assert_eq!((stuck.from_s, stuck.braking_from), (3.71, true));
+        assert_eq!(bound(&stuck), Some(BOUND_BRAKING_S));
         assert_eq!(stuck.fault_bit(), Some(3));
         assert_eq!(stuck.label(), "wheel-stuck on RL from 3.71 s");
         let low = Injection::new(SensorFault::WheelScaleLow, "FR", 3.71, true);
         assert_eq!(low.key(), ("speed_scale", 0.9));
-        assert_eq!((low.onset_s, low.braking_at_onset), (0.0, false));
-        assert_eq!(low.bound_s(), BOUND_CRUISING_S);
+        assert_eq!((low.from_s, low.braking_from), (0.0, false));
+        assert_eq!(bound(&low), Some(BOUND_CRUISING_S));
         assert_eq!(low.fault_bit(), Some(2));
         // Braked from the first frame: stuck at 0.2 s, every onset while braking.
         let a = Injection::new(SensorFault::AccelStuck, "FL", 0.0, true);
         assert_eq!(a.key(), ("accel_stuck_after_s", STUCK_AT_START_S));
         assert_eq!((a.wheel, a.fault_bit()), (None, Some(ACCEL_FAULT)));
-        assert_eq!(a.bound_s(), BOUND_BRAKING_S);
+        assert_eq!(bound(&a), Some(BOUND_BRAKING_S));
         let r = Injection::new(SensorFault::AccelReversed, "FL", 0.0, true);
         assert_eq!(r.key(), ("accel_scale", -1.0));
-        assert!(r.braking_at_onset);
+        assert_eq!((r.from_s, r.braking_from), (0.0, true));
         assert_eq!(
             Injection::new(SensorFault::AccelScale, "FL", 0.0, true).key(),
             ("accel_scale", 1.15)
@@ -716,7 +969,7 @@ mod tests {
             ("speed_scale", 1.1)
         );
         // Never braked: never braking at the onset.
-        assert!(!Injection::new(SensorFault::AccelStuck, "FL", 0.0, false).braking_at_onset);
+        assert!(!Injection::new(SensorFault::AccelStuck, "FL", 0.0, false).braking_from);
     }
 
     fn wheel_table<'a>(doc: &'a toml::Table, name: &str) -> &'a toml::Table {
@@ -777,18 +1030,18 @@ mod tests {
                     SensorFault::AccelReversed => assert_eq!(p.accel_scale, -1.0),
                     SensorFault::AccelScale => assert_eq!(p.accel_scale, 1.15),
                     SensorFault::AccelStuck => {
-                        assert_eq!(p.accel_stuck_after_s, Some(f.onset_s));
+                        assert_eq!(p.accel_stuck_after_s, Some(f.from_s));
                         let expected = if stop.brake_start_s > 0.0 {
                             stop.brake_start_s
                         } else {
                             STUCK_AT_START_S
                         };
-                        assert_eq!(f.onset_s, expected);
+                        assert_eq!(f.from_s, expected);
                     }
                     SensorFault::WheelScaleLow => assert_eq!(w.unwrap().speed_scale, 0.9),
                     SensorFault::WheelScaleHigh => assert_eq!(w.unwrap().speed_scale, 1.1),
                     SensorFault::WheelStuck => {
-                        assert_eq!(w.unwrap().speed_stuck_after_s, Some(f.onset_s));
+                        assert_eq!(w.unwrap().speed_stuck_after_s, Some(f.from_s));
                     }
                 }
             }
@@ -877,23 +1130,42 @@ mod tests {
         }
     }
 
+    /// A scored run of `group` with 4 wheels; the onset is the injection's own (t = 0 for
+    /// the accelerometer's scale faults, as on a braked start).
     fn run(group: &str, injection: Option<Injection>, rmse: f64, flags: [&[u64]; 5]) -> FaultRun {
+        let onset = injection.map(|i| match i.kind.accel_scale() {
+            Some(_) => Onset::At {
+                s: 0.0,
+                braking: false,
+            },
+            None => i.onset(&[]),
+        });
+        run_with(group, 4, injection, onset, rmse, flags)
+    }
+
+    fn run_with(
+        group: &str,
+        wheels: usize,
+        injection: Option<Injection>,
+        onset: Option<Onset>,
+        rmse: f64,
+        flags: [&[u64]; 5],
+    ) -> FaultRun {
         let flags = FaultFlags {
             start_us: 0,
             set_us: flags.map(<[u64]>::to_vec),
         };
         FaultRun {
             group: group.to_owned(),
+            wheels,
             name: format!("{group}-{injection:?}"),
             description: "d".into(),
             injection,
             result: FaultResult::Scored(FaultScore {
                 primary: primary(rmse, 0.1 * rmse),
                 baseline_rmse: Some(0.1),
-                isolation: flags.isolation(
-                    injection.and_then(|i| i.fault_bit()),
-                    injection.map_or(0.0, |i| i.onset_s),
-                ),
+                onset,
+                isolation: isolation_of(&flags, injection.as_ref(), onset),
             }),
         }
     }
@@ -914,21 +1186,44 @@ mod tests {
                 result: FaultResult::DesignFailed("infeasible".into()),
                 ..run("g", scale, 0.3, [&[], &[], &[], &[], &[]])
             },
+            // Never showed: flagged anyway, which is neither a latency nor false (the sensor
+            // was wrong all along), and not counted in the isolations in time.
+            run_with(
+                "g",
+                4,
+                scale,
+                Some(Onset::NotObservable),
+                0.5,
+                [&[2_000_000], &[], &[], &[], &[]],
+            ),
+            // Showed at 3 s, braking: flagged at 2.5 s (already wrong: not false), and the
+            // first flag from the onset 0.6 s later is late for the 0.5 s bound.
+            run_with(
+                "g",
+                4,
+                scale,
+                Some(Onset::At {
+                    s: 3.0,
+                    braking: true,
+                }),
+                0.4,
+                [&[2_500_000, 3_600_000], &[], &[], &[], &[]],
+            ),
         ];
         let text = fault_table(&runs);
         assert!(
-            text.contains("| none | g | 2 (2) | 0.010 | – | 90.0 % | – | – | 1 |"),
+            text.contains("| none | g, 3–4 wheels | 2 (2) | 0.010 | – | 90.0 % | – | – | – | 1 |"),
             "{text}"
         );
         assert!(
             text.contains(
-                "| wheel-stuck | g | 2 (2) | 0.040 | 3.00 / 4.00 | 90.0 % | 0.50 / 0.70 | 1 of 2 | 0 |"
+                "| wheel-stuck | g, 3–4 wheels | 2 (2) | 0.040 | 3.00 / 4.00 | 90.0 % | 0.50 / 0.70 | 1 of 2 | 0 | 0 |"
             ),
             "{text}"
         );
         assert!(
             text.contains(
-                "| accel-scale | g | 2 (1) | 0.030 | 3.00 / 3.00 | 90.0 % | 0.90 / 0.90 | 1 of 1 | 1 |"
+                "| accel-scale | g, 3–4 wheels | 4 (3) | 0.050 | 4.00 / 5.00 | 90.0 % | 0.75 / 0.90 | 1 of 2 | 1 | 1 |"
             ),
             "{text}"
         );
@@ -939,5 +1234,85 @@ mod tests {
         assert!(text.contains("False isolations (2)"), "{text}");
         assert!(text.contains("WheelFault_RL set"), "{text}");
         assert!(text.contains("design failed: infeasible"), "{text}");
+    }
+
+    #[test]
+    fn groups_split_by_wheel_count_cross_checked_first_and_rows_stay_fault_major() {
+        assert_eq!(
+            (1..=4).map(wheel_band).collect::<Vec<_>>(),
+            ["1–2 wheels", "1–2 wheels", "3–4 wheels", "3–4 wheels"]
+        );
+        let stuck = |wheel| Some(Injection::new(SensorFault::WheelStuck, wheel, 0.0, true));
+        let none = [&[][..]; 5];
+        let runs = vec![
+            // The built-ins come first, a 1-wheel one before a 4-wheel one.
+            run_with("built-in", 1, None, None, 0.1, none),
+            run_with(
+                "built-in",
+                1,
+                stuck("FL"),
+                stuck("FL").map(|i| i.onset(&[])),
+                0.2,
+                none,
+            ),
+            run_with("built-in", 4, None, None, 0.1, none),
+            run_with(
+                "built-in",
+                4,
+                stuck("RL"),
+                stuck("RL").map(|i| i.onset(&[])),
+                0.3,
+                none,
+            ),
+            run_with("MC braked at start", 2, None, None, 0.1, none),
+            run_with("MC braked at start", 3, None, None, 0.1, none),
+            run_with("MC cruise first", 2, None, None, 0.1, none),
+        ];
+        assert_eq!(runs[0].table_group(), "built-in, 1–2 wheels");
+        assert_eq!(runs[5].table_group(), "MC braked at start, 3–4 wheels");
+        assert_eq!(
+            table_groups(&runs),
+            [
+                "built-in, 3–4 wheels",
+                "built-in, 1–2 wheels",
+                "MC braked at start, 3–4 wheels",
+                "MC braked at start, 1–2 wheels",
+                "MC cruise first, 1–2 wheels",
+            ]
+        );
+        // A run whose scenario was never read has no wheel count: its group alone.
+        let unknown = FaultRun {
+            wheels: 0,
+            ..run_with("built-in", 0, None, None, 0.1, none)
+        };
+        assert_eq!(unknown.table_group(), "built-in");
+        // Fault-major: every group of `none`, then every group of wheel-stuck.
+        let text = fault_table(&runs);
+        let rows: Vec<(&str, &str)> = text
+            .lines()
+            .filter(|l| l.starts_with("| none") || l.starts_with("| wheel-stuck"))
+            .map(|l| {
+                let cells: Vec<&str> = l.split(" | ").collect();
+                (cells[0].trim_start_matches("| "), cells[1])
+            })
+            .collect();
+        assert_eq!(
+            rows,
+            [
+                ("none", "built-in, 3–4 wheels"),
+                ("none", "built-in, 1–2 wheels"),
+                ("none", "MC braked at start, 3–4 wheels"),
+                ("none", "MC braked at start, 1–2 wheels"),
+                ("none", "MC cruise first, 1–2 wheels"),
+                ("wheel-stuck", "built-in, 3–4 wheels"),
+                ("wheel-stuck", "built-in, 1–2 wheels"),
+            ]
+        );
+        assert!(
+            text.contains("| none | built-in, 3–4 wheels | 1 (1) |")
+                && text.contains("| wheel-stuck | built-in, 1–2 wheels | 1 (1) | 0.020 |"),
+            "each row counts only its own wheel band: {text}"
+        );
+        assert!(text.contains("at least 3"), "the caption says why: {text}");
     }
 }
