@@ -171,6 +171,30 @@ impl Frame {
         })
     }
 
+    /// A data frame of the first `len` (at most 8) bytes of `data`; the bytes after them are
+    /// cleared. The same frame as [`Self::new_data`] on `&data[..len]`, without the copy
+    /// through a slice, for codecs that build payloads in an 8-byte buffer.
+    #[inline]
+    pub fn from_padded(
+        id: CanId,
+        data: [u8; CAN_MAX_DLEN],
+        len: usize,
+    ) -> Result<Self, FrameError> {
+        if len > CAN_MAX_DLEN {
+            return Err(FrameError::TooLong { len });
+        }
+        let keep = u64::MAX
+            .checked_shr(8 * (CAN_MAX_DLEN - len) as u32)
+            .unwrap_or(0);
+        Ok(Self {
+            id: id.raw,
+            extended: id.extended,
+            kind: FrameKind::Data,
+            len: len as u8,
+            data: (u64::from_le_bytes(data) & keep).to_le_bytes(),
+        })
+    }
+
     /// A standard-id data frame (convenience for tests and codecs).
     pub fn standard(id: u16, data: &[u8]) -> Result<Self, FrameError> {
         let id = CanId::standard(id).ok_or(FrameError::IdOutOfRange {
@@ -360,6 +384,23 @@ impl Timestamp {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn from_padded_is_new_data_on_the_prefix() {
+        let id = CanId::standard(0x123).unwrap();
+        let data = [1, 2, 3, 4, 5, 6, 7, 8];
+        for len in 0..=8 {
+            assert_eq!(
+                Frame::from_padded(id, data, len),
+                Frame::new_data(id, &data[..len]),
+                "{len}"
+            );
+        }
+        assert_eq!(
+            Frame::from_padded(id, data, 9),
+            Err(FrameError::TooLong { len: 9 })
+        );
+    }
 
     #[test]
     fn data_is_len_bytes_and_padding_is_zero() {

@@ -4,7 +4,8 @@
 //!
 //! The pure core (always compiled, no async runtime) is [`Frame`] and
 //! [`Timestamp`], the zero-allocation candump line parser and formatter in
-//! [`candump`], and [`BusSpec`] (`can:IFACE`, `log:PATH`, `log:-`).
+//! [`candump`], [`BusSpec`] (`can:IFACE`, `log:PATH`, `log:-`), and [`FileId`], which
+//! tells a program that an output it is about to truncate is one of its inputs.
 //!
 //! # Features
 //!
@@ -20,12 +21,16 @@
 )]
 
 pub mod candump;
+pub mod file_id;
 mod frame;
 pub mod spec;
 #[cfg(feature = "tokio")]
 pub mod transport;
 
-pub use candump::{CandumpError, LogRecord, format_frame, format_line, parse_frame, parse_line};
+pub use candump::{
+    CandumpError, LineFormatter, LogRecord, format_frame, format_line, parse_frame, parse_line,
+};
+pub use file_id::{FileId, first_overlap};
 pub use frame::{
     CAN_EFF_MASK, CAN_ERR_FLAG, CAN_ERR_MASK, CAN_MAX_DLEN, CAN_SFF_MASK, CanId, ErrorClass, Frame,
     FrameError, FrameKind, Timestamp,

@@ -1,14 +1,16 @@
 //! The command line (clap derive) and what each subcommand does.
 
 use std::future::Future;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use canbus::transport::{BusError, SinkOptions, SourceOptions, open_sink, open_source};
-use canbus::{BusSpec, LogPath};
+use canbus::{BusSpec, FileId, LogPath, first_overlap};
 use clap::{Args, Parser, Subcommand};
 
 use crate::logging::LogFormat;
 use crate::notify::SystemdNotifier;
+use crate::replay::{ReplayJob, ReplayOptions, is_regular_input, run_jobs};
 use crate::service::{RunError, RunOptions, run};
 use crate::setup::{Setup, SetupError};
 
@@ -16,9 +18,22 @@ use crate::setup::{Setup, SetupError};
 /// `RestartPreventExitStatus=78`.
 pub const EXIT_CONFIG: u8 = 78;
 
+/// What `--help` says about exit statuses.
+const EXIT_STATUS_HELP: &str = "\
+Exit status: 0 on success, and also when stdout's reader goes away (`| head`): output then \
+stops quietly. 78 (EX_CONFIG) for a config, DBC, gains or mapping error, and for an output \
+that is one of the inputs (refused before anything is opened for writing). 2 for arguments \
+that do not go together. 1 for any other failure (in a batch: any log that failed).";
+
 /// Vehicle speed and wheel slip estimator on CAN.
 #[derive(Debug, Parser)]
-#[command(name = "estimatord", version, about, propagate_version = true)]
+#[command(
+    name = "estimatord",
+    version,
+    about,
+    propagate_version = true,
+    after_help = EXIT_STATUS_HELP
+)]
 pub struct Cli {
     /// Log format on stderr (text is journald-friendly under systemd).
     #[arg(long, value_enum, default_value_t = LogFormat::Text, global = true)]
@@ -33,7 +48,8 @@ pub struct Cli {
 pub enum Command {
     /// Run on a live bus (SocketCAN, or a candump log stream) until SIGTERM/SIGINT.
     Run(RunArgs),
-    /// Run the same pipeline over a candump -L log, time from the log; deterministic.
+    /// Run the same pipeline over a candump -L log, time from the log; deterministic. Several
+    /// logs (a batch) run in parallel, each on its own.
     Replay(ReplayArgs),
     /// Design the observer gains (LMI) for the config's vehicle, tyre and envelope.
     #[cfg(feature = "design")]
@@ -51,7 +67,8 @@ pub struct RunArgs {
     /// Input bus (`can:IFACE`, `log:PATH`, `log:-`); default: the config's `bus`.
     #[arg(long)]
     pub bus: Option<BusSpec>,
-    /// Output bus; default: the config's `output_bus`, else the input bus.
+    /// Output bus; default: the config's `output_bus`, else the input bus for `can:`, and
+    /// stdout (`log:-`) for a log input, which is never written to.
     #[arg(long)]
     pub output_bus: Option<BusSpec>,
 }
@@ -62,12 +79,24 @@ pub struct ReplayArgs {
     /// Config file.
     #[arg(long, short)]
     pub config: PathBuf,
-    /// candump -L log to read, `-` for stdin.
-    #[arg(long, short)]
-    pub input: PathBuf,
-    /// Where to write the output frames as candump -L, `-` for stdout.
-    #[arg(long, short)]
-    pub output: PathBuf,
+    /// candump -L log to read, `-` for stdin. Repeat it to replay a batch: each log on its own
+    /// (fresh estimator state, its own output), in parallel over the cores, with --output-dir.
+    #[arg(long, short, required = true, value_name = "LOG")]
+    pub input: Vec<PathBuf>,
+    /// Where to write the output frames as candump -L, `-` for stdout (one --input).
+    #[arg(
+        long,
+        short,
+        value_name = "LOG",
+        required_unless_present = "output_dir",
+        conflicts_with = "output_dir"
+    )]
+    pub output: Option<PathBuf>,
+    /// Write each input's output into DIR under the input's file name (DIR is created if
+    /// missing): `--input a/x.log --input b/y.log --output-dir out` writes out/x.log and
+    /// out/y.log. Two inputs with one file name, or an output that is an input, are refused.
+    #[arg(long, value_name = "DIR")]
+    pub output_dir: Option<PathBuf>,
     /// Skip and count malformed lines instead of stopping at the first.
     #[arg(long)]
     pub skip_malformed: bool,
@@ -125,13 +154,40 @@ pub enum CliError {
     /// The gains file could not be written.
     #[error(transparent)]
     Gains(#[from] observer::GainsError),
+    /// An output is one of the inputs: opening it for writing would destroy it.
+    #[error(
+        "refusing to write {output}: it is the same file as the {input}, which writing would \
+         destroy"
+    )]
+    SameFile {
+        /// The output, e.g. `output log "drive.log"`.
+        output: String,
+        /// The input it is, e.g. `input log "drive.log"`.
+        input: String,
+    },
+    /// Writing to stdout failed (other than its reader going away).
+    #[error("write to stdout: {0}")]
+    Stdout(std::io::Error),
+    /// Command line arguments that do not go together (beyond what clap checks).
+    #[error("{0}")]
+    Usage(String),
+    /// Some replays of a batch failed (each was logged with its input).
+    #[error("{failed} of {total} replays failed")]
+    Batch {
+        /// Replays that failed.
+        failed: usize,
+        /// Replays in the batch.
+        total: usize,
+    },
 }
 
 impl CliError {
     /// The process exit status for this error.
     pub fn exit_code(&self) -> u8 {
         match self {
-            CliError::Setup(_) => EXIT_CONFIG,
+            CliError::Setup(_) | CliError::SameFile { .. } => EXIT_CONFIG,
+            // As clap exits for a usage error.
+            CliError::Usage(_) => 2,
             _ => 1,
         }
     }
@@ -140,8 +196,8 @@ impl CliError {
 /// Runs a parsed command line.
 pub fn execute(cli: Cli) -> Result<(), CliError> {
     match cli.command {
-        Command::Run(args) => run_command(args),
-        Command::Replay(args) => replay_command(args),
+        Command::Run(args) => run_command(args, cli.log_format),
+        Command::Replay(args) => replay_command(args, cli.log_format),
         #[cfg(feature = "design")]
         Command::Design(args) => design_command(args),
         Command::Check(args) => check_command(&args.config),
@@ -181,6 +237,72 @@ fn load(config: &Path) -> Result<Setup, CliError> {
     Ok(setup)
 }
 
+/// A file the command reads or writes, named for an error message.
+struct NamedFile {
+    what: String,
+    id: Option<FileId>,
+}
+
+impl NamedFile {
+    fn path(what: &str, path: &Path) -> Self {
+        Self {
+            what: format!("{what} {:?}", path.display().to_string()),
+            id: FileId::of_path(path),
+        }
+    }
+
+    fn bus_input(spec: &BusSpec) -> Self {
+        Self {
+            what: format!("input bus {spec}"),
+            id: spec.input_file_id(),
+        }
+    }
+
+    fn bus_output(spec: &BusSpec) -> Self {
+        Self {
+            what: format!("output bus {spec}"),
+            id: spec.output_file_id(),
+        }
+    }
+}
+
+/// The files a loaded setup has read: config, gains and DBC.
+fn setup_inputs(setup: &Setup) -> Vec<NamedFile> {
+    let config = &setup.config;
+    let mut files = vec![
+        NamedFile::path("config file", &config.path),
+        NamedFile::path("gains file", &config.gains_path),
+    ];
+    if let Some(dbc) = &config.dbc_path {
+        files.push(NamedFile::path("DBC file", dbc));
+    }
+    files
+}
+
+/// Refuses an output that is one of the inputs (by device and inode, so a symlink, a hard
+/// link or stdin redirected from the file count too). Call it before opening anything for
+/// writing: creating a log truncates it.
+fn refuse_overwriting_inputs(inputs: &[NamedFile], outputs: &[NamedFile]) -> Result<(), CliError> {
+    let ids = |files: &[NamedFile]| files.iter().map(|f| f.id).collect::<Vec<_>>();
+    match first_overlap(&ids(inputs), &ids(outputs)) {
+        Some((o, i)) => Err(CliError::SameFile {
+            output: outputs.get(o).map_or_else(String::new, |f| f.what.clone()),
+            input: inputs.get(i).map_or_else(String::new, |f| f.what.clone()),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Writes `text` to stdout. A reader that went away (`estimatord check | head -3`) is not
+/// an error: nobody wants the rest, so the command ends as if it had written it.
+fn print_stdout(text: &str) -> Result<(), CliError> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        result => result.map_err(CliError::Stdout),
+    }
+}
+
 fn interface_of(spec: &BusSpec) -> Option<&str> {
     match spec {
         BusSpec::Can(iface) => Some(iface),
@@ -188,14 +310,21 @@ fn interface_of(spec: &BusSpec) -> Option<&str> {
     }
 }
 
-fn run_command(args: RunArgs) -> Result<(), CliError> {
+fn run_command(args: RunArgs, log_format: LogFormat) -> Result<(), CliError> {
     let setup = load(&args.config)?;
     let config = &setup.config;
     let bus = args.bus.unwrap_or_else(|| config.bus.clone());
     let output_bus = args
         .output_bus
         .or_else(|| config.output_bus.clone())
-        .unwrap_or_else(|| bus.clone());
+        .unwrap_or_else(|| match &bus {
+            // A live bus is answered on itself; a log is only ever read.
+            BusSpec::Can(_) => bus.clone(),
+            BusSpec::Log(_) => BusSpec::Log(LogPath::Stdio),
+        });
+    let mut inputs = setup_inputs(&setup);
+    inputs.push(NamedFile::bus_input(&bus));
+    refuse_overwriting_inputs(&inputs, &[NamedFile::bus_output(&output_bus)])?;
     block_on(async {
         let shutdown = shutdown_signal().map_err(CliError::Runtime)?;
         let source_options = SourceOptions {
@@ -229,11 +358,21 @@ fn run_command(args: RunArgs) -> Result<(), CliError> {
         let options = RunOptions {
             notifier: Box::new(SystemdNotifier::from_env()),
             ready_status: status,
+            log_format,
             ..RunOptions::live(config.summary_interval)
         };
         run(source, sink, &setup, options, shutdown).await?;
         Ok(())
     })
+}
+
+/// `"path"`, or `- (stdin)` for `-`.
+fn log_name(p: &Path, stdio: &str) -> String {
+    if p.as_os_str() == "-" {
+        format!("- ({stdio})")
+    } else {
+        format!("{:?}", p.display().to_string())
+    }
 }
 
 fn log_path(p: &Path) -> LogPath {
@@ -244,39 +383,133 @@ fn log_path(p: &Path) -> LogPath {
     }
 }
 
-fn replay_command(args: ReplayArgs) -> Result<(), CliError> {
+fn replay_command(args: ReplayArgs, log_format: LogFormat) -> Result<(), CliError> {
     let setup = load(&args.config)?;
     let interface = args
         .interface
         .clone()
         .or_else(|| interface_of(&setup.config.bus).map(str::to_owned))
         .unwrap_or_else(|| "vcan0".to_owned());
-    let input = BusSpec::Log(log_path(&args.input));
-    let output = BusSpec::Log(log_path(&args.output));
+    let jobs = replay_jobs(&args)?;
+    let mut inputs = setup_inputs(&setup);
+    let mut outputs = Vec::new();
+    for job in &jobs {
+        inputs.push(NamedFile {
+            what: format!("input log {}", log_name(&job.input, "stdin")),
+            id: BusSpec::Log(log_path(&job.input)).input_file_id(),
+        });
+        outputs.push(NamedFile {
+            what: format!("output log {}", log_name(&job.output, "stdout")),
+            id: BusSpec::Log(log_path(&job.output)).output_file_id(),
+        });
+    }
+    refuse_overwriting_inputs(&inputs, &outputs)?;
+    if let Some(dir) = &args.output_dir {
+        std::fs::create_dir_all(dir).map_err(|source| {
+            CliError::Usage(format!(
+                "cannot create --output-dir {}: {source}",
+                dir.display()
+            ))
+        })?;
+    }
+    let options = ReplayOptions {
+        skip_malformed: args.skip_malformed,
+        interface,
+        log_format,
+    };
+    // A pipe, FIFO or terminal can block a read for as long as its writer likes: that one
+    // input takes the async loop, which stops on a signal whatever the input does.
+    if let [job] = jobs.as_slice() {
+        if !is_regular_input(&job.input) {
+            return replay_stream(&setup, job, options);
+        }
+    }
+    let results = run_jobs(&setup, &jobs, &options)?;
+    let total = results.len();
+    let mut errors = results.into_iter().filter_map(Result::err);
+    match (total, errors.next()) {
+        (_, None) => Ok(()),
+        (1, Some(e)) => Err(e),
+        (_, Some(_)) => Err(CliError::Batch {
+            failed: 1 + errors.count(),
+            total,
+        }),
+    }
+}
+
+/// The (input, output) pairs of `replay`: `--output` for one input, else one output in
+/// `--output-dir` per input, named as the input is.
+fn replay_jobs(args: &ReplayArgs) -> Result<Vec<ReplayJob>, CliError> {
+    let usage = |m: String| Err(CliError::Usage(m));
+    match (&args.output, &args.output_dir) {
+        (Some(output), None) => match args.input.as_slice() {
+            [input] => Ok(vec![ReplayJob {
+                input: input.clone(),
+                output: output.clone(),
+            }]),
+            _ => usage("several --input need --output-dir DIR, not --output".into()),
+        },
+        (None, Some(dir)) => {
+            let mut jobs: Vec<ReplayJob> = Vec::with_capacity(args.input.len());
+            for input in &args.input {
+                let Some(name) = input.file_name().filter(|_| input.as_os_str() != "-") else {
+                    return usage(format!(
+                        "--output-dir names each output after its input, and {} has no file name",
+                        log_name(input, "stdin")
+                    ));
+                };
+                let output = dir.join(name);
+                if let Some(other) = jobs.iter().find(|j| j.output == output) {
+                    return usage(format!(
+                        "{} and {} would both write {}",
+                        other.input.display(),
+                        input.display(),
+                        output.display()
+                    ));
+                }
+                jobs.push(ReplayJob {
+                    input: input.clone(),
+                    output,
+                });
+            }
+            Ok(jobs)
+        }
+        // clap requires exactly one of them.
+        _ => usage("give --output or --output-dir".into()),
+    }
+}
+
+/// `replay` of one log from a pipe, FIFO or terminal, through the async service loop.
+fn replay_stream(setup: &Setup, job: &ReplayJob, options: ReplayOptions) -> Result<(), CliError> {
+    let input = BusSpec::Log(log_path(&job.input));
+    let output = BusSpec::Log(log_path(&job.output));
     block_on(async {
         let shutdown = shutdown_signal().map_err(CliError::Runtime)?;
         let source = open_source(&input, &SourceOptions::default())
             .await
             .map_err(|source| CliError::Open {
                 what: "input log",
-                spec: args.input.display().to_string(),
+                spec: job.input.display().to_string(),
                 source,
             })?;
         let sink = open_sink(
             &output,
             &SinkOptions {
-                log_interface: interface,
+                log_interface: options.interface,
             },
         )
         .await
         .map_err(|source| CliError::Open {
             what: "output log",
-            spec: args.output.display().to_string(),
+            spec: job.output.display().to_string(),
             source,
         })?;
-        let options = RunOptions::replay(args.skip_malformed);
-        let report = run(source, sink, &setup, options, shutdown).await?;
-        if !report.input_ended {
+        let options = RunOptions {
+            log_format: options.log_format,
+            ..RunOptions::replay(options.skip_malformed)
+        };
+        let report = run(source, sink, setup, options, shutdown).await?;
+        if !report.input_ended && !report.output_closed {
             tracing::warn!("replay interrupted before the end of the input");
         }
         Ok(())
@@ -285,17 +518,17 @@ fn replay_command(args: ReplayArgs) -> Result<(), CliError> {
 
 fn check_command(config: &Path) -> Result<(), CliError> {
     let setup = load(config)?;
-    print!("{}", setup.describe());
+    let mut text = setup.describe();
     let warnings = setup.unit_warnings();
     if warnings.is_empty() {
-        println!("ok");
+        text.push_str("ok\n");
     } else {
         for w in warnings {
-            println!("warning: {w}");
+            text.push_str(&format!("warning: {w}\n"));
         }
-        println!("ok (with warnings)");
+        text.push_str("ok (with warnings)\n");
     }
-    Ok(())
+    print_stdout(&text)
 }
 
 #[cfg(feature = "design")]
@@ -304,6 +537,10 @@ fn design_command(args: DesignArgs) -> Result<(), CliError> {
     use observer::design::{DesignOptions, design_detailed};
 
     let config = crate::config::Config::load(&args.config).map_err(SetupError::from)?;
+    refuse_overwriting_inputs(
+        &[NamedFile::path("config file", &args.config)],
+        &[NamedFile::path("gains output", &args.output)],
+    )?;
     let d = &config.design;
     let model = TsModel::new(&d.tyre, config.vehicle, d.envelope)
         .map_err(|e| CliError::Design(e.to_string()))?;
@@ -330,23 +567,28 @@ fn design_command(args: DesignArgs) -> Result<(), CliError> {
         source,
     })?;
     let c = &gains.certificate;
-    println!("gamma = {}", gains.gamma);
-    println!("certificate:");
-    println!("  min eig(X)            = {:.4e} (> 0)", c.x_min_eigenvalue);
+    let mut out = format!("gamma = {}\ncertificate:\n", gains.gamma);
+    out.push_str(&format!(
+        "  min eig(X)            = {:.4e} (> 0)\n",
+        c.x_min_eigenvalue
+    ));
     for (i, e) in c.lmi_max_eigenvalues.iter().enumerate() {
-        println!("  max eig(LMI 24, i={}) = {e:.4e} (< 0)", i + 1);
+        out.push_str(&format!("  max eig(LMI 24, i={}) = {e:.4e} (< 0)\n", i + 1));
     }
     for (i, e) in c.pole_region_max_eigenvalues.iter().enumerate() {
-        println!("  max eig(pole LMI {})   = {e:.4e} (< 0)", i + 1);
+        out.push_str(&format!(
+            "  max eig(pole LMI {})   = {e:.4e} (< 0)\n",
+            i + 1
+        ));
     }
     for (i, l) in gains.l.iter().enumerate() {
-        println!("L{} = [{}, {}]", i + 1, l[0], l[1]);
+        out.push_str(&format!("L{} = [{}, {}]\n", i + 1, l[0], l[1]));
     }
-    println!(
-        "solved in {} iterations, {:.1} ms; wrote {}",
+    out.push_str(&format!(
+        "solved in {} iterations, {:.1} ms; wrote {}\n",
         design.iterations,
         design.solve_time_s * 1e3,
         args.output.display()
-    );
-    Ok(())
+    ));
+    print_stdout(&out)
 }

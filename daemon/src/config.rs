@@ -263,6 +263,7 @@ struct RawWheel {
     valid_signal: Option<String>,
     speed_timeout_signal: Option<String>,
     pressure_timeout_signal: Option<String>,
+    fault_signal: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -272,6 +273,9 @@ struct RawAccel {
     #[serde(default)]
     unit: AccelUnit,
     timeout_signal: Option<String>,
+    fault_signal: Option<String>,
+    scale: Option<f64>,
+    offset_mps2: Option<f64>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -438,6 +442,8 @@ pub struct WheelConfig {
     pub speed_timeout_signal: String,
     /// Output: brake pressure timeout bit.
     pub pressure_timeout_signal: String,
+    /// Output: the bit set while the wheel disagrees with the others and is left out.
+    pub fault_signal: String,
 }
 
 /// The longitudinal acceleration input.
@@ -449,6 +455,12 @@ pub struct AccelConfig {
     pub unit: AccelUnit,
     /// Output: timeout bit.
     pub timeout_signal: String,
+    /// Output: the bit set while the accelerometer disagrees with the wheels and is left out.
+    pub fault_signal: String,
+    /// What the sensor reads per m/s² of forward acceleration (−1: mounted backwards).
+    pub scale: f64,
+    /// What it reads at rest on level ground, m/s² (its offset and mounting tilt).
+    pub offset_mps2: f64,
 }
 
 /// Output signal names and the comparison switch.
@@ -696,12 +708,40 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
                 &invalid,
                 || format!("BrakePressureTimeout_{n}"),
             )?,
+            fault_signal: name_or(w.fault_signal, &key("fault_signal"), &invalid, || {
+                format!("WheelFault_{n}")
+            })?,
         });
     }
 
     let accel = match raw.accel {
         None => None,
         Some(a) => Some(AccelConfig {
+            fault_signal: name_or(a.fault_signal, "accel.fault_signal", &invalid, || {
+                "AccelFault".into()
+            })?,
+            scale: match a.scale {
+                None => 1.0,
+                Some(k) if k.is_finite() && (0.5..=2.0).contains(&k.abs()) => k,
+                Some(k) => {
+                    return Err(invalid(
+                        "accel.scale",
+                        format!(
+                            "{k}: must be finite with 0.5 ≤ |scale| ≤ 2 (−1.0: mounted backwards)"
+                        ),
+                    ));
+                }
+            },
+            offset_mps2: match a.offset_mps2 {
+                None => 0.0,
+                Some(o) if o.is_finite() && o.abs() <= 5.0 => o,
+                Some(o) => {
+                    return Err(invalid(
+                        "accel.offset_mps2",
+                        format!("{o}: must be finite and within ±5 m/s²"),
+                    ));
+                }
+            },
             signal: name_or(a.signal, "accel.signal", &invalid, || "LongAccel".into())?,
             unit: a.unit,
             timeout_signal: name_or(a.timeout_signal, "accel.timeout_signal", &invalid, || {

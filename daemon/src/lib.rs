@@ -4,7 +4,8 @@
 //! status back on the bus, every signal defined by the `dbc` crate's database.
 //!
 //! The layers, outside in: [`cli`] (clap, opens transports) → [`service::run`] (the async
-//! loop: timers, watchdog, bus-fault backoff, shutdown) → [`Pipeline`] (sans-IO: one frame
+//! loop: timers, watchdog, bus-fault backoff, shutdown), or for a replay of files
+//! [`replay::run_jobs`] (a synchronous loop per log) → [`Pipeline`] (sans-IO: one frame
 //! in, output frames out, time passed in). The [`Setup`] loaded from a [`Config`] resolves
 //! every role to a DBC signal once, at start.
 //!
@@ -21,6 +22,7 @@ pub mod logging;
 pub mod mapping;
 pub mod notify;
 pub mod pipeline;
+pub mod replay;
 pub mod service;
 pub mod setup;
 

@@ -157,6 +157,10 @@ pub enum OutputRole {
     PressureTimeout(usize),
     /// Acceleration timeout bit.
     AccelTimeout,
+    /// The accelerometer is isolated by the cross-checks.
+    AccelFault,
+    /// The wheel is isolated by the cross-checks.
+    WheelFault(usize),
     /// Fused speed of a comparison estimator: 0 linear, 1 nonlinear, 2 EKF.
     Comparison(usize),
 }
@@ -171,6 +175,8 @@ impl OutputRole {
                 | OutputRole::SpeedTimeout(_)
                 | OutputRole::PressureTimeout(_)
                 | OutputRole::AccelTimeout
+                | OutputRole::AccelFault
+                | OutputRole::WheelFault(_)
         )
     }
 }
@@ -315,6 +321,7 @@ impl Mapping {
                     &w.pressure_timeout_signal,
                     OutputRole::PressureTimeout(i),
                 ),
+                ("fault_signal", &w.fault_signal, OutputRole::WheelFault(i)),
             ] {
                 let (id, signal) = resolve(key(k), name)?;
                 push_output(&mut outputs, id, key(k), OutputField { signal, role });
@@ -342,6 +349,16 @@ impl Mapping {
                 OutputField {
                     signal,
                     role: OutputRole::AccelTimeout,
+                },
+            );
+            let (id, signal) = resolve("accel.fault_signal".into(), &a.fault_signal)?;
+            push_output(
+                &mut outputs,
+                id,
+                "accel.fault_signal".into(),
+                OutputField {
+                    signal,
+                    role: OutputRole::AccelFault,
                 },
             );
         }

@@ -3,7 +3,8 @@
 //! [`Pipeline::on_frame`] takes a received frame with its timestamp and hands every output
 //! frame to a callback; [`Pipeline::on_tick`] advances time without a frame (timeouts). All
 //! time comes from the caller, so replaying a log is deterministic and tests drive time
-//! directly. Nothing on the per-frame path allocates or formats a string (rejections are
+//! directly; the pipeline keeps it monotonic (a frame stamped before its predecessor is
+//! counted and processed at the last good time, see [`Pipeline::on_frame`]). Nothing on the per-frame path allocates or formats a string (rejections are
 //! logged at most once per second per reason, and only then formatted).
 //!
 //! Per frame:
@@ -49,12 +50,14 @@
 //! not finite resets the wheel's estimators; values outside a signal's range are clamped and
 //! counted, so no NaN or ∞ ever reaches the encoder.
 
+use std::cell::Cell;
+
 use canbus::{CanId, Frame, Timestamp};
 use dbc::{CounterStatus, DecodeError, E2e, E2eError, Signal};
 use observer::Gains;
 use observer::estimators::{
-    AnyEstimator, Brake, BrakeArmed, Estimate, Estimator, EstimatorKind, Measurement, Mode,
-    SpeedFusion,
+    AccelFault, AnyEstimator, Brake, BrakeArmed, Estimate, Estimator, EstimatorKind, Measurement,
+    Mode, SensorFaults, SpeedFusion,
 };
 use observer::slip::slip;
 
@@ -151,6 +154,11 @@ pub struct Counters {
     pub estimator_resets: u64,
     /// Output values clamped into their signal's range (or sent as SNA).
     pub clamped_outputs: u64,
+    /// Frames stamped earlier than the frame before them (processed at the pipeline's clock,
+    /// see [`Pipeline::on_frame`]).
+    pub time_backwards: u64,
+    /// Sensors isolated by the cross-checks (each isolation counted once).
+    pub sensor_isolations: u64,
 }
 
 impl Counters {
@@ -248,34 +256,203 @@ struct Output {
     counter: u8,
     template: [u8; 8],
     fields: Vec<(Signal, OutputRole)>,
+    /// How each field is encoded, in `fields` order.
+    encoders: Vec<FieldEncoder>,
 }
 
-/// Logs at most once per interval per reason, counting what it held back.
-#[derive(Debug, Clone, Default)]
-struct RateLimiter {
-    last_us: [Option<u64>; 6],
-    suppressed: [u64; 6],
+/// What encoding one output field needs beside its signal.
+#[derive(Debug, Clone)]
+struct FieldEncoder {
+    /// The signal's `encodable_range()`, worked out once: it is asked for on every frame.
+    range: (f64, f64),
+    /// The last value encoded, with the field bits and clamp count it gave, while the value
+    /// repeats (flags, the mode, counters: most of a status frame) the bits are copied, not
+    /// worked out again. Exact, because an encode is a function of the value alone, and a
+    /// field's bits are then its alone: `None` (no memo) in a message whose fields overlap.
+    memo: Option<Cell<FieldMemo>>,
 }
 
-/// Interval between two log lines for the same rejection reason.
+#[derive(Debug, Clone, Copy, Default)]
+struct FieldMemo {
+    /// Something is remembered.
+    filled: bool,
+    /// The value was `Some`, with these bits.
+    some: bool,
+    bits: u64,
+    raw: u64,
+    clamped: u64,
+}
+
+impl FieldEncoder {
+    /// `encode_value` for this field, through the memo. The hit is inline; the rest is not,
+    /// so the loop over a frame's fields stays small.
+    #[inline(always)]
+    fn encode(&self, signal: &Signal, value: Option<f64>, payload: &mut [u8]) -> u64 {
+        let Some(memo) = &self.memo else {
+            return encode_value(signal, self.range, value, payload);
+        };
+        let m = memo.get();
+        let bits = value.map_or(0, f64::to_bits);
+        if m.filled
+            && m.some == value.is_some()
+            && m.bits == bits
+            && signal.layout().insert(m.raw, payload).is_some()
+        {
+            return m.clamped;
+        }
+        self.encode_and_remember(memo, signal, value, payload)
+    }
+
+    #[inline(never)]
+    fn encode_and_remember(
+        &self,
+        memo: &Cell<FieldMemo>,
+        signal: &Signal,
+        value: Option<f64>,
+        payload: &mut [u8],
+    ) -> u64 {
+        // `encode_value`'s common case, keeping the raw value it writes for the memo.
+        if let Some(v) = value.filter(|v| v.is_finite()) {
+            let clamped = v.clamp(self.range.0, self.range.1);
+            if let Some(raw) = signal.raw_if_encodable(clamped) {
+                if signal.encode_raw(raw, payload).is_ok() {
+                    let clamped = u64::from(clamped != v);
+                    memo.set(FieldMemo {
+                        filled: true,
+                        some: true,
+                        bits: v.to_bits(),
+                        raw,
+                        clamped,
+                    });
+                    return clamped;
+                }
+            }
+        }
+        let clamped = encode_value_slow(signal, self.range, value, payload);
+        memo.set(match signal.layout().extract(payload) {
+            Some(raw) => FieldMemo {
+                filled: true,
+                some: value.is_some(),
+                bits: value.map_or(0, f64::to_bits),
+                raw,
+                clamped,
+            },
+            None => FieldMemo::default(),
+        });
+        clamped
+    }
+}
+
+/// Encoders for the fields of one output message; memos only if no two fields share a bit.
+fn field_encoders(fields: &[(Signal, OutputRole)]) -> Vec<FieldEncoder> {
+    let mut taken = [0u8; 8];
+    let mut disjoint = true;
+    for (signal, _) in fields {
+        // The field's bits: all ones written into an empty payload.
+        let mut bits = [0u8; 8];
+        disjoint &= signal.encode_raw(signal.layout().mask(), &mut bits).is_ok();
+        for (t, b) in taken.iter_mut().zip(bits) {
+            disjoint &= *t & b == 0;
+            *t |= b;
+        }
+    }
+    fields
+        .iter()
+        .map(|(signal, _)| FieldEncoder {
+            range: signal.encodable_range(),
+            memo: disjoint.then(Cell::default),
+        })
+        .collect()
+}
+
+/// Logs one kind of line at most once per interval, counting what it held back.
+#[derive(Debug, Clone, Copy, Default)]
+struct Throttle {
+    last_us: Option<u64>,
+    suppressed: u64,
+}
+
+/// Interval between two log lines of one kind (a rejection reason, time going backwards).
 const LOG_INTERVAL_US: u64 = 1_000_000;
 
-impl RateLimiter {
+impl Throttle {
     /// `Some(suppressed since the last line)` when a line may be logged now.
-    fn allow(&mut self, reason: RejectReason, now_us: u64) -> Option<u64> {
-        let i = reason.index();
-        let last = self.last_us.get_mut(i)?;
-        let suppressed = self.suppressed.get_mut(i)?;
-        let due = match *last {
+    fn allow(&mut self, now_us: u64) -> Option<u64> {
+        let due = match self.last_us {
             None => true,
             Some(t) => now_us < t || now_us - t >= LOG_INTERVAL_US,
         };
         if due {
-            *last = Some(now_us);
-            Some(std::mem::take(suppressed))
+            self.last_us = Some(now_us);
+            Some(std::mem::take(&mut self.suppressed))
         } else {
-            *suppressed += 1;
+            self.suppressed += 1;
             None
+        }
+    }
+}
+
+/// A [`Throttle`] per rejection reason.
+#[derive(Debug, Clone, Default)]
+struct RateLimiter {
+    reasons: [Throttle; 6],
+}
+
+impl RateLimiter {
+    /// `Some(suppressed since the last line)` when a line may be logged now.
+    fn allow(&mut self, reason: RejectReason, now_us: u64) -> Option<u64> {
+        self.reasons.get_mut(reason.index())?.allow(now_us)
+    }
+}
+
+/// The pipeline's clock: monotonic, whatever the frames' timestamps do.
+///
+/// It advances by the step between a frame's timestamp and the one before it. A frame
+/// stamped before its predecessor is processed at the last good time (a zero-length step:
+/// nothing is dropped). What comes next decides which time line goes on:
+/// - a frame back on the earlier time line: the step back was a lone stray frame, and time
+///   goes on from the last good frame as if it had not been there;
+/// - a frame on the new time line (a log spliced from two recordings, a wall clock set back
+///   under a live bus: the kernel stamps frames with CLOCK_REALTIME): the clock follows it
+///   from there, keeping its spacing. Clamping to the last good time instead would freeze
+///   every estimator until the new timestamps caught up with the old ones.
+#[derive(Debug, Clone, Copy, Default)]
+struct MonotonicClock {
+    /// The last frame's timestamp and the clock's time for it.
+    last: Option<(u64, u64)>,
+    /// While the last frame went back: the last good frame's timestamp and time.
+    before_back: Option<(u64, u64)>,
+}
+
+impl MonotonicClock {
+    /// The clock's time for a frame stamped `stamp_us`, and how far the stamp went back
+    /// from the frame before (0 if it did not).
+    fn frame(&mut self, stamp_us: u64) -> (u64, u64) {
+        let (now, back) = match (self.last, self.before_back) {
+            (None, _) => (stamp_us, 0),
+            (Some(_), Some((good_stamp, good_time))) if stamp_us >= good_stamp => {
+                (good_time.saturating_add(stamp_us - good_stamp), 0)
+            }
+            (Some((last_stamp, time)), _) if stamp_us >= last_stamp => {
+                (time.saturating_add(stamp_us - last_stamp), 0)
+            }
+            (Some((last_stamp, time)), _) => (time, last_stamp - stamp_us),
+        };
+        self.before_back = if back > 0 {
+            self.before_back.or(self.last)
+        } else {
+            None
+        };
+        self.last = Some((stamp_us, now));
+        (now, back)
+    }
+
+    /// The clock's time at `stamp_us` on the last frame's time line without a frame (a
+    /// timer); never before the last frame's time.
+    fn at(&self, stamp_us: u64) -> u64 {
+        match self.last {
+            None => stamp_us,
+            Some((last_stamp, time)) => time.saturating_add(stamp_us.saturating_sub(last_stamp)),
         }
     }
 }
@@ -352,6 +529,10 @@ pub struct Pipeline {
     clock_us: u64,
     /// The accelerometer is configured (else the filter runs on the wheels alone).
     has_accel: bool,
+    /// The configured accelerometer mounting: `(scale, offset)`, reading = scale·a + offset.
+    accel_mounting: (f64, f64),
+    /// The sensors isolated as of the last frame (for logging changes).
+    sensor_faults: SensorFaults,
     wheel_radius_m: f64,
     /// Brake torque at or above which a wheel counts as braked, N·m.
     braked_torque_nm: f64,
@@ -361,6 +542,9 @@ pub struct Pipeline {
     limiter: RateLimiter,
     /// Time of the first frame: inputs never seen count as timed out from then on.
     start_us: Option<u64>,
+    /// Frame time, made monotonic: every time above is on this clock.
+    time: MonotonicClock,
+    time_backwards_log: Throttle,
 }
 
 fn micros(d: std::time::Duration) -> u64 {
@@ -440,17 +624,19 @@ impl Pipeline {
                         .ok()
                         .and_then(CanId::standard)
                 }?;
+                let fields: Vec<(Signal, OutputRole)> = p
+                    .fields
+                    .iter()
+                    .map(|f| (f.signal.clone(), f.role))
+                    .collect();
                 Some(Output {
                     can_id,
                     size: m.size().min(8),
                     e2e: p.e2e,
                     counter: 0,
                     template: p.template,
-                    fields: p
-                        .fields
-                        .iter()
-                        .map(|f| (f.signal.clone(), f.role))
-                        .collect(),
+                    encoders: field_encoders(&fields),
+                    fields,
                 })
             })
             .collect();
@@ -470,6 +656,11 @@ impl Pipeline {
             sent_speed: None,
             clock_us: 0,
             has_accel: mapping.accel.is_some(),
+            sensor_faults: SensorFaults::default(),
+            accel_mounting: config
+                .accel
+                .as_ref()
+                .map_or((1.0, 0.0), |a| (a.scale, a.offset_mps2)),
             wheel_radius_m: config.vehicle.wheel_radius_m,
             braked_torque_nm: config.estimator.braked_torque_nm,
             min_speed_mps: gains.envelope.speed_min_mps,
@@ -477,6 +668,8 @@ impl Pipeline {
             counters: Counters::default(),
             limiter: RateLimiter::default(),
             start_us: None,
+            time: MonotonicClock::default(),
+            time_backwards_log: Throttle::default(),
         }
     }
 
@@ -592,8 +785,18 @@ impl Pipeline {
 
     /// Handles one received frame at `timestamp`, handing each output frame to `out`.
     /// Outputs carry the input's timestamp (the caller stamps them).
+    ///
+    /// Time only moves forward in here. A frame stamped before the previous frame is counted
+    /// in [`Counters::time_backwards`], warned about (at most once per second, with the
+    /// number held back) and processed, not dropped, at the last good time. If the frames
+    /// after it return to the earlier time line, time goes on from there; if they stay on
+    /// the new one (a spliced log, a clock set back), the clock follows it, keeping its
+    /// spacing (see `MonotonicClock`).
     pub fn on_frame(&mut self, timestamp: Timestamp, frame: &Frame, out: &mut impl FnMut(Frame)) {
-        let now_us = timestamp.as_micros();
+        let (now_us, back_us) = self.time.frame(timestamp.as_micros());
+        if back_us > 0 {
+            self.time_went_back(now_us, back_us);
+        }
         self.counters.frames_in += 1;
         self.start_us.get_or_insert(now_us);
         let stale = self.check_timeouts(now_us);
@@ -651,12 +854,24 @@ impl Pipeline {
     /// Advances time to `now` without a frame: marks stale inputs, and if a wheel went
     /// stale sends the fused speed and status at once (stamped `now` by the caller).
     pub fn on_tick(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
-        let now_us = now.as_micros();
+        let now_us = self.time.at(now.as_micros());
         if self.start_us.is_none() {
             return;
         }
         let stale = self.check_timeouts(now_us);
         self.emit_timeout_set(stale, out);
+    }
+
+    #[cold]
+    fn time_went_back(&mut self, now_us: u64, back_us: u64) {
+        self.counters.time_backwards += 1;
+        if let Some(suppressed) = self.time_backwards_log.allow(now_us) {
+            tracing::warn!(
+                back_us,
+                suppressed,
+                "input time went backwards by {back_us} µs; frame processed at the last good time"
+            );
+        }
     }
 
     fn emit_timeout_set(&mut self, stale: bool, out: &mut impl FnMut(Frame)) {
@@ -786,7 +1001,8 @@ impl Pipeline {
             // allocates nothing, even for the line it logs.
             let detail = RejectionDetail { rejection, field };
             tracing::warn!(
-                message = %input.name,
+                // Not `message`: that is the log line's own text field.
+                dbc_message = %input.name,
                 id = %format_args!("{:#05x}", input.id & 0x1FFF_FFFF),
                 reason = reason.as_str(),
                 suppressed,
@@ -820,7 +1036,9 @@ impl Pipeline {
                     }
                 }
                 InputRole::LongAccel => {
-                    new_accel = Some(*value);
+                    // A known mounting (backwards, tilted) is undone before anything uses it.
+                    let (scale, offset) = self.accel_mounting;
+                    new_accel = Some((*value - offset) / scale);
                     self.last_accel_us = Some(now_us);
                     self.accel_timed_out = false;
                     accel_arrived = true;
@@ -862,6 +1080,49 @@ impl Pipeline {
         if self.accel_timed_out && self.wheels.iter().all(|w| !w.valid) {
             // Nothing left to carry the estimate: start over from the next wheel.
             self.speed_fusion.reset();
+        }
+        self.note_sensor_faults();
+    }
+
+    /// Logs each sensor the cross-checks isolate or take back, once per change (a change is
+    /// rare: isolating needs a persistent disagreement, taking back a second of agreement).
+    fn note_sensor_faults(&mut self) {
+        let faults = self.speed_fusion.faults();
+        if faults == self.sensor_faults {
+            return;
+        }
+        let before = std::mem::replace(&mut self.sensor_faults, faults);
+        self.counters.sensor_isolations = u64::from(self.speed_fusion.isolations());
+        if before.accel != faults.accel {
+            match faults.accel {
+                Some(AccelFault::Reversed) => tracing::warn!(
+                    "accelerometer reads backwards: used with its sign turned \
+                     (declare it with [accel] scale = -1.0)"
+                ),
+                Some(fault) => tracing::warn!(
+                    fault = ?fault,
+                    scale = ?self.speed_fusion.accel_scale().map(|e| e.scale),
+                    "accelerometer disagrees with the wheels: left out of VehicleSpeed"
+                ),
+                None => tracing::info!("accelerometer agrees with the wheels again: used"),
+            }
+        }
+        for (i, wheel) in self.wheels.iter().enumerate() {
+            let (was, now) = (before.wheels.get(i), faults.wheels.get(i));
+            if was == now {
+                continue;
+            }
+            match now.copied().flatten() {
+                Some(fault) => tracing::warn!(
+                    wheel = wheel.name.as_str(),
+                    fault = ?fault,
+                    "wheel speed disagrees with the other wheels: left out of VehicleSpeed"
+                ),
+                None => tracing::info!(
+                    wheel = wheel.name.as_str(),
+                    "wheel speed agrees with the other wheels again: used"
+                ),
+            }
         }
     }
 
@@ -908,6 +1169,13 @@ impl Pipeline {
             OutputRole::SpeedTimeout(w) => bit(wheel(w).is_some_and(|w| w.speed_timed_out)),
             OutputRole::PressureTimeout(w) => bit(wheel(w).is_some_and(|w| w.pressure_timed_out)),
             OutputRole::AccelTimeout => bit(self.accel_timed_out),
+            OutputRole::AccelFault => bit(self.speed_fusion.faults().accel.is_some()),
+            OutputRole::WheelFault(w) => bit(self
+                .speed_fusion
+                .faults()
+                .wheels
+                .get(w)
+                .is_some_and(Option::is_some)),
             OutputRole::Comparison(k) => {
                 let k = k.min(2);
                 self.fused(|e| {
@@ -926,22 +1194,31 @@ impl Pipeline {
         let mut data = output.template;
         let payload = data.get_mut(..output.size).unwrap_or_default();
         let mut clamped = 0;
-        for (signal, role) in &output.fields {
+        for ((signal, role), encoder) in output.fields.iter().zip(&output.encoders) {
             let value = match role {
                 // Wraps at the signal's width: a count, not a saturating value.
                 OutputRole::RejectedFrames => {
-                    let modulus = signal.layout().mask().saturating_add(1);
-                    Some((self.counters.rejected_total() % modulus) as f64)
+                    let mask = signal.layout().mask();
+                    let total = self.counters.rejected_total();
+                    // `total % (mask + 1)`: mask + 1 is a power of two, so a mask (a 64-bit
+                    // division per status frame is dear); a 64-bit field saturates the
+                    // modulus at u64::MAX.
+                    let wrapped = if mask == u64::MAX {
+                        total % u64::MAX
+                    } else {
+                        total & mask
+                    };
+                    Some(wrapped as f64)
                 }
                 // Saturates at the range's top: a σ too large to send is still large, not
                 // unknown, and not a clamp to count.
                 OutputRole::VehicleSpeedStdDev => {
-                    let top = signal.encodable_range().1.min(f64::from(f32::MAX));
+                    let top = encoder.range.1.min(f64::from(f32::MAX));
                     self.value_of(*role).map(|s| s.min(top))
                 }
                 _ => self.value_of(*role),
             };
-            clamped += encode_value(signal, value, payload);
+            clamped += encoder.encode(signal, value, payload);
         }
         let Some(output) = self.outputs.get_mut(index) else {
             return;
@@ -954,7 +1231,7 @@ impl Pipeline {
                 output.counter = e2e.next_counter(output.counter);
             }
         }
-        if let Ok(frame) = Frame::new_data(output.can_id, payload) {
+        if let Ok(frame) = Frame::from_padded(output.can_id, data, output.size) {
             self.counters.frames_out += 1;
             self.counters.clamped_outputs += clamped;
             out(frame);
@@ -1062,9 +1339,30 @@ pub fn fuse(fusion: Fusion, speeds: &mut [f64]) -> Option<f64> {
     value.is_finite().then_some(value)
 }
 
-/// Encodes `value` (`None`: not available) into `data`, clamping into the signal's range.
-/// Returns 1 when the value had to be clamped or replaced by SNA, else 0.
-fn encode_value(signal: &Signal, value: Option<f64>, data: &mut [u8]) -> u64 {
+/// Encodes `value` (`None`: not available) into `data`, clamping into the signal's
+/// encodable `range`. Returns 1 when the value had to be clamped or replaced by SNA, else 0.
+#[inline]
+fn encode_value(signal: &Signal, range: (f64, f64), value: Option<f64>, data: &mut [u8]) -> u64 {
+    // The common case inline: a finite value that encodes once clamped. The same arithmetic
+    // as `Signal::encode`, without building its errors.
+    if let Some(v) = value.filter(|v| v.is_finite()) {
+        let clamped = v.clamp(range.0, range.1);
+        if let Some(raw) = signal.raw_if_encodable(clamped) {
+            if signal.encode_raw(raw, data).is_ok() {
+                return u64::from(clamped != v);
+            }
+        }
+    }
+    encode_value_slow(signal, range, value, data)
+}
+
+#[cold]
+fn encode_value_slow(
+    signal: &Signal,
+    range: (f64, f64),
+    value: Option<f64>,
+    data: &mut [u8],
+) -> u64 {
     let sna_or_zero = |data: &mut [u8]| {
         if signal.encode_not_available(data).is_err() {
             let _ = signal.encode_raw(0, data);
@@ -1078,7 +1376,7 @@ fn encode_value(signal: &Signal, value: Option<f64>, data: &mut [u8]) -> u64 {
         sna_or_zero(data);
         return 1;
     }
-    let (lo, hi) = signal.encodable_range();
+    let (lo, hi) = range;
     let clamped = value.clamp(lo, hi);
     if signal.encode(clamped, data).is_ok() {
         return u64::from(clamped != value);
@@ -1123,5 +1421,37 @@ mod tests {
         assert_eq!(r.allow(RejectReason::BadChecksum, 1_000_001), None);
         // Time going backwards (a spliced log) does not silence it for good.
         assert_eq!(r.allow(RejectReason::BadChecksum, 10), Some(1));
+    }
+
+    #[test]
+    fn the_clock_follows_a_new_time_line_after_a_step_back() {
+        let mut c = MonotonicClock::default();
+        assert_eq!(c.at(5), 5);
+        assert_eq!(c.frame(1_000), (1_000, 0));
+        assert_eq!(c.frame(1_010), (1_010, 0));
+        // Back by 510: processed at the last good time.
+        assert_eq!(c.frame(500), (1_010, 510));
+        // The next frame stays on the new time line: on with its spacing.
+        assert_eq!(c.frame(510), (1_020, 0));
+        assert_eq!(c.frame(510), (1_020, 0));
+        // A timer on the last frame's time line, never before that frame.
+        assert_eq!(c.at(530), 1_040);
+        assert_eq!(c.at(0), 1_020);
+        // Now the old time line is history: 1_015 is just later.
+        assert_eq!(c.frame(1_015), (1_525, 0));
+    }
+
+    #[test]
+    fn a_lone_stray_frame_does_not_move_the_clock() {
+        let mut c = MonotonicClock::default();
+        assert_eq!(c.frame(1_000_000), (1_000_000, 0));
+        // Stamped an hour early, then two more in the same hour, back on time.
+        assert_eq!(c.frame(1_000), (1_000_000, 999_000));
+        assert_eq!(c.frame(900), (1_000_000, 100));
+        assert_eq!(c.frame(1_010_000), (1_010_000, 0));
+        assert_eq!(c.frame(1_020_000), (1_020_000, 0));
+        // Jitter: a frame 5 µs behind its predecessor costs nothing later.
+        assert_eq!(c.frame(1_019_995), (1_020_000, 5));
+        assert_eq!(c.frame(1_030_000), (1_030_000, 0));
     }
 }

@@ -7,7 +7,9 @@
 //! with exponential backoff from 10 ms to 1 s; it never spins and never ends the loop.
 //! While sending is backed off, output sets are dropped and counted rather than queued:
 //! a late speed estimate is worse than none. Other transport errors end the run with an
-//! error (a deleted interface, an unwritable output file).
+//! error (a deleted interface, an unwritable output file), except an output whose reader
+//! went away (EPIPE: `estimatord replay --output - | head`): nothing will read more, so the
+//! run ends quietly, as candump's does, and [`RunReport::output_closed`] says so.
 
 use std::future::Future;
 use std::time::Duration;
@@ -17,6 +19,7 @@ use canbus::{CandumpError, Frame, Timestamp};
 use futures::{FutureExt, StreamExt};
 use tokio::time::Instant;
 
+use crate::logging::LogFormat;
 use crate::notify::{NoNotifier, Notifier};
 use crate::pipeline::{Counters, Pipeline, RejectReason};
 use crate::setup::Setup;
@@ -44,6 +47,9 @@ pub struct RunOptions {
     pub notifier: Box<dyn Notifier>,
     /// Text of the READY status line (e.g. which bus).
     pub ready_status: String,
+    /// How the counters summary is logged: one text line, or (JSON logs) one numeric field
+    /// per counter.
+    pub log_format: LogFormat,
 }
 
 impl std::fmt::Debug for RunOptions {
@@ -53,6 +59,7 @@ impl std::fmt::Debug for RunOptions {
             .field("skip_malformed", &self.skip_malformed)
             .field("summary_interval", &self.summary_interval)
             .field("tick", &self.tick)
+            .field("log_format", &self.log_format)
             .finish_non_exhaustive()
     }
 }
@@ -67,6 +74,7 @@ impl RunOptions {
             tick: DEFAULT_TICK,
             notifier: Box::new(NoNotifier),
             ready_status: "running".into(),
+            log_format: LogFormat::Text,
         }
     }
 
@@ -79,6 +87,7 @@ impl RunOptions {
             tick: DEFAULT_TICK,
             notifier: Box::new(NoNotifier),
             ready_status: "replaying".into(),
+            log_format: LogFormat::Text,
         }
     }
 }
@@ -92,6 +101,9 @@ pub struct RunStats {
     pub malformed_lines: u64,
     /// Receives that failed with a retryable error.
     pub rx_failures: u64,
+    /// Frames the kernel dropped before the daemon read them (SocketCAN's `SO_RXQ_OVFL`:
+    /// its receive queue was full).
+    pub rx_dropped: u64,
     /// Sends that failed with a retryable error.
     pub tx_failures: u64,
     /// Output frames dropped while sending was failing or backed off.
@@ -107,6 +119,8 @@ pub struct RunReport {
     pub stats: RunStats,
     /// True if the input ended (end of log); false on shutdown.
     pub input_ended: bool,
+    /// True if the run stopped because the output's reader went away (a broken pipe).
+    pub output_closed: bool,
 }
 
 /// Why a run stopped with an error.
@@ -177,6 +191,7 @@ struct Shell<K> {
     last_tx_log: Option<Instant>,
     last_malformed_log: Option<Instant>,
     suppressed_malformed: u64,
+    last_rx_dropped_log: Option<Instant>,
 }
 
 impl<K: FrameSink> Shell<K> {
@@ -254,6 +269,28 @@ impl<K: FrameSink> Shell<K> {
         Ok(())
     }
 
+    /// Takes the source's count of frames the kernel dropped, warning (at most once a
+    /// second) when it grew.
+    fn rx_dropped(&mut self, total: u64) {
+        if total <= self.stats.rx_dropped {
+            return;
+        }
+        let new = total - self.stats.rx_dropped;
+        self.stats.rx_dropped = total;
+        let now = Instant::now();
+        if self
+            .last_rx_dropped_log
+            .is_none_or(|t| now.duration_since(t) >= Duration::from_secs(1))
+        {
+            self.last_rx_dropped_log = Some(now);
+            tracing::warn!(
+                rx_dropped = total,
+                "the kernel dropped {new} received frames (socket receive queue full: the \
+                 daemon fell behind)"
+            );
+        }
+    }
+
     fn malformed(&mut self, line: u64, source: CandumpError) {
         self.stats.malformed_lines += 1;
         let now = Instant::now();
@@ -284,7 +321,8 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
     format!(
         "frames in={} out={} sent={} accepted={} ignored={} rejected={} ({reasons}) \
          counter_lost={} error_frames={} bus_off={} timeouts wheel={} pressure={} accel={} \
-         resumes={} malformed_lines={} rx_failures={} tx_failures={} tx_dropped={} clamped={} resets={}",
+         resumes={} malformed_lines={} time_backwards={} rx_failures={} rx_dropped={} \
+         tx_failures={} tx_dropped={} clamped={} resets={}",
         c.frames_in,
         c.frames_out,
         s.frames_sent,
@@ -299,12 +337,69 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
         c.accel_timeouts,
         c.wheel_resumes,
         s.malformed_lines,
+        c.time_backwards,
         s.rx_failures,
+        s.rx_dropped,
         s.tx_failures,
         s.tx_dropped,
         c.clamped_outputs,
         c.estimator_resets,
     )
+}
+
+/// Logs the counters summary: [`summary_line`] as the message in text logs; in JSON logs one
+/// numeric field per counter (the same names, `timeouts wheel=` as `timeouts_wheel`, a
+/// rejection reason `r` as `rejected_r`), with the message `counters`.
+pub fn log_summary(format: LogFormat, c: &Counters, s: &RunStats) {
+    match format {
+        LogFormat::Text => tracing::info!("{}", summary_line(c, s)),
+        LogFormat::Json => {
+            let r = |reason| c.rejected_for(reason);
+            tracing::info!(
+                frames_in = c.frames_in,
+                frames_out = c.frames_out,
+                sent = s.frames_sent,
+                accepted = c.accepted,
+                ignored = c.ignored,
+                rejected = c.rejected_total(),
+                rejected_dlc = r(RejectReason::WrongDlc),
+                rejected_checksum = r(RejectReason::BadChecksum),
+                rejected_counter_repeated = r(RejectReason::CounterRepeated),
+                rejected_counter_skipped = r(RejectReason::CounterSkipped),
+                rejected_sna = r(RejectReason::NotAvailable),
+                rejected_range = r(RejectReason::OutOfRange),
+                counter_lost = c.counter_lost,
+                error_frames = c.error_frames,
+                bus_off = c.bus_off,
+                timeouts_wheel = c.wheel_timeouts,
+                timeouts_pressure = c.pressure_timeouts,
+                timeouts_accel = c.accel_timeouts,
+                resumes = c.wheel_resumes,
+                malformed_lines = s.malformed_lines,
+                time_backwards = c.time_backwards,
+                rx_failures = s.rx_failures,
+                rx_dropped = s.rx_dropped,
+                tx_failures = s.tx_failures,
+                tx_dropped = s.tx_dropped,
+                clamped = c.clamped_outputs,
+                resets = c.estimator_resets,
+                "counters"
+            );
+        }
+    }
+}
+
+/// `Ok(true)` when sending failed because the output's reader is gone: the run ends there,
+/// without an error.
+fn output_closed(result: Result<(), RunError>) -> Result<bool, RunError> {
+    match result {
+        Ok(()) => Ok(false),
+        Err(RunError::Send(e)) if e.is_output_closed() => {
+            tracing::info!("output closed by its reader (broken pipe); stopping");
+            Ok(true)
+        }
+        Err(e) => Err(e),
+    }
 }
 
 fn earliest(deadlines: &[Option<Instant>]) -> Option<Instant> {
@@ -335,11 +430,14 @@ where
         last_tx_log: None,
         last_malformed_log: None,
         suppressed_malformed: 0,
+        last_rx_dropped_log: None,
     };
     // The stream owns the source, so a receive interrupted by a timer is resumed, not lost.
+    // Each item carries the source's drop count as of that receive.
     let frames = futures::stream::unfold(source, |mut s| async move {
         let r = s.recv().await;
-        Some((r, s))
+        let dropped = s.rx_dropped();
+        Some(((r, dropped), s))
     });
     tokio::pin!(frames);
     tokio::pin!(shutdown);
@@ -359,6 +457,7 @@ where
     let mut armed: Option<Instant> = None;
     let mut rx_backoff = Backoff::default();
     let mut input_ended = false;
+    let mut closed = false;
 
     'outer: loop {
         let deadline = earliest(&[next_tick, next_summary, next_watchdog]);
@@ -394,6 +493,10 @@ where
                     None => break,
                 },
             };
+            let item = item.map(|(r, dropped)| {
+                shell.rx_dropped(dropped);
+                r
+            });
             match item {
                 None | Some(Ok(None)) => {
                     input_ended = true;
@@ -401,7 +504,10 @@ where
                 }
                 Some(Ok(Some(rx))) => {
                     rx_backoff.reset();
-                    shell.handle(rx).await?;
+                    if output_closed(shell.handle(rx).await)? {
+                        closed = true;
+                        break 'outer;
+                    }
                 }
                 Some(Err(BusError::Malformed { line, source })) => {
                     if options.skip_malformed {
@@ -434,14 +540,17 @@ where
         let now = Instant::now();
         if next_tick.is_some_and(|t| t <= now) {
             next_tick = Some(now + options.tick);
-            shell.tick().await?;
+            if output_closed(shell.tick().await)? {
+                closed = true;
+                break 'outer;
+            }
         }
         if let Some(d) = options.summary_interval {
             if next_summary.is_some_and(|t| t <= now) {
                 next_summary = Some(now + d);
-                let line = summary_line(shell.pipeline.counters(), &shell.stats);
-                tracing::info!("{line}");
-                notifier.status(&line);
+                let (c, s) = (shell.pipeline.counters(), &shell.stats);
+                log_summary(options.log_format, c, s);
+                notifier.status(&summary_line(c, s));
             }
         }
         if let Some(d) = watchdog_every {
@@ -453,12 +562,22 @@ where
     }
 
     notifier.stopping();
-    shell.sink.flush().await.map_err(RunError::Send)?;
+    if !closed {
+        closed = output_closed(shell.sink.flush().await.map_err(RunError::Send))?;
+    }
     let report = RunReport {
         counters: shell.pipeline.counters().clone(),
         stats: shell.stats,
         input_ended,
+        output_closed: closed,
     };
-    tracing::info!("{}", summary_line(&report.counters, &report.stats));
+    if report.counters.frames_in == 0 {
+        if input_ended {
+            tracing::warn!("no frames in the input");
+        } else {
+            tracing::warn!("no frames received");
+        }
+    }
+    log_summary(options.log_format, &report.counters, &report.stats);
     Ok(report)
 }

@@ -344,6 +344,8 @@ fn output_role_name(m: &Mapping, role: OutputRole) -> String {
         OutputRole::SpeedTimeout(w) => format!("speed timeout {}", wheel_name(m, w)),
         OutputRole::PressureTimeout(w) => format!("pressure timeout {}", wheel_name(m, w)),
         OutputRole::AccelTimeout => "accel timeout".into(),
+        OutputRole::AccelFault => "accel fault".into(),
+        OutputRole::WheelFault(w) => format!("fault {}", wheel_name(m, w)),
         OutputRole::Comparison(k) => format!(
             "{} fused",
             crate::pipeline::COMPARISON_KINDS

@@ -5,13 +5,45 @@
 //! id first (like AUTOSAR E2E profile 1's data id) means a frame copied onto another id fails
 //! the check even if its payload is otherwise well formed.
 
-use crc::{CRC_8_SAE_J1850, Crc};
-
 use crate::error::{E2eConfigError, E2eError};
 use crate::signal::{BitLayout, Signal};
 
+/// CRC-8/SAE-J1850 (poly 0x1D, not reflected), one table step per byte. By hand rather than
+/// through the `crc` crate's digest: its three `update` calls per frame were a third of the
+/// cost of protecting an output frame. The tests check it against that crate.
 // A static, not a const: a const would copy the 256-byte table on every use.
-static CRC8: Crc<u8> = Crc::<u8>::new(&CRC_8_SAE_J1850);
+static CRC8_TABLE: [u8; 256] = crc8_table();
+
+// Indexing in const evaluation: out of range would fail the build, not panic at run time.
+#[allow(clippy::indexing_slicing)]
+const fn crc8_table() -> [u8; 256] {
+    let mut table = [0u8; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u8;
+        let mut bit = 0;
+        while bit < 8 {
+            c = if c & 0x80 != 0 {
+                (c << 1) ^ 0x1D
+            } else {
+                c << 1
+            };
+            bit += 1;
+        }
+        table[i] = c;
+        i += 1;
+    }
+    table
+}
+
+#[inline]
+fn crc8_step(crc: u8, byte: u8) -> u8 {
+    // A u8 always indexes a 256-entry table: the fallback is never taken (and compiled out).
+    CRC8_TABLE
+        .get(usize::from(crc ^ byte))
+        .copied()
+        .unwrap_or_default()
+}
 
 /// Where a message keeps its alive counter and checksum.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -68,7 +100,8 @@ impl E2e {
 
     /// The counter value that follows `counter`, wrapping at [`Self::counter_modulus`].
     pub const fn next_counter(&self, counter: u8) -> u8 {
-        ((counter as u16 + 1) % self.counter_modulus()) as u8
+        // The modulus is a power of two (1 << width): a mask, not a division.
+        ((counter as u16 + 1) & (self.counter_modulus() - 1)) as u8
     }
 
     /// A fresh [`CounterTracker`] for this counter's width.
@@ -105,13 +138,16 @@ impl E2e {
     /// CRC over id and data; `data` is already known to be long enough.
     #[inline]
     fn crc(&self, id: u32, data: &[u8]) -> u8 {
-        let id_bytes = [(id & 0xFF) as u8, ((id >> 8) & 0xFF) as u8];
-        let mut digest = CRC8.digest();
-        digest.update(&id_bytes);
+        // init 0xFF, xorout 0xFF.
+        let crc = crc8_step(crc8_step(0xFF, (id & 0xFF) as u8), ((id >> 8) & 0xFF) as u8);
         let (before, after) = data.split_at(self.checksum_byte.min(data.len()));
-        digest.update(before);
-        digest.update(after.get(1..).unwrap_or_default());
-        digest.finalize()
+        let crc = before.iter().fold(crc, |c, &b| crc8_step(c, b));
+        let crc = after
+            .get(1..)
+            .unwrap_or_default()
+            .iter()
+            .fold(crc, |c, &b| crc8_step(c, b));
+        crc ^ 0xFF
     }
 
     /// Writes `counter` (taken modulo the counter's width) and then the checksum.
@@ -266,6 +302,28 @@ impl CounterTracker {
                 expected,
                 found: found as u8,
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crc8_table_matches_the_crc_crate() {
+        let reference = crc::Crc::<u8>::new(&crc::CRC_8_SAE_J1850);
+        let mut data = [0u8; 10];
+        for seed in 0u32..5000 {
+            // A cheap LCG spreads the bytes; every length up to 10 is covered.
+            let mut x = seed.wrapping_mul(2_654_435_761);
+            for b in data.iter_mut() {
+                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                *b = (x >> 24) as u8;
+            }
+            let bytes = data.get(..(seed % 11) as usize).unwrap();
+            let ours = bytes.iter().fold(0xFF, |c, &b| crc8_step(c, b)) ^ 0xFF;
+            assert_eq!(ours, reference.checksum(bytes), "{bytes:02X?}");
         }
     }
 }

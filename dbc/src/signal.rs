@@ -536,31 +536,47 @@ impl Signal {
     /// Physical value to raw bit pattern, rounding to the nearest step of `factor`.
     #[inline]
     pub fn physical_to_raw(&self, value: f64) -> Result<u64, EncodeError> {
+        self.raw_core(value)
+            .map_err(|miss| self.encode_error(miss, value))
+    }
+
+    /// The raw value [`Self::physical_to_raw`] gives for `value`, `None` where it gives an
+    /// error: the same arithmetic without building the error, for a loop that encodes many
+    /// values and handles the rare miss its own way.
+    #[inline]
+    pub fn raw_if_encodable(&self, value: f64) -> Option<u64> {
+        self.raw_core(value).ok()
+    }
+
+    #[inline]
+    fn raw_core(&self, value: f64) -> Result<u64, RawMiss> {
         if !value.is_finite() {
-            return Err(EncodeError::NotFinite);
+            return Err(RawMiss::NotFinite);
         }
-        let out_of_range = || {
-            let (min, max) = self.encodable_range();
-            EncodeError::OutOfRange { value, min, max }
+        // A factor of 1 and offset of 0 (counters, flags, modes) leave the value as it is:
+        // skipping the division gives the same bits and is the encoder's dearest step.
+        let scaled = if self.factor == 1.0 && self.offset == 0.0 {
+            value
+        } else {
+            (value - self.offset) / self.factor
         };
-        let scaled = (value - self.offset) / self.factor;
         let raw = match self.kind {
             ValueKind::Unsigned | ValueKind::Signed => {
-                let r = scaled.round();
+                let r = round_half_away(scaled);
                 if !(r >= self.raw_lo && r <= self.raw_hi) {
-                    return Err(out_of_range());
+                    return Err(RawMiss::OutOfRange);
                 }
                 // In range, so the cast is exact; the mask turns negatives into two's complement.
                 (r as i64 as u64) & self.layout.mask()
             }
             ValueKind::Float32 | ValueKind::Float64 => {
                 if self.has_range() && !(value >= self.min && value <= self.max) {
-                    return Err(out_of_range());
+                    return Err(RawMiss::OutOfRange);
                 }
                 if matches!(self.kind, ValueKind::Float32) {
                     let f = scaled as f32;
                     if !f.is_finite() {
-                        return Err(out_of_range());
+                        return Err(RawMiss::OutOfRange);
                     }
                     u64::from(f.to_bits())
                 } else {
@@ -569,9 +585,21 @@ impl Signal {
             }
         };
         if self.sna_raw == Some(raw) {
-            return Err(EncodeError::WouldBeNotAvailable { value });
+            return Err(RawMiss::NotAvailable);
         }
         Ok(raw)
+    }
+
+    #[cold]
+    fn encode_error(&self, miss: RawMiss, value: f64) -> EncodeError {
+        match miss {
+            RawMiss::NotFinite => EncodeError::NotFinite,
+            RawMiss::OutOfRange => {
+                let (min, max) = self.encodable_range();
+                EncodeError::OutOfRange { value, min, max }
+            }
+            RawMiss::NotAvailable => EncodeError::WouldBeNotAvailable { value },
+        }
     }
 
     /// Encodes a physical value into `data`, leaving the other bits alone.
@@ -579,5 +607,79 @@ impl Signal {
     pub fn encode(&self, value: f64, data: &mut [u8]) -> Result<(), EncodeError> {
         let raw = self.physical_to_raw(value)?;
         self.encode_raw(raw, data)
+    }
+}
+
+/// Why [`Signal::raw_core`] gave no raw value; the caller builds the detailed error.
+#[derive(Clone, Copy, Debug)]
+enum RawMiss {
+    NotFinite,
+    OutOfRange,
+    NotAvailable,
+}
+
+/// `x.round()` (half away from zero), inline. Without SSE4.1, the baseline x86-64 target,
+/// `f64::round` is a libm call, which cost as much as the rest of an encode.
+#[inline]
+fn round_half_away(x: f64) -> f64 {
+    // 2^52: from there on every f64 is an integer; NaN and ∞ take this path too.
+    if x.is_nan() || x.abs() >= 4_503_599_627_370_496.0 {
+        return x.round();
+    }
+    // Truncation is exact below 2^52, and so is the fraction `x - t`; copysign keeps the
+    // sign of a zero result (-0.3 rounds to -0.0, as `round` does).
+    let t = ((x as i64) as f64).copysign(x);
+    let frac = x - t;
+    if frac >= 0.5 {
+        t + 1.0
+    } else if frac <= -0.5 {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::round_half_away;
+
+    #[test]
+    fn rounds_like_f64_round() {
+        let mut cases = vec![
+            0.0,
+            -0.0,
+            0.3,
+            -0.3,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            4_503_599_627_370_495.5,
+            -4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+        ];
+        // Values around every half step of a 16-bit field at factor 0.01, as the encoder sees.
+        for raw in -70_000i64..70_000 {
+            let x = raw as f64 * 0.5;
+            cases.extend([
+                x,
+                f64::from_bits(x.to_bits() + 1),
+                f64::from_bits(x.to_bits().wrapping_sub(1)),
+            ]);
+            cases.push((raw as f64 * 0.01 + 0.005) / 0.01);
+        }
+        for x in cases {
+            let (got, want) = (round_half_away(x), x.round());
+            assert_eq!(got.to_bits(), want.to_bits(), "{x:e}: {got:e} != {want:e}");
+        }
+        assert!(round_half_away(f64::NAN).is_nan());
     }
 }

@@ -47,6 +47,19 @@ pub enum DriveError {
     Truth(std::io::Error),
 }
 
+impl DriveError {
+    /// True when the output's reader went away (a broken pipe on the log or the truth CSV,
+    /// as after `sim-bus run --bus log:- | head`): nothing will read more, so a caller may
+    /// stop quietly.
+    pub fn is_output_closed(&self) -> bool {
+        match self {
+            DriveError::Bus(e) => e.is_output_closed(),
+            DriveError::Truth(e) => e.kind() == std::io::ErrorKind::BrokenPipe,
+            DriveError::Sim(_) => false,
+        }
+    }
+}
+
 /// How long a retryable send fault (full queue, interface down) is retried before giving up.
 pub const SEND_RETRY_LIMIT: Duration = Duration::from_secs(5);
 

@@ -4,6 +4,10 @@
 //! library's async shell: paced by a tokio interval in real time (the default on `can:IFACE`),
 //! or as fast as the sink takes frames with synthetic timestamps from a fixed epoch (the
 //! default on `log:PATH` / `log:-`, byte-identical for the same scenario and seed).
+//!
+//! A stdout whose reader goes away (`sim-bus run --bus log:- | head`) ends any command
+//! quietly with status 0, as candump does; an output that is the scenario file is refused
+//! before anything is opened for writing.
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::fs::File;
@@ -13,17 +17,20 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use canbus::transport::{SinkOptions, open_sink};
-use canbus::{BusSpec, Timestamp};
+use canbus::{BusSpec, FileId, Timestamp};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use sim_bus::drive::{Pacing, drive};
+use sim_bus::drive::{DriveError, Pacing, drive};
 use sim_bus::{BUILTIN, DEFAULT_EPOCH_US, EndReason, Scenario, Simulation};
 
 #[derive(Debug, Parser)]
 #[command(
     name = "sim-bus",
     version,
-    about = "Braking quarter-vehicle simulator on CAN (SocketCAN or candump -L log)"
+    about = "Braking quarter-vehicle simulator on CAN (SocketCAN or candump -L log)",
+    after_help = "Exit status: 0 on success, and also when stdout's reader goes away (`| head`): \
+                  output then stops quietly. 1 for any error, including an output (--bus log:, \
+                  --truth) that is the scenario file."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -71,11 +78,54 @@ struct RunArgs {
 fn main() -> ExitCode {
     match run_cli(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
+        // Nobody reads further output: stop as if it had all been written.
+        Err(e) if output_closed(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("sim-bus: {}", describe(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// True when `e` is stdout's (or the log's, or the truth CSV's) reader going away.
+fn output_closed(e: &anyhow::Error) -> bool {
+    e.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            || cause
+                .downcast_ref::<DriveError>()
+                .is_some_and(DriveError::is_output_closed)
+    })
+}
+
+/// Refuses an output that is the scenario file it was read from (by device and inode, so a
+/// symlink or a hard link counts too), before anything is opened for writing.
+fn refuse_overwriting_scenario(args: &RunArgs) -> Result<()> {
+    let Some(scenario) = Scenario::builtin(&args.scenario)
+        .is_none()
+        .then(|| FileId::of_path(std::path::Path::new(&args.scenario)))
+        .flatten()
+    else {
+        return Ok(());
+    };
+    let mut outputs = vec![(format!("--bus {}", args.bus), args.bus.output_file_id())];
+    if let Some(truth) = &args.truth {
+        outputs.push((
+            format!("--truth {}", truth.display()),
+            FileId::of_path(truth),
+        ));
+    }
+    for (what, id) in outputs {
+        if id == Some(scenario) {
+            bail!(
+                "refusing to write {what}: it is the same file as the scenario file {}, which \
+                 writing would destroy",
+                args.scenario
+            );
+        }
+    }
+    Ok(())
 }
 
 /// The error and its causes on one line, skipping a cause its parent already quotes.
@@ -124,6 +174,7 @@ fn run_cli(cli: Cli) -> Result<()> {
 
 async fn run(args: RunArgs) -> Result<()> {
     let mut scenario = Scenario::resolve(&args.scenario)?;
+    refuse_overwriting_scenario(&args)?;
     if let Some(seed) = args.seed {
         scenario.seed = seed;
     }

@@ -198,6 +198,8 @@ fn a_reversed_accelerometer_on_a_real_car_is_found_out_and_left_out() {
     assert!(!declared.wheel_isolated);
     assert!(declared.max_valid_error_mps <= 0.5, "{declared:?}");
     assert!(declared.rmse_vs_wheels_mps < 0.1, "{declared:?}");
+    // The speedometer's signal reads 2 % high: even the wheels' median is 0.36 m/s off it.
+    assert!(declared.rmse_vs_speed_mps < 0.4, "{declared:?}");
     assert!(declared.valid_share > 0.9, "{declared:?}");
 
     assert!(without.max_valid_error_mps <= 0.5, "{without:?}");

@@ -30,6 +30,7 @@ stop_daemon
 stop_candump
 
 no_recorder_drops "$work/raw.log"
+no_daemon_drops "$work/estimatord.stderr"
 cp "$work/raw.log" "$work/recorded.log"
 own=$(wc -l < "$work/recorded.log")
 rate=$(awk -v a="$tx0" -v b="$tx1" -v own="$own" -v t0="$t0" -v t1="$t1" \

@@ -1,21 +1,38 @@
-//! SocketCAN through `socketcan` 4's tokio socket.
+//! SocketCAN: a raw CAN socket from `socketcan` 4, driven by tokio's `AsyncFd`.
+//!
+//! Frames are received with our own `recvmsg` (through `nix`, no `unsafe` here) rather than
+//! the crate's reader, because the kernel's drop counter (`SO_RXQ_OVFL`) comes in the same
+//! ancillary data as the timestamp and the crate does not hand it out.
 
-use std::io;
-use std::time::SystemTime;
+use std::io::{self, IoSliceMut};
+use std::os::fd::AsRawFd;
+use std::time::{Duration, SystemTime};
 
-use socketcan::tokio::CanSocket;
+use nix::sys::socket::{ControlMessageOwned, MsgFlags, recvmsg};
+use nix::sys::time::TimeSpec;
 use socketcan::{
     CanDataFrame, CanErrorFrame, CanFilter, CanFrame, CanRemoteFrame, EmbeddedFrame, ExtendedId,
-    Id, SocketOptions, StandardId,
+    Id, Socket, SocketOptions, StandardId,
 };
+use tokio::io::Interest;
+use tokio::io::unix::AsyncFd;
 
 use super::{BusError, FrameSink, FrameSource, Received};
-use crate::frame::{CAN_EFF_MASK, CAN_ERR_MASK, CAN_SFF_MASK, CanId, Frame, FrameKind, Timestamp};
+use crate::frame::{
+    CAN_EFF_MASK, CAN_ERR_FLAG, CAN_ERR_MASK, CAN_SFF_MASK, CanId, Frame, FrameKind, Timestamp,
+};
 use crate::spec::validate_interface;
 
 // From linux/can.h: flags in the `can_id` word.
 const CAN_EFF_FLAG: u32 = 0x8000_0000;
 const CAN_RTR_FLAG: u32 = 0x4000_0000;
+
+/// `sizeof(struct can_frame)`: a classic frame as `read`/`recvmsg` deliver it
+/// (`can_id` at 0, `len` at 4, `data` at 8..16).
+const CAN_MTU: usize = 16;
+const CAN_ID_AT: usize = 0;
+const CAN_LEN_AT: usize = 4;
+const CAN_DATA_AT: usize = 8;
 
 /// A raw CAN socket bound to one interface.
 ///
@@ -23,20 +40,28 @@ const CAN_RTR_FLAG: u32 = 0x4000_0000;
 /// candump uses), falling back to the wall clock at receipt if the kernel
 /// sends none. Frames this socket sends are not received back by it.
 ///
+/// `SO_RXQ_OVFL` is on: each received frame carries the socket's count of
+/// frames the kernel dropped because the receive queue was full (the reader
+/// fell behind), and [`FrameSource::rx_dropped`] reports it, as `candump -d`
+/// does. A drop becomes known with the next frame received after it.
+///
 /// Bus-off shows up twice: as an error frame with
 /// [`ErrorClass::BUS_OFF`](crate::ErrorClass::BUS_OFF) on receive (when error
 /// reception is on) and as [`BusError::TxBufferFull`] on send, because the
 /// kernel stops the transmit queue.
 #[derive(Debug)]
 pub struct CanBus {
-    socket: CanSocket,
+    socket: AsyncFd<socketcan::CanSocket>,
     interface: String,
+    /// Ancillary data buffer for `recvmsg`, reused: a timestamp and the drop count.
+    cmsg: Vec<u8>,
+    drops: DropCounter,
 }
 
 impl CanBus {
     /// Open a raw CAN socket on `interface` (e.g. `vcan0`) with receive
-    /// timestamps on, the kernel default filter (all frames) and error
-    /// frames off. Must be called inside a tokio runtime.
+    /// timestamps and drop counting on, the kernel default filter (all
+    /// frames) and error frames off. Must be called inside a tokio runtime.
     ///
     /// Errors: [`BusError::InvalidInterface`] for a name Linux rejects,
     /// [`BusError::CanUnsupported`] where `socket(PF_CAN)` is refused
@@ -45,14 +70,25 @@ impl CanBus {
     pub fn open(interface: &str) -> Result<Self, BusError> {
         validate_interface(interface)?;
         probe_can_support(interface)?;
-        let socket =
-            CanSocket::open(interface).map_err(|e| classify(e, "open CAN socket", interface))?;
+        let open_error = |e| classify(e, "open CAN socket", interface);
+        let socket = socketcan::CanSocket::open(interface).map_err(open_error)?;
+        socket.set_nonblocking(true).map_err(open_error)?;
         socket
             .set_recv_timestamp(true)
             .map_err(|e| classify(e, "enable SO_TIMESTAMPNS", interface))?;
+        socket
+            .set_socket_option_int(libc::SOL_SOCKET, libc::SO_RXQ_OVFL, 1)
+            .map_err(|e| classify(e, "enable SO_RXQ_OVFL", interface))?;
+        // `register`, the replacement tokio suggests, is `unsafe` (forbidden here) for a promise
+        // this type keeps anyway: the socket owns its fd, and `as_raw_fd` always returns it.
+        // socketcan's own tokio socket is built the same way.
+        #[allow(deprecated)]
+        let socket = AsyncFd::new(socket).map_err(open_error)?;
         Ok(Self {
             socket,
             interface: interface.to_owned(),
+            cmsg: nix::cmsg_space!(TimeSpec, u32),
+            drops: DropCounter::default(),
         })
     }
 
@@ -67,11 +103,12 @@ impl CanBus {
     /// by [`set_receive_errors`](Self::set_receive_errors). At most 512 ids
     /// (`CAN_RAW_FILTER_MAX`).
     pub fn set_filters(&self, ids: &[CanId]) -> Result<(), BusError> {
+        let socket = self.socket.get_ref();
         let result = if ids.is_empty() {
-            self.socket.set_filter_drop_all()
+            socket.set_filter_drop_all()
         } else {
             let filters: Vec<CanFilter> = ids.iter().map(|&id| exact_filter(id)).collect();
-            self.socket.set_filters(&filters)
+            socket.set_filters(&filters)
         };
         result.map_err(|e| classify(e, "set CAN_RAW_FILTER", &self.interface))
     }
@@ -79,6 +116,7 @@ impl CanBus {
     /// Receive every data frame again (the kernel default).
     pub fn accept_all(&self) -> Result<(), BusError> {
         self.socket
+            .get_ref()
             .set_filter_accept_all()
             .map_err(|e| classify(e, "set CAN_RAW_FILTER", &self.interface))
     }
@@ -88,24 +126,81 @@ impl CanBus {
     pub fn set_receive_errors(&self, on: bool) -> Result<(), BusError> {
         let mask = if on { CAN_ERR_MASK } else { 0 };
         self.socket
+            .get_ref()
             .set_error_filter(mask)
             .map_err(|e| classify(e, "set CAN_RAW_ERR_FILTER", &self.interface))
     }
 }
 
+/// One `recvmsg` on a CAN socket: the frame's bytes and length, its `SO_TIMESTAMPNS`
+/// time and its `SO_RXQ_OVFL` count, each if the kernel sent it.
+fn receive(
+    fd: std::os::fd::RawFd,
+    buf: &mut [u8; CAN_MTU],
+    cmsg: &mut [u8],
+) -> io::Result<(usize, Option<SystemTime>, Option<u32>)> {
+    let mut iov = [IoSliceMut::new(buf)];
+    let msg = recvmsg::<()>(fd, &mut iov, Some(cmsg), MsgFlags::empty())?;
+    let mut time = None;
+    let mut drops = None;
+    for c in msg.cmsgs()? {
+        match c {
+            ControlMessageOwned::ScmTimestampns(ts) => time = system_time(ts),
+            ControlMessageOwned::RxqOvfl(n) => drops = Some(n),
+            _ => {}
+        }
+    }
+    Ok((msg.bytes, time, drops))
+}
+
+fn system_time(ts: TimeSpec) -> Option<SystemTime> {
+    let secs = u64::try_from(ts.tv_sec()).ok()?;
+    let nanos = u32::try_from(ts.tv_nsec()).ok()?;
+    SystemTime::UNIX_EPOCH.checked_add(Duration::new(secs, nanos))
+}
+
+/// Frames dropped, from the kernel's running count. The kernel sends its count (a `u32`
+/// that wraps) only on frames received after a drop; it starts at 0 when the socket opens.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct DropCounter {
+    last: u32,
+    total: u64,
+}
+
+impl DropCounter {
+    fn observe(&mut self, kernel_count: u32) {
+        self.total += u64::from(kernel_count.wrapping_sub(self.last));
+        self.last = kernel_count;
+    }
+}
+
 impl FrameSource for CanBus {
     async fn recv(&mut self) -> Result<Option<Received>, BusError> {
-        let (raw, stamps) = self
+        let mut buf = [0u8; CAN_MTU];
+        let cmsg = &mut self.cmsg;
+        let (n, time, drops) = self
             .socket
-            .read_frame_with_timestamps()
+            .async_io(Interest::READABLE, |s| {
+                receive(s.as_raw_fd(), &mut buf, cmsg.as_mut_slice())
+            })
             .await
             .map_err(|e| classify(e, "receive CAN frame", &self.interface))?;
-        let time = stamps.socket.unwrap_or_else(SystemTime::now);
-        let frame = from_socketcan(&raw)?;
+        if let Some(count) = drops {
+            self.drops.observe(count);
+        }
+        let frame = buf
+            .get(..n)
+            .filter(|b| b.len() == CAN_MTU)
+            .ok_or_else(|| invalid("kernel frame is not a classic CAN frame"))
+            .and_then(from_raw)?;
         Ok(Some(Received {
-            timestamp: Timestamp::from_system_time(time),
+            timestamp: Timestamp::from_system_time(time.unwrap_or_else(SystemTime::now)),
             frame,
         }))
+    }
+
+    fn rx_dropped(&self) -> u64 {
+        self.drops.total
     }
 }
 
@@ -113,7 +208,7 @@ impl FrameSink for CanBus {
     async fn send(&mut self, _timestamp: Timestamp, frame: &Frame) -> Result<(), BusError> {
         let raw = to_socketcan(frame)?;
         self.socket
-            .write_frame(raw)
+            .async_io(Interest::WRITABLE, |s| s.write_frame(&raw))
             .await
             .map_err(|e| classify(e, "send CAN frame", &self.interface))
     }
@@ -190,30 +285,35 @@ fn to_socketcan(frame: &Frame) -> Result<CanFrame, BusError> {
     }
 }
 
-fn from_hal_id(id: Id) -> Option<CanId> {
-    match id {
-        Id::Standard(id) => CanId::standard(id.as_raw()),
-        Id::Extended(id) => CanId::extended(id.as_raw()),
-    }
-}
-
-fn from_socketcan(raw: &CanFrame) -> Result<Frame, BusError> {
-    let frame = match raw {
-        CanFrame::Data(f) => from_hal_id(f.id())
-            .ok_or_else(|| invalid("kernel frame id out of range"))
-            .and_then(|id| {
-                Frame::new_data(id, f.data()).map_err(|_| invalid("kernel frame too long"))
-            })?,
-        CanFrame::Remote(f) => from_hal_id(f.id())
-            .ok_or_else(|| invalid("kernel frame id out of range"))
-            .and_then(|id| {
-                let dlc = u8::try_from(f.dlc()).unwrap_or(u8::MAX);
-                Frame::new_remote(id, dlc).map_err(|_| invalid("kernel remote DLC above 8"))
-            })?,
-        CanFrame::Error(f) => Frame::new_error(f.error_bits(), f.data())
-            .map_err(|_| invalid("kernel error frame malformed"))?,
+/// A `struct can_frame` as the kernel delivers it (`CAN_MTU` bytes, native endian).
+fn from_raw(raw: &[u8]) -> Result<Frame, BusError> {
+    let word = |at: usize| {
+        raw.get(at..at + 4)
+            .and_then(|b| <[u8; 4]>::try_from(b).ok())
+            .map(u32::from_ne_bytes)
     };
-    Ok(frame)
+    let can_id = word(CAN_ID_AT).ok_or_else(|| invalid("kernel frame too short"))?;
+    let len = raw.get(CAN_LEN_AT).copied().unwrap_or(0);
+    let data = raw
+        .get(CAN_DATA_AT..CAN_DATA_AT + usize::from(len))
+        .ok_or_else(|| invalid("kernel frame length above 8"))?;
+    let id = if can_id & CAN_EFF_FLAG != 0 {
+        CanId::extended(can_id & CAN_EFF_MASK)
+    } else {
+        u16::try_from(can_id & CAN_SFF_MASK)
+            .ok()
+            .and_then(CanId::standard)
+    };
+    if can_id & CAN_ERR_FLAG != 0 {
+        Frame::new_error(can_id & CAN_ERR_MASK, data)
+            .map_err(|_| invalid("kernel error frame malformed"))
+    } else if can_id & CAN_RTR_FLAG != 0 {
+        let id = id.ok_or_else(|| invalid("kernel frame id out of range"))?;
+        Frame::new_remote(id, len).map_err(|_| invalid("kernel remote DLC above 8"))
+    } else {
+        let id = id.ok_or_else(|| invalid("kernel frame id out of range"))?;
+        Frame::new_data(id, data).map_err(|_| invalid("kernel frame too long"))
+    }
 }
 
 #[cfg(test)]
@@ -235,12 +335,49 @@ mod tests {
         ];
         for frame in frames {
             let raw = to_socketcan(&frame).unwrap();
-            assert_eq!(from_socketcan(&raw).unwrap(), frame, "{frame:?}");
+            assert_eq!(from_raw(&kernel_bytes(&raw)).unwrap(), frame, "{frame:?}");
         }
         // The kernel always sees 8 error detail bytes.
         let short = Frame::new_error(ErrorClass::CONTROLLER, &[0, 4]).unwrap();
-        let back = from_socketcan(&to_socketcan(&short).unwrap()).unwrap();
+        let back = from_raw(&kernel_bytes(&to_socketcan(&short).unwrap())).unwrap();
         assert_eq!(back.data(), &[0, 4, 0, 0, 0, 0, 0, 0]);
+        // Not a frame anyone could send.
+        let mut bad = kernel_bytes(&to_socketcan(&frames[0]).unwrap());
+        bad[CAN_LEN_AT] = 9;
+        assert!(from_raw(&bad).is_err());
+    }
+
+    /// What `recvmsg` delivers for `frame`: the `can_id` word with socketcan's own flag
+    /// encoding, the length and the data, at `struct can_frame`'s offsets.
+    fn kernel_bytes(frame: &CanFrame) -> [u8; CAN_MTU] {
+        use socketcan::Frame as _;
+        let mut b = [0u8; CAN_MTU];
+        b[CAN_ID_AT..CAN_ID_AT + 4].copy_from_slice(&frame.id_word().to_ne_bytes());
+        b[CAN_LEN_AT] = u8::try_from(frame.dlc()).unwrap();
+        let data = frame.data();
+        b[CAN_DATA_AT..CAN_DATA_AT + data.len()].copy_from_slice(data);
+        b
+    }
+
+    #[test]
+    fn the_raw_layout_is_the_kernels() {
+        assert_eq!(std::mem::size_of::<libc::can_frame>(), CAN_MTU);
+        assert_eq!(std::mem::offset_of!(libc::can_frame, can_id), CAN_ID_AT);
+        assert_eq!(std::mem::offset_of!(libc::can_frame, can_dlc), CAN_LEN_AT);
+        assert_eq!(std::mem::offset_of!(libc::can_frame, data), CAN_DATA_AT);
+    }
+
+    #[test]
+    fn drops_accumulate_from_the_kernels_wrapping_count() {
+        let mut d = DropCounter::default();
+        d.observe(3);
+        d.observe(3);
+        assert_eq!(d.total, 3);
+        d.observe(u32::MAX);
+        assert_eq!(d.total, u64::from(u32::MAX));
+        // The kernel's u32 wraps; the total does not.
+        d.observe(4);
+        assert_eq!(d.total, u64::from(u32::MAX) + 5);
     }
 
     #[test]

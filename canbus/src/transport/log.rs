@@ -5,7 +5,7 @@ use std::ops::Range;
 use tokio::io::{AsyncBufRead, AsyncBufReadExt, AsyncWrite, AsyncWriteExt, BufWriter};
 
 use super::{BusError, FrameSink, FrameSource, Received};
-use crate::candump::{CandumpError, LogRecord, format_line, parse_line};
+use crate::candump::{CandumpError, LineFormatter, LogRecord, parse_line};
 use crate::frame::{Frame, Timestamp};
 use crate::spec::validate_interface;
 
@@ -42,7 +42,7 @@ impl<R> std::fmt::Debug for LogSource<R> {
 impl<W: AsyncWrite> std::fmt::Debug for LogSink<W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LogSink")
-            .field("interface", &self.interface)
+            .field("interface", &self.formatter.interface())
             .finish_non_exhaustive()
     }
 }
@@ -194,7 +194,7 @@ impl<R: AsyncBufRead + Unpin + Send> FrameSource for LogSource<R> {
 /// lost. Lines are formatted into a reused buffer: no allocation per frame.
 pub struct LogSink<W: AsyncWrite> {
     writer: BufWriter<W>,
-    interface: String,
+    formatter: LineFormatter,
     line: Vec<u8>,
 }
 
@@ -205,14 +205,14 @@ impl<W: AsyncWrite + Unpin> LogSink<W> {
         validate_interface(interface)?;
         Ok(Self {
             writer: BufWriter::with_capacity(64 * 1024, writer),
-            interface: interface.to_owned(),
+            formatter: LineFormatter::new(interface),
             line: Vec::with_capacity(128),
         })
     }
 
     /// The interface name written on every line.
     pub fn interface(&self) -> &str {
-        &self.interface
+        self.formatter.interface()
     }
 
     /// Flush and give back the writer.
@@ -232,7 +232,7 @@ fn write_error(source: std::io::Error) -> BusError {
 impl<W: AsyncWrite + Unpin + Send> FrameSink for LogSink<W> {
     async fn send(&mut self, timestamp: Timestamp, frame: &Frame) -> Result<(), BusError> {
         self.line.clear();
-        format_line(&mut self.line, timestamp, &self.interface, frame);
+        self.formatter.format(&mut self.line, timestamp, frame);
         self.writer.write_all(&self.line).await.map_err(write_error)
     }
 

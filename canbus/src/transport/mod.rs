@@ -43,6 +43,13 @@ pub trait FrameSource {
     /// The next frame, `Ok(None)` at the end of the stream (end of a log,
     /// all channel senders gone). A live bus never ends.
     fn recv(&mut self) -> impl Future<Output = Result<Option<Received>, BusError>> + Send;
+
+    /// Frames the kernel dropped before this source could read them (its socket's receive
+    /// queue was full), since it was opened; as far as known by the last receive. 0 where
+    /// nothing can be lost unseen (a log, a channel).
+    fn rx_dropped(&self) -> u64 {
+        0
+    }
 }
 
 /// Something frames go into.
@@ -121,6 +128,13 @@ impl BusError {
     pub fn is_retryable(&self) -> bool {
         matches!(self, Self::TxBufferFull | Self::InterfaceDown)
     }
+
+    /// True when writing failed because the reader went away (EPIPE: a pipe or FIFO whose
+    /// read end is closed, as after `| head`). Nothing will read further output, so a
+    /// writer may stop quietly, as candump does.
+    pub fn is_output_closed(&self) -> bool {
+        matches!(self, Self::Io { source, .. } if source.kind() == io::ErrorKind::BrokenPipe)
+    }
 }
 
 #[cfg(test)]
@@ -145,5 +159,16 @@ mod tests {
             source: CandumpError::DataNotHex,
         };
         assert_eq!(e.to_string(), "line 7: data is not hexadecimal");
+    }
+
+    #[test]
+    fn a_broken_pipe_is_a_closed_output() {
+        let io = |kind| BusError::Io {
+            op: "write log",
+            source: io::Error::from(kind),
+        };
+        assert!(io(io::ErrorKind::BrokenPipe).is_output_closed());
+        assert!(!io(io::ErrorKind::PermissionDenied).is_output_closed());
+        assert!(!BusError::Closed.is_output_closed());
     }
 }

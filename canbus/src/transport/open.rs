@@ -167,6 +167,13 @@ impl FrameSource for BusSource {
             Self::Log(log) => log.recv().await,
         }
     }
+
+    fn rx_dropped(&self) -> u64 {
+        match self {
+            Self::Can(bus) => bus.rx_dropped(),
+            Self::Log(_) => 0,
+        }
+    }
 }
 
 impl FrameSink for BusSink {

@@ -4,5 +4,7 @@
 mod bad_input;
 mod binary;
 mod common;
+mod data_safety;
 mod pipeline;
+mod replay_batch;
 mod service;

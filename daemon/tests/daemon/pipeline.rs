@@ -366,3 +366,70 @@ fn a_sigma_above_the_signal_range_is_sent_as_its_top() {
     assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(0.0));
     assert!(last(&db, &out, "VehicleSpeed").is_some());
 }
+
+/// A stop on four wheels whose accelerometer is mounted backwards: 1 s of cruising at 20 m/s,
+/// then 8 m/s² with every wheel braked at 5 % slip. Returns (VehicleSpeed error while valid,
+/// the time after the brake onset at which AccelFault first read 1).
+fn reversed_accel_stop(config: &str) -> (f64, Option<f64>) {
+    let setup = setup_from(config);
+    let db = db();
+    let mut p = setup.pipeline();
+    let mut ecu = Ecu::new();
+    let (mut v, mut t, dt) = (20.0f64, T0, 0.01);
+    let (mut worst, mut flagged) = (0.0f64, None);
+    for k in 0..250u32 {
+        let braking = k >= 100;
+        let a = if braking { -8.0 } else { 0.0 };
+        v = (v + a * dt).max(0.0);
+        let slip = if braking { 0.05 } else { 0.0 };
+        // A live sensor's noise, read backwards.
+        let noise = if k % 2 == 0 { 0.02 } else { -0.02 };
+        let pressure = if braking { 50.0 } else { 0.0 };
+        let frames = ecu.cycle([v * (1.0 - slip) / 0.25; 4], [pressure; 4], -(a + noise));
+        let out = feed_all(&mut p, t, &frames);
+        if let Some(valid) = last(&db, &out, "VehicleSpeedValid") {
+            let speed = last(&db, &out, "VehicleSpeed").unwrap_or(f64::NAN);
+            if valid == 1.0 {
+                worst = worst.max((speed - v).abs());
+            }
+        }
+        if braking && flagged.is_none() && last(&db, &out, "AccelFault") == Some(1.0) {
+            flagged = Some(f64::from(k - 100) * dt);
+        }
+        t += 10_000;
+    }
+    (worst, flagged)
+}
+
+#[test]
+fn a_backwards_accelerometer_is_flagged_and_a_declared_one_is_read_right() {
+    let wheels = ["FL", "FR", "RL", "RR"];
+    let (worst, flagged) = reversed_accel_stop(&config_text(&wheels, "", ""));
+    let at = flagged.expect("AccelFault set");
+    assert!(at <= 0.5, "flagged {at} s after the onset");
+    assert!(worst <= 0.5, "{worst} m/s off while valid");
+    // Declared in the config, the reading is turned round before anything uses it.
+    let declared = config_text(&wheels, "", "").replace("[accel]\n", "[accel]\nscale = -1.0\n");
+    let (worst, flagged) = reversed_accel_stop(&declared);
+    assert_eq!(flagged, None);
+    assert!(worst <= 0.5, "{worst} m/s off while valid");
+}
+
+#[test]
+fn the_accelerometer_mounting_is_checked_on_load() {
+    let wheels = ["FL"];
+    for (keys, bad) in [
+        ("scale = 0.0", "accel.scale"),
+        ("scale = 3.0", "accel.scale"),
+        ("offset_mps2 = 9.0", "accel.offset_mps2"),
+    ] {
+        let text = config_text(&wheels, "", "").replace("[accel]\n", &format!("[accel]\n{keys}\n"));
+        let err = estimatord::Config::from_toml_str(&text, &systemd_dir().join("test.toml"))
+            .expect_err(keys)
+            .to_string();
+        assert!(err.contains(bad), "{keys}: {err}");
+    }
+    let ok = config_text(&wheels, "", "")
+        .replace("[accel]\n", "[accel]\nscale = -1.0\noffset_mps2 = 0.3\n");
+    setup_from(&ok);
+}

@@ -86,6 +86,19 @@ no_recorder_drops() {
     fi
 }
 
+# no_daemon_drops STDERR_FILE: fail if the kernel dropped frames before the daemon read them
+# (rx_dropped= in its last counters summary, from SO_RXQ_OVFL).
+no_daemon_drops() {
+    summary=$(grep "frames in=" "$1" | tail -n 1)
+    case "$summary" in
+        *" rx_dropped=0 "*) ;;
+        *" rx_dropped="*)
+            echo "$0: the kernel dropped frames before estimatord read them (it fell behind): $summary" >&2
+            exit 1 ;;
+        *) echo "$0: no counters summary with rx_dropped= in $1" >&2; exit 1 ;;
+    esac
+}
+
 # stop_candump: stop the recorder once it has caught up, and let it flush. SIGINT ends candump
 # at once, dropping whatever still waits in its socket's receive queue; on a starved machine
 # that was the last second of a run (seen in the VM: 3,212 of 3,915 input frames recorded). So
