@@ -653,6 +653,12 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    /// A live accelerometer's least noise on `a`, sample `k`: a reading repeated exactly while
+    /// the wheels move is what a stuck sensor looks like.
+    fn live(a: f64, k: usize) -> f64 {
+        a + if k % 2 == 0 { 0.01 } else { -0.01 }
+    }
+
     /// The brake state a torque stands for, at a 30 N·m threshold.
     fn brake(torque_nm: f64) -> Brake {
         if torque_nm >= 30.0 {
@@ -674,9 +680,9 @@ mod tests {
         }
         assert!((f.estimate().accel_bias_mps2 - bias).abs() < 0.02);
         // A 3 s stop at −9 m/s² with the wheel at 20 % slip: only the accelerometer counts.
-        for _ in 0..300 {
+        for k in 0..300 {
             v -= 9.0 * dt;
-            f.predict(dt, Some(-9.0 + bias));
+            f.predict(dt, Some(live(-9.0 + bias, k)));
             f.update_wheel(0, 0.8 * v / 0.25, brake(800.0));
         }
         let e = f.estimate();
@@ -722,9 +728,9 @@ mod tests {
         // measurement is shifted by the motion since, so the estimate does not lag.
         let mut f = SpeedFusion::new(FusionSettings::default());
         let mut v = 30.0;
-        for _ in 0..300 {
+        for k in 0..300 {
             v -= 0.01;
-            f.predict(0.01, Some(-1.0));
+            f.predict(0.01, Some(live(-1.0, k)));
             f.update_wheel(0, v / 0.25, brake(0.0));
         }
         assert!(
@@ -756,9 +762,9 @@ mod tests {
         let (mut v, dt, bias) = (30.0, 0.01, 0.05);
         f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
         assert!((f.estimate().speed_mps - v).abs() > 5.0);
-        for _ in 0..150 {
+        for k in 0..150 {
             v -= 9.0 * dt;
-            f.predict(dt, Some(-9.0 + bias));
+            f.predict(dt, Some(live(-9.0 + bias, k)));
             f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
         }
         // The fit gives the speed to within what the filter claims, and the start's 6 m/s
@@ -786,10 +792,7 @@ mod tests {
         f.update_wheel(0, v / 0.25, brake(0.0));
         for k in 0..150 {
             v -= 9.0 * dt;
-            // A live sensor's least noise: a reading repeated exactly under braking looks
-            // stuck, and is no longer trusted to carry v̂.
-            let noise = if k % 2 == 0 { 0.01 } else { -0.01 };
-            f.predict(dt, Some(-9.0 + bias + noise));
+            f.predict(dt, Some(live(-9.0 + bias, k)));
             f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
         }
         // Integrating the bias alone: 0.3 · 1.5 = 0.45 m/s. A fix would add v₀·b/|a| ≈ 1 m/s.

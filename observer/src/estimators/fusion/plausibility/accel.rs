@@ -172,8 +172,9 @@ impl AccelCheck {
         let forward = accel_mps2 - bias_mps2;
         self.frozen
             .observe(time_s, accel_mps2, view.fastest_mps, s.stuck_settle_s);
-        // A constant deceleration read without noise repeats too: stuck only if the wheels
-        // moved at a rate the repeated value does not explain.
+        // A steady deceleration read with little noise may repeat for a while: stuck at once
+        // if the wheels moved at a rate the repeated value does not explain, and in any case
+        // once it has repeated for `stuck_long_s` while they moved (no live sensor does).
         let stuck = self
             .frozen
             .stuck(
@@ -183,7 +184,9 @@ impl AccelCheck {
                 s.stuck_min_samples,
                 s.stuck_motion_mps,
             )
-            .is_some_and(|(moved, span)| (forward - moved / span).abs() > s.stuck_rate_mps2);
+            .is_some_and(|(moved, span)| {
+                (forward - moved / span).abs() > s.stuck_rate_mps2 || span >= s.stuck_long_s
+            });
         let braking_hard = view
             .max_trend_mps2
             .is_some_and(|t| t < -s.braked_decel_mps2);

@@ -29,6 +29,9 @@ pub struct PlausibilitySettings {
     /// differs from it by more than this, m/s² (a steady deceleration read without noise
     /// repeats too).
     pub stuck_rate_mps2: f64,
+    /// An accelerometer value repeated exactly this long, s, while the wheels moved, is stuck
+    /// whatever its value.
+    pub stuck_long_s: f64,
     /// An isolated sensor is taken back after it has agreed (or, stuck, changed) for this
     /// long, s.
     pub readmit_after_s: f64,
@@ -72,6 +75,7 @@ impl Default for PlausibilitySettings {
             stuck_min_samples: 5,
             stuck_motion_mps: 0.5,
             stuck_rate_mps2: 3.0,
+            stuck_long_s: 1.0,
             readmit_after_s: 1.0,
             wheel_trend_tau_s: 0.15,
             braked_decel_mps2: 2.0,
@@ -113,6 +117,7 @@ impl PlausibilitySettings {
             ("stuck_min_samples", f64::from(self.stuck_min_samples)),
             ("stuck_motion_mps", self.stuck_motion_mps),
             ("stuck_rate_mps2", self.stuck_rate_mps2),
+            ("stuck_long_s", self.stuck_long_s),
             ("readmit_after_s", self.readmit_after_s),
             ("wheel_trend_tau_s", self.wheel_trend_tau_s),
             ("braked_decel_mps2", self.braked_decel_mps2),
