@@ -440,6 +440,12 @@ impl SpeedFusion {
             // in the variance (the value may be that much too high).
             let lifted = self.lifted_mps.get(index).copied().unwrap_or(0.0);
             self.filter.widen_speed(lifted * lifted);
+            if lifted > 0.0 {
+                // Its lifts moved the bias too (the bound is a projection along the
+                // covariance): what the bias was learnt to be since is not known either.
+                self.filter
+                    .widen_bias(self.settings.initial_bias_std_mps2.powi(2));
+            }
             self.forget_wheel(index);
             self.last_inconsistent_s = Some(self.time_s);
         }
