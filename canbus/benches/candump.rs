@@ -4,8 +4,9 @@
 
 use std::hint::black_box;
 
+use canbus::candump::parse_line_frame;
 use canbus::transport::{FrameSink, FrameSource, LogSink, LogSource};
-use canbus::{Frame, Timestamp, format_line, parse_line};
+use canbus::{Frame, LineFormatter, Timestamp, format_line, parse_line};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 
 const LINE: &[u8] = b"(1718031234.567890) vcan0 1A0#0102030405060708\n";
@@ -19,9 +20,27 @@ fn per_line(c: &mut Criterion) {
     c.bench_function("candump_parse_line", |b| {
         b.iter(|| parse_line(black_box(LINE)))
     });
+    // What a replay parses: the frame and its time, no interface name.
+    c.bench_function("candump_parse_line_frame", |b| {
+        b.iter(|| parse_line_frame(black_box(LINE)))
+    });
     let frame = frame();
     let ts = Timestamp::from_micros(1_718_031_234_567_890);
     let mut out = Vec::with_capacity(128);
+    // An output set: four lines with one timestamp, the prefix formatted once.
+    let mut formatter = LineFormatter::new("vcan0");
+    c.bench_function("candump_line_formatter_4_lines", |b| {
+        let mut t = 0u64;
+        b.iter(|| {
+            out.clear();
+            t += 10_000;
+            let ts = Timestamp::from_micros(1_718_031_234_000_000 + t);
+            for _ in 0..4 {
+                formatter.format(&mut out, black_box(ts), black_box(&frame));
+            }
+            black_box(out.len())
+        })
+    });
     c.bench_function("candump_format_line", |b| {
         b.iter(|| {
             out.clear();

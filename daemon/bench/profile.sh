@@ -23,8 +23,8 @@ OPENBLAS_NUM_THREADS=1 RUST_LOG=warn perf record -F 4000 -g --call-graph dwarf,1
     -o "$dir/$name.perf.data" -- \
     "$bin" replay --config "$config" --input "$log" --output "$dir/$name.out.log"
 perf script -i "$dir/$name.perf.data" 2>/dev/null | inferno-collapse-perf --all > "$dir/$name.folded"
-# --minwidth drops frames under 0.2 % of the width: the SVG stays small enough to commit.
+# --minwidth drops frames under 0.5 % of the samples: the SVG stays small enough to commit.
 inferno-flamegraph --title "estimatord replay $(basename "$config"), $(wc -l < "$log") frames" \
-    --minwidth 0.2 < "$dir/$name.folded" > "$dir/$name.svg"
+    --minwidth 0.5 < "$dir/$name.folded" > "$dir/$name.svg"
 echo "flamegraph: $dir/$name.svg ($(du -h "$dir/$name.svg" | cut -f1))"
-python3 daemon/bench/profile_breakdown.py "$dir/$name.folded"
+python3 daemon/bench/profile_breakdown.py "$dir/$name.folded" "$(wc -l < "$log")"

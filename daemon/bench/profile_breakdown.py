@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """Share of the samples of `estimatord replay` per stage, from inferno-collapse-perf output.
 
-    profile_breakdown.py FOLDED
+    profile_breakdown.py FOLDED [FRAMES]
+
+With perf's cpu-clock event the folded counts are sample periods in ns, so the time per stage
+is printed too, and per input frame when FRAMES is given.
 
 Each stack is put in one stage. Tracing and I/O win wherever they appear in a stack (a write
 syscall under the output formatter is I/O, not formatting); otherwise the outermost stage
@@ -66,8 +69,12 @@ def main():
         stack, _, count = line.rstrip("\n").rpartition(" ")
         totals[stage(stack.split(";"))] += int(count)
     whole = sum(totals.values())
+    frames = int(sys.argv[2]) if len(sys.argv) > 2 else None
     for name, n in sorted(totals.items(), key=lambda kv: -kv[1]):
-        print(f"{100 * n / whole:5.1f} %  {name}")
+        per_frame = f"  {n / frames:6.0f} ns/frame" if frames else ""
+        print(f"{100 * n / whole:5.1f} %  {n / 1e6:7.1f} ms{per_frame}  {name}")
+    per_frame = f"  {whole / frames:6.0f} ns/frame" if frames else ""
+    print(f"100.0 %  {whole / 1e6:7.1f} ms{per_frame}  all samples")
 
 
 if __name__ == "__main__":
