@@ -53,6 +53,8 @@ struct Regression {
     aa: f64,
     /// Time covered, s (up to the memory).
     span_s: f64,
+    /// The last step and its forgetting factor (one `exp` per change of step, not per pair).
+    cached: Option<(f64, f64)>,
 }
 
 /// The accelerometer's scale as the regression sees it.
@@ -68,7 +70,14 @@ pub struct ScaleEstimate {
 
 impl Regression {
     fn add(&mut self, dt: f64, tau_s: f64, d: f64, a: f64) {
-        let f = (-dt / tau_s).exp();
+        let f = match self.cached {
+            Some((step, f)) if step == dt => f,
+            _ => {
+                let f = (-dt / tau_s).exp();
+                self.cached = Some((dt, f));
+                f
+            }
+        };
         self.n = f * self.n + 1.0;
         self.d = f * self.d + d;
         self.a = f * self.a + a;

@@ -43,6 +43,9 @@ pub(super) struct WheelCheck {
     pub trend: ExpSlope,
     /// ln of this wheel's rolling radius relative to the others'.
     log_radius: f64,
+    /// `exp(−log_radius)`, and the `log_radius` it was computed for.
+    factor: f64,
+    factor_of: Option<f64>,
     frozen: Frozen,
     /// Time spent disagreeing over the comparable readings since the last agreeing one, s
     /// (a reading that cannot be compared, braked or alone, neither adds nor resets).
@@ -127,7 +130,12 @@ impl WheelCheck {
                 Some(_) => self.agree_s = 0.0,
             },
         }
-        let speed = raw_mps * (-self.log_radius).exp();
+        // The learnt radius moves slowly: one `exp` when it changes, not per reading.
+        if self.factor_of.is_none_or(|of| of != self.log_radius) {
+            self.factor = (-self.log_radius).exp();
+            self.factor_of = Some(self.log_radius);
+        }
+        let speed = raw_mps * self.factor;
         self.speed_mps = Some(speed);
         speed
     }
