@@ -89,6 +89,8 @@ struct Outcome {
     accel_isolated: Option<(f64, AccelFault)>,
     wheel_isolated: bool,
     estimated_scale: Option<f64>,
+    /// The accelerometer's verdict at the end.
+    accel_at_end: Option<AccelFault>,
 }
 
 /// Runs the fusion over the drive with the accelerometer read as `scale · reading` (None: no
@@ -169,6 +171,7 @@ fn run(inputs: &[Input], accel_scale: Option<f64>) -> Outcome {
         accel_isolated,
         wheel_isolated,
         estimated_scale: f.accel_scale().map(|e| e.scale),
+        accel_at_end: f.faults().accel,
     }
 }
 
@@ -189,12 +192,18 @@ fn a_reversed_accelerometer_on_a_real_car_is_found_out_and_left_out() {
         .expect("the reversed accelerometer isolated");
     assert_eq!(fault, AccelFault::Sign);
     assert!(at_s < 5.0, "isolated after {at_s} s");
-    assert!(as_mapped.estimated_scale.is_some_and(|k| k < -0.5));
+    // Then the regression, −1 within its 3σ, says it is mounted backwards: used turned round.
+    assert_eq!(
+        as_mapped.accel_at_end,
+        Some(AccelFault::Reversed),
+        "{as_mapped:?}"
+    );
     assert!(as_mapped.max_valid_error_mps <= 0.5, "{as_mapped:?}");
     assert!(!as_mapped.wheel_isolated, "four agreeing wheels are kept");
 
     // Declared: nothing isolated, and the speed follows the car's own.
     assert_eq!(declared.accel_isolated, None, "{declared:?}");
+    assert_eq!(declared.accel_at_end, None);
     assert!(!declared.wheel_isolated);
     assert!(declared.max_valid_error_mps <= 0.5, "{declared:?}");
     assert!(declared.rmse_vs_wheels_mps < 0.1, "{declared:?}");

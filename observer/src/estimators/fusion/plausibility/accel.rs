@@ -114,6 +114,9 @@ impl Regression {
         }
         let scale = (m11 * b0 - m01 * b1) / det;
         let offset = (m00 * b1 - m01 * b0) / det;
+        // The assumed scatter, not the fitted one: pitch, traction slip and grade changes are
+        // systematic, and a fit on the data alone understated them (healthy sensors isolated
+        // on 3 of 300 realism stops).
         Some(ScaleEstimate {
             scale,
             scale_std: residual_std * (m11 / det).sqrt(),
@@ -281,8 +284,10 @@ impl AccelCheck {
                         0.0
                     };
                 }
+                // The sign is known to be wrong; −1 within the estimate's 3σ (and the tolerance)
+                // says it is mounted backwards rather than broken.
                 let regression_reversed = scale.is_some_and(|e| {
-                    (e.scale + 1.0).abs() + 3.0 * e.scale_std < s.accel_scale_tolerance
+                    (e.scale + 1.0).abs() < s.accel_scale_tolerance + 3.0 * e.scale_std
                 });
                 if self.reversal_agree_s >= s.readmit_after_s || regression_reversed {
                     self.reverse();

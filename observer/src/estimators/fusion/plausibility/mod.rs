@@ -281,6 +281,8 @@ mod tests {
         faults_seen: SensorFaults,
         /// The faults at the end of the run.
         faults_at_end: SensorFaults,
+        /// Each wheel's learnt radius at the end.
+        radius_scales: [f64; 4],
         valid_share: f64,
     }
 
@@ -342,6 +344,8 @@ mod tests {
                 };
                 f.update_wheel(i, omega, brake);
             }
+            // Whatever the sensors' state, the estimate ahead is the predicted copy's.
+            super::super::tests::check_ahead(&f, &[0.004, 0.01, 0.2], &[Some(accel), None]);
             let e = f.estimate();
             steps += 1;
             if e.valid {
@@ -362,6 +366,7 @@ mod tests {
             isolated_at,
             faults_seen: seen,
             faults_at_end: f.faults(),
+            radius_scales: f.radius_scales(),
             valid_share: f64::from(valid) / f64::from(steps),
         }
     }
@@ -423,6 +428,63 @@ mod tests {
         let at = r.isolated_at.expect("isolated");
         assert!((2.0..2.5).contains(&at), "isolated at {at}");
         assert!(r.max_valid_error <= 0.5, "{}", r.max_valid_error);
+    }
+
+    #[test]
+    fn a_worn_tyre_is_calibrated_not_isolated() {
+        // Wheel RL reads 2 % high (a smaller tyre): within what the calibration learns.
+        let r = run(Fault::WheelScale(2, 1.02), 60.0, 8);
+        assert_eq!(r.faults_seen, SensorFaults::default());
+        let learnt = r.radius_scales[2];
+        assert!((learnt - 1.02).abs() < 0.005, "{learnt}");
+        for (i, k) in r.radius_scales.iter().enumerate().filter(|(i, _)| *i != 2) {
+            assert!((k - 1.0).abs() < 0.005, "wheel {i}: {k}");
+        }
+        assert!(r.max_valid_error <= 0.5, "{}", r.max_valid_error);
+    }
+
+    /// Drives at 20 m/s ± 3 m/s (a 10 s period) on four free wheels with an accelerometer
+    /// that reads `scale` times the truth plus an offset; returns the fusion after 60 s.
+    fn drive_with(scale: f64) -> SpeedFusion {
+        let mut f = SpeedFusion::new(FusionSettings {
+            wheel_radius_m: R,
+            ..FusionSettings::default()
+        });
+        let mut noise = Noise(11);
+        let w = std::f64::consts::TAU / 10.0;
+        for k in 0..6000 {
+            let t = f64::from(k) * DT;
+            let (v, a) = (20.0 + 3.0 * (w * t).sin(), 3.0 * w * (w * t).cos());
+            f.predict(DT, Some(scale * a + 0.2 + 0.1 * noise.next()));
+            for i in 0..4 {
+                f.update_wheel(i, v / R + 0.1 * noise.next(), Brake::Released);
+            }
+        }
+        f
+    }
+
+    #[test]
+    fn the_accelerometer_scale_is_estimated_while_driving() {
+        // 5 % low: estimated, within the tolerance, so kept.
+        let f = drive_with(0.95);
+        let e = f.accel_scale().expect("a scale");
+        assert!((e.scale - 0.95).abs() < 3.0 * e.scale_std + 0.01, "{e:?}");
+        assert!(e.scale_std < 0.1, "{e:?}");
+        assert!((e.offset_mps2 - 0.2).abs() < 0.1, "{e:?}");
+        assert_eq!(f.faults(), SensorFaults::default());
+        // 40 % high: a scale fault, left out. (Over ±3 m/s of speed swing the scale's 3σ is
+        // 0.17, so a fault must be that much beyond the 0.1 tolerance to be called.)
+        let f = drive_with(1.4);
+        assert_eq!(f.faults().accel, Some(AccelFault::Scale));
+        // Backwards: found out by the regression, and used turned round.
+        let f = drive_with(-1.0);
+        assert_eq!(f.faults().accel, Some(AccelFault::Reversed));
+        // 20 m/s + 3 sin(2π·6): back at 20 after 60 s.
+        assert!(
+            (f.estimate().speed_mps - 20.0).abs() < 0.3,
+            "{:?}",
+            f.estimate()
+        );
     }
 
     #[test]
