@@ -322,7 +322,7 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
         "frames in={} out={} sent={} accepted={} ignored={} rejected={} ({reasons}) \
          counter_lost={} error_frames={} bus_off={} timeouts wheel={} pressure={} accel={} \
          resumes={} malformed_lines={} time_backwards={} rx_failures={} rx_dropped={} \
-         tx_failures={} tx_dropped={} clamped={} resets={}",
+         tx_failures={} tx_dropped={} clamped={} resets={} sensor_isolations={}",
         c.frames_in,
         c.frames_out,
         s.frames_sent,
@@ -344,6 +344,7 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
         s.tx_dropped,
         c.clamped_outputs,
         c.estimator_resets,
+        c.sensor_isolations,
     )
 }
 
@@ -383,6 +384,7 @@ pub fn log_summary(format: LogFormat, c: &Counters, s: &RunStats) {
                 tx_dropped = s.tx_dropped,
                 clamped = c.clamped_outputs,
                 resets = c.estimator_resets,
+                sensor_isolations = c.sensor_isolations,
                 "counters"
             );
         }

@@ -616,6 +616,7 @@ fn text_logs_keep_the_summary_on_one_line() {
         " time_backwards=0 ",
         " rx_failures=0 rx_dropped=0 ",
         " resets=0",
+        " sensor_isolations=0",
     ] {
         assert!(summary[0].contains(key), "{key:?} not in {}", summary[0]);
     }
