@@ -706,16 +706,14 @@ impl Pipeline {
                 // The filter stands at the last acceleration sample; a wheel frame of the same
                 // cycle arrives before it. Extrapolate with the held acceleration so the speed
                 // sent now is the speed now (else it is one period old: μ·g·10 ms ≈ 0.1 m/s
-                // high under hard braking), and its σ with it. On a copy: the filter itself
+                // high under hard braking), and its σ with it. Without moving it: the filter
                 // moves only with the acceleration samples.
                 let ahead_s = self
                     .fusion_us
                     .map_or(0.0, |t| self.clock_us.saturating_sub(t) as f64 * 1e-6)
                     .min(0.1);
                 let e = if ahead_s > 0.0 {
-                    let mut ahead = self.speed_fusion.clone();
-                    ahead.predict(ahead_s, self.accel_mps2);
-                    ahead.estimate()
+                    self.speed_fusion.estimate_ahead(ahead_s, self.accel_mps2)
                 } else {
                     self.speed_fusion.estimate()
                 };
@@ -744,8 +742,8 @@ impl Pipeline {
         }
     }
 
-    /// Works out the vehicle speed once for the output frames about to be sent (the filter
-    /// copy is not free, and every frame of one input must carry the same value).
+    /// Works out the vehicle speed once for the output frames about to be sent (the
+    /// extrapolation is not free, and every frame of one input must carry the same value).
     fn refresh_vehicle_speed(&mut self) {
         self.sent_speed = self.vehicle_speed();
     }

@@ -204,6 +204,11 @@ fn a_reversed_accelerometer_on_a_real_car_is_found_out_and_left_out() {
     // Declared: nothing isolated, and the speed follows the car's own.
     assert_eq!(declared.accel_isolated, None, "{declared:?}");
     assert_eq!(declared.accel_at_end, None);
+    // Declared, its regressed scale is positive and inside the tolerance's 3σ.
+    assert!(
+        declared.estimated_scale.is_some_and(|k| k > 0.5),
+        "{declared:?}"
+    );
     assert!(!declared.wheel_isolated);
     assert!(declared.max_valid_error_mps <= 0.5, "{declared:?}");
     assert!(declared.rmse_vs_wheels_mps < 0.1, "{declared:?}");

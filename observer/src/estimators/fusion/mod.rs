@@ -25,6 +25,10 @@
 //!   standstill: v = 0.
 //! - The rolling radius's error is systematic: it does not average out over samples, so it is
 //!   added to the reported σ apart from the filter.
+//! - [`plausibility`]: the sensors checked against each other, never against v̂ (which the
+//!   accelerometer drives): a wheel against the other wheels, the accelerometer against the
+//!   wheels. A sensor that disagrees is left out ([`SpeedFusion::faults`]); a reversed
+//!   accelerometer is used turned round.
 //!
 //! [`FusionEstimate::valid`] is the speed's σ within `valid_max_stddev_mps` and no trusted
 //! wheel rejected by the gate in the last `inconsistency_hold_s`: a slip controller may trust
@@ -118,6 +122,17 @@ impl Trend {
     fn slope(&self) -> f64 {
         self.slope.slope().unwrap_or(0.0)
     }
+}
+
+/// What a prediction moves of the state [`SpeedFusion::estimate`] reads: the estimate taken
+/// now, or carried ahead by [`SpeedFusion::estimate_ahead`].
+#[derive(Debug, Clone, Copy)]
+struct Ahead {
+    filter: Filter,
+    time_s: f64,
+    integral_mps: f64,
+    has_accel: bool,
+    last_inconsistent_s: Option<f64>,
 }
 
 /// The vehicle-level fusion filter for up to four wheels.
@@ -244,11 +259,24 @@ impl SpeedFusion {
     /// keeps the fix's scatter out; the variance is still the wide prior's, plus the distance
     /// between the two answers, so the claim covers either being the truth.
     pub fn estimate(&self) -> FusionEstimate {
+        self.estimate_from(&Ahead {
+            filter: self.filter,
+            time_s: self.time_s,
+            integral_mps: self.integral_mps,
+            has_accel: self.has_accel,
+            last_inconsistent_s: self.last_inconsistent_s,
+        })
+    }
+
+    /// [`SpeedFusion::estimate`] with the part of the state a prediction moves taken from
+    /// `at` (the rest from `self`).
+    fn estimate_from(&self, at: &Ahead) -> FusionEstimate {
         let s = &self.settings;
-        let (prior, prior_var) = (self.filter.speed(), self.filter.speed_var());
-        let (speed, var) = match self.best_fix() {
-            Some(fix) if self.filter.nis(fix.speed_mps, fix.variance_mps2) <= s.nis_gate => {
-                let (wide, wide_var) = self.filter.fused_with(fix.speed_mps, fix.variance_mps2);
+        let filter = &at.filter;
+        let (prior, prior_var) = (filter.speed(), filter.speed_var());
+        let (speed, var) = match self.best_fix(at) {
+            Some(fix) if filter.nis(fix.speed_mps, fix.variance_mps2) <= s.nis_gate => {
+                let (wide, wide_var) = filter.fused_with(fix.speed_mps, fix.variance_mps2);
                 let onset_var = (prior_var - self.start_excess_var).max(1e-6);
                 let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + fix.variance_mps2);
                 if self.start_excess_var > 0.0 && onset_nis <= s.onset_gate {
@@ -262,9 +290,9 @@ impl SpeedFusion {
             _ => (prior, prior_var),
         };
         let speed_std_mps = (var + self.systematic_var).sqrt();
-        let consistent = self
+        let consistent = at
             .last_inconsistent_s
-            .is_none_or(|t| self.time_s - t >= s.inconsistency_hold_s);
+            .is_none_or(|t| at.time_s - t >= s.inconsistency_hold_s);
         let finite = speed.is_finite() && var.is_finite();
         FusionEstimate {
             speed_mps: if speed.is_finite() {
@@ -273,7 +301,7 @@ impl SpeedFusion {
                 speed
             },
             speed_std_mps,
-            accel_bias_mps2: self.filter.bias(),
+            accel_bias_mps2: filter.bias(),
             initialised: self.initialised,
             valid: self.initialised
                 && consistent
@@ -283,20 +311,110 @@ impl SpeedFusion {
         }
     }
 
-    /// The tightest held-slip fix among the wheels, carried to now.
-    fn best_fix(&self) -> Option<HeldSlipFix> {
-        if !self.has_accel {
+    /// The tightest held-slip fix among the wheels, carried to `at`'s time and integral.
+    fn best_fix(&self, at: &Ahead) -> Option<HeldSlipFix> {
+        if !at.has_accel {
             return None;
         }
         self.wheels
             .iter()
-            .filter(|w| w.fix_time_s.is_some_and(|t| self.time_s - t <= FRESH_S))
+            .filter(|w| w.fix_time_s.is_some_and(|t| at.time_s - t <= FRESH_S))
             .filter_map(|w| w.fix)
             .map(|(fix, integral)| HeldSlipFix {
-                speed_mps: fix.speed_mps + (self.integral_mps - integral),
+                speed_mps: fix.speed_mps + (at.integral_mps - integral),
                 ..fix
             })
             .min_by(|a, b| a.variance_mps2.total_cmp(&b.variance_mps2))
+    }
+
+    /// The estimate `dt_s` ahead with acceleration `long_accel_mps2`, as
+    /// `{ let mut f = self.clone(); f.predict(dt_s, a); f.estimate() }` would give it, without
+    /// moving the filter: for an output sent between two accelerometer samples.
+    ///
+    /// It neither copies the whole fusion (wheel readers, fits, cross-checks: several KB) nor
+    /// learns anything: only the few values `estimate` reads are carried ahead, by the same
+    /// arithmetic as [`SpeedFusion::predict`]. In particular the sensor cross-checks do not
+    /// observe the sample again (the copy's `predict` would have counted a repeat of a sample
+    /// they have already seen): their verdicts are taken as they stand. What `predict` does
+    /// beyond that (fits restarted, repeat and anchor bookkeeping) cannot change the estimate:
+    /// a restarted fit matters only without an accelerometer, when no fix is used anyway.
+    pub fn estimate_ahead(&self, dt_s: f64, long_accel_mps2: Option<f64>) -> FusionEstimate {
+        let s = &self.settings;
+        let raw_dt = finite_dt(dt_s);
+        let dt = raw_dt.min(s.accel_hold_s);
+        let mut at = Ahead {
+            filter: self.filter,
+            time_s: self.time_s + dt,
+            integral_mps: self.integral_mps,
+            has_accel: self.has_accel,
+            last_inconsistent_s: self.last_inconsistent_s,
+        };
+        if !self.initialised || dt == 0.0 {
+            return self.estimate_from(&at);
+        }
+        if raw_dt > dt {
+            at.filter.widen_speed((s.max_decel_mps2 * raw_dt).powi(2));
+            at.last_inconsistent_s = Some(at.time_s);
+        }
+        let mut last_accel = self.last_accel;
+        let mut accel =
+            long_accel_mps2.filter(|a| a.is_finite() && a.abs() <= s.max_plausible_accel_mps2);
+        if let Some(a) = accel {
+            let p = &self.plausibility;
+            if p.accel_suspected() {
+                at.last_inconsistent_s = Some(at.time_s);
+            }
+            let since = match self.accel_repeat {
+                Some((last, since)) if last.to_bits() == a.to_bits() => since,
+                _ => at.time_s,
+            };
+            let age = at.time_s - since;
+            if age >= s.accel_repeat_after_s && p.accel_repeat_contradicted() {
+                at.filter
+                    .widen_speed(s.accel_repeat_std_mps2.powi(2) * (2.0 * age * dt + dt * dt));
+            }
+            if p.accel_isolated() {
+                accel = None;
+                last_accel = None;
+            } else if p.accel_reversed() {
+                accel = Some(-a);
+            }
+        }
+        at.has_accel = accel.is_some();
+        match accel {
+            Some(a) => {
+                let missed_s = dt - s.accel_sample_period_s;
+                if missed_s > 0.5 * s.accel_sample_period_s {
+                    at.filter
+                        .widen_speed((s.accel_hold_std_mps2 * missed_s).powi(2));
+                }
+                let corrected = a - at.filter.bias();
+                at.integral_mps += corrected * dt;
+                let q_v = s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * dt;
+                let q_b = s.bias_walk_mps2_per_sqrt_s.powi(2) * dt;
+                at.filter.predict(dt, a, true, q_v, q_b);
+                // The bias's widening with |a| moves only the bias variance, which the
+                // estimate does not read.
+            }
+            None => match last_accel.filter(|(_, t)| at.time_s - t <= s.accel_hold_s) {
+                Some((a, t)) => {
+                    let age = at.time_s - t;
+                    let q_v = s.accel_hold_std_mps2.powi(2) * (2.0 * age * dt + dt * dt);
+                    at.integral_mps += (a - at.filter.bias()) * dt;
+                    at.filter.predict(dt, a, true, q_v, 0.0);
+                }
+                None => {
+                    let unanchored_s = self.unanchored_s + dt;
+                    let q_v = s.wheel_decel_std_mps2.powi(2) * (2.0 * unanchored_s * dt + dt * dt);
+                    let slope = self
+                        .trend
+                        .slope()
+                        .clamp(-s.max_decel_mps2, s.max_trend_accel_mps2);
+                    at.filter.predict(dt, slope, false, q_v, 0.0);
+                }
+            },
+        }
+        self.estimate_from(&at)
     }
 
     /// Propagates by `dt_s` with a measured acceleration (None: no accelerometer).
@@ -900,5 +1018,125 @@ mod tests {
                 prop_assert!(e.speed_mps >= 0.0);
             }
         }
+
+        /// `estimate_ahead` is the estimate of a copy predicted ahead, bit for bit, whenever
+        /// the copy's cross-checks, seeing the sample again, would not change their verdict
+        /// (`estimate_ahead` does not let them see it: the copy counting a repeat of a sample
+        /// already seen was a flaw of the copy).
+        #[test]
+        fn estimate_ahead_is_a_predicted_copy(
+            v0 in 5.0f64..40.0,
+            bias in -0.3f64..0.3,
+            decel in 1.0f64..10.0,
+            slip in 0.0f64..0.3,
+            brake_from in 0usize..150,
+            fault in 0u8..6,
+            fault_from in 0usize..300,
+            steps in prop::collection::vec(
+                (0u8..40, 0.0f64..0.3, 0u8..40, 1u8..16, 0.0f64..0.2, prop::option::of(-12.0f64..4.0)),
+                1..400),
+        ) {
+            let mut f = SpeedFusion::new(FusionSettings::default());
+            let radius = f.settings().wheel_radius_m;
+            let mut v = v0;
+            let mut last = None;
+            let (mut compared, mut fired) = (0u32, 0u32);
+            for (k, (dt_kind, dt_any, accel_kind, wheels, ahead_s, other)) in
+                steps.into_iter().enumerate()
+            {
+                let dt = match dt_kind {
+                    0 => 0.0,
+                    1 => dt_any,
+                    _ => 0.01,
+                };
+                let braked = k >= brake_from && v > 0.0;
+                let accel = if braked { -decel } else { 0.0 };
+                v = (v + accel * dt).max(0.0);
+                let a = match (k >= fault_from).then_some(fault) {
+                    _ if accel_kind == 0 => None,
+                    _ if accel_kind == 1 => Some(f64::NAN),
+                    Some(1) => last.or(Some(accel + bias)),
+                    Some(2) => Some(-accel + bias),
+                    Some(3) => Some(1.6 * accel + bias),
+                    Some(4) => Some(live(accel + bias + 3.0, k)),
+                    _ => Some(live(accel + bias, k)),
+                };
+                last = a;
+                f.predict(dt, a);
+                let torque = if braked { 900.0 } else { 0.0 };
+                let wheels = if accel_kind == 2 { wheels } else { 15 };
+                for w in 0..4 {
+                    if wheels & (1 << w) != 0 {
+                        let speed = if braked { (1.0 - slip) * v } else { v };
+                        f.update_wheel(w, speed / radius + live(0.0, k + w), brake(torque));
+                    }
+                }
+                let (c, n) = check_ahead(&f, &[ahead_s], &[a, other.map(|x| x + bias), None]);
+                compared += c;
+                fired += n;
+            }
+            prop_assert!(compared > fired, "{compared} compared, {fired} fired");
+        }
+    }
+
+    /// Asserts `estimate_ahead` equals a predicted copy's estimate, bit for bit, for each
+    /// step and acceleration, skipping those where the copy's cross-checks would change their
+    /// verdict. Returns how many were compared and how many skipped.
+    pub(super) fn check_ahead(
+        f: &SpeedFusion,
+        steps_s: &[f64],
+        accels: &[Option<f64>],
+    ) -> (u32, u32) {
+        let (mut compared, mut fired) = (0, 0);
+        for &dt in steps_s {
+            for &a in accels {
+                if cross_check_fires(f, dt, a) {
+                    fired += 1;
+                    continue;
+                }
+                let mut copy = f.clone();
+                copy.predict(dt, a);
+                let (old, new) = (copy.estimate(), f.estimate_ahead(dt, a));
+                assert_eq!(bits(&old), bits(&new), "{dt} s, {a:?}: {old:?} vs {new:?}");
+                compared += 1;
+            }
+        }
+        (compared, fired)
+    }
+
+    /// Whether the copy's `predict(dt_s, a)` would have its cross-checks change their verdict
+    /// on the sample (a new isolation, or a flag its `predict` reads).
+    fn cross_check_fires(f: &SpeedFusion, dt_s: f64, a: Option<f64>) -> bool {
+        let s = f.settings;
+        let dt = finite_dt(dt_s).min(s.accel_hold_s);
+        let Some(a) = a.filter(|a| a.is_finite() && a.abs() <= s.max_plausible_accel_mps2) else {
+            return false;
+        };
+        if !f.initialised || dt == 0.0 {
+            return false;
+        }
+        let flags = |p: &Plausibility| {
+            (
+                p.accel_suspected(),
+                p.accel_repeat_contradicted(),
+                p.accel_isolated(),
+                p.accel_reversed(),
+            )
+        };
+        let mut p = f.plausibility;
+        let isolated = p
+            .observe_accel(f.time_s + dt, dt, a, f.filter.bias())
+            .is_some();
+        isolated || flags(&p) != flags(&f.plausibility)
+    }
+
+    fn bits(e: &FusionEstimate) -> (u64, u64, u64, bool, bool) {
+        (
+            e.speed_mps.to_bits(),
+            e.speed_std_mps.to_bits(),
+            e.accel_bias_mps2.to_bits(),
+            e.initialised,
+            e.valid,
+        )
     }
 }
