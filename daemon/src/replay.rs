@@ -17,7 +17,6 @@ use std::fs::File;
 use std::io::{ErrorKind, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::{Duration, Instant};
 
 use canbus::candump::parse_line_frame;
 use canbus::transport::{BusError, MAX_LOG_LINE};
@@ -80,7 +79,7 @@ pub fn replay_log(
     // Room for a full chunk plus the output set of the frame that crossed it.
     let mut out: Vec<u8> = Vec::with_capacity(WRITE_CHUNK + 4096);
     let mut stats = RunStats::default();
-    let mut malformed = MalformedLog::default();
+    let mut malformed = crate::service::MalformedLog::default();
     let mut input_ended = false;
     let mut output_closed = false;
 
@@ -187,29 +186,6 @@ fn write_out_result(result: std::io::Result<()>) -> Result<bool, RunError> {
             } else {
                 Err(RunError::Send(e))
             }
-        }
-    }
-}
-
-/// The rate-limited warning for skipped lines, as the async shell logs it.
-#[derive(Debug, Default)]
-struct MalformedLog {
-    last: Option<Instant>,
-    suppressed: u64,
-}
-
-impl MalformedLog {
-    fn log(&mut self, line: u64, source: CandumpError) {
-        let now = Instant::now();
-        if self
-            .last
-            .is_none_or(|t| now.duration_since(t) >= Duration::from_secs(1))
-        {
-            self.last = Some(now);
-            let suppressed = std::mem::take(&mut self.suppressed);
-            tracing::warn!(suppressed, "skipping malformed input line {line}: {source}");
-        } else {
-            self.suppressed += 1;
         }
     }
 }

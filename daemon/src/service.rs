@@ -189,8 +189,7 @@ struct Shell<K> {
     tx_backoff: Backoff,
     tx_blocked_until: Option<Instant>,
     last_tx_log: Option<Instant>,
-    last_malformed_log: Option<Instant>,
-    suppressed_malformed: u64,
+    malformed_log: MalformedLog,
     last_rx_dropped_log: Option<Instant>,
 }
 
@@ -293,17 +292,7 @@ impl<K: FrameSink> Shell<K> {
 
     fn malformed(&mut self, line: u64, source: CandumpError) {
         self.stats.malformed_lines += 1;
-        let now = Instant::now();
-        if self
-            .last_malformed_log
-            .is_none_or(|t| now.duration_since(t) >= Duration::from_secs(1))
-        {
-            self.last_malformed_log = Some(now);
-            let suppressed = std::mem::take(&mut self.suppressed_malformed);
-            tracing::warn!(suppressed, "skipping malformed input line {line}: {source}");
-        } else {
-            self.suppressed_malformed += 1;
-        }
+        self.malformed_log.log(line, source);
     }
 }
 
@@ -430,8 +419,7 @@ where
         tx_backoff: Backoff::default(),
         tx_blocked_until: None,
         last_tx_log: None,
-        last_malformed_log: None,
-        suppressed_malformed: 0,
+        malformed_log: MalformedLog::default(),
         last_rx_dropped_log: None,
     };
     // The stream owns the source, so a receive interrupted by a timer is resumed, not lost.
@@ -582,4 +570,28 @@ where
     }
     log_summary(options.log_format, &report.counters, &report.stats);
     Ok(report)
+}
+
+/// The rate-limited warning for skipped input lines (at most one a second, with a count of
+/// those it held back), shared by the async shell and the file replay.
+#[derive(Debug, Default)]
+pub(crate) struct MalformedLog {
+    last: Option<Instant>,
+    suppressed: u64,
+}
+
+impl MalformedLog {
+    pub(crate) fn log(&mut self, line: u64, source: CandumpError) {
+        let now = Instant::now();
+        if self
+            .last
+            .is_none_or(|t| now.duration_since(t) >= Duration::from_secs(1))
+        {
+            self.last = Some(now);
+            let suppressed = std::mem::take(&mut self.suppressed);
+            tracing::warn!(suppressed, "skipping malformed input line {line}: {source}");
+        } else {
+            self.suppressed += 1;
+        }
+    }
 }
