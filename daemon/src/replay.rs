@@ -24,7 +24,7 @@ use canbus::{CandumpError, LineFormatter};
 
 use crate::cli::CliError;
 use crate::logging::LogFormat;
-use crate::service::{RunError, RunReport, RunStats, log_summary};
+use crate::service::{RunError, RunReport, RunStats, log_closing};
 use crate::setup::Setup;
 
 /// Bytes asked for per read: a few thousand lines, so the syscalls per frame are few, while
@@ -152,14 +152,7 @@ pub fn replay_log(
         output_closed,
     };
     // The same closing lines as `service::run`.
-    if report.counters.frames_in == 0 {
-        if input_ended {
-            tracing::warn!("no frames in the input");
-        } else {
-            tracing::warn!("no frames received");
-        }
-    }
-    log_summary(options.log_format, &report.counters, &report.stats);
+    log_closing(options.log_format, &report);
     Ok(report)
 }
 

@@ -561,15 +561,20 @@ where
         input_ended,
         output_closed: closed,
     };
+    log_closing(options.log_format, &report);
+    Ok(report)
+}
+
+/// The closing lines of a run: a warning if no frame came at all, then the final summary.
+pub(crate) fn log_closing(format: LogFormat, report: &RunReport) {
     if report.counters.frames_in == 0 {
-        if input_ended {
+        if report.input_ended {
             tracing::warn!("no frames in the input");
         } else {
             tracing::warn!("no frames received");
         }
     }
-    log_summary(options.log_format, &report.counters, &report.stats);
-    Ok(report)
+    log_summary(format, &report.counters, &report.stats);
 }
 
 /// The rate-limited warning for skipped input lines (at most one a second, with a count of

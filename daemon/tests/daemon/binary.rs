@@ -8,14 +8,6 @@ use std::time::{Duration, Instant};
 
 use crate::common::*;
 
-fn estimatord() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_estimatord"));
-    c.env_remove("JOURNAL_STREAM")
-        .env_remove("NOTIFY_SOCKET")
-        .env("RUST_LOG", "info");
-    c
-}
-
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("estimatord-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -32,10 +24,6 @@ impl Drop for KillOnDrop {
             let _ = self.0.wait();
         }
     }
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn replay(input: &Path, output: &Path, extra: &[&str]) -> Output {

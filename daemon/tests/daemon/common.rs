@@ -188,3 +188,19 @@ pub fn steady(
     }
     (t, out)
 }
+
+/// The daemon binary with a clean environment (no journald or systemd notify socket, info logs,
+/// one OpenBLAS thread).
+pub fn estimatord() -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_estimatord"));
+    c.env_remove("JOURNAL_STREAM")
+        .env_remove("NOTIFY_SOCKET")
+        .env("RUST_LOG", "info")
+        .env("OPENBLAS_NUM_THREADS", "1");
+    c
+}
+
+/// A finished process's standard error, as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}

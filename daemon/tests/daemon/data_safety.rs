@@ -14,14 +14,6 @@ use serde_json::Value;
 
 use crate::common::*;
 
-fn estimatord() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_estimatord"));
-    c.env_remove("JOURNAL_STREAM")
-        .env_remove("NOTIFY_SOCKET")
-        .env("RUST_LOG", "info");
-    c
-}
-
 /// A fresh scratch folder holding a copy of the fixture log (`drive.log`) and of the shipped
 /// gains, and a config (`estimatord.toml`) with `top` keys that uses them.
 fn scratch(name: &str, top: &str) -> PathBuf {
@@ -33,10 +25,6 @@ fn scratch(name: &str, top: &str) -> PathBuf {
     let config = config_text(&["FL", "FR", "RL", "RR"], top, "");
     std::fs::write(dir.join("estimatord.toml"), config).unwrap();
     dir
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn fixture_lines() -> Vec<String> {

@@ -3,28 +3,15 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Output, Stdio};
 
 use crate::common::*;
-
-fn estimatord() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_estimatord"));
-    c.env_remove("JOURNAL_STREAM")
-        .env_remove("NOTIFY_SOCKET")
-        .env("RUST_LOG", "info")
-        .env("OPENBLAS_NUM_THREADS", "1");
-    c
-}
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("estimatord-batch-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn replay(args: &[&std::ffi::OsStr]) -> Output {
@@ -63,7 +50,12 @@ fn replay_piped(input: &Path, output: &Path, extra: &[&str]) -> Output {
     let mut stdin = child.stdin.take().unwrap();
     let writer = std::thread::spawn(move || stdin.write_all(&bytes));
     let out = child.wait_with_output().unwrap();
-    writer.join().unwrap().unwrap();
+    match writer.join().unwrap() {
+        // A replay that stops at a bad line closes its stdin with the rest unread: whether
+        // the writer was done by then is a race, and the test judges the replay's status.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe && !out.status.success() => {}
+        r => r.unwrap_or_else(|e| panic!("writing the replay's stdin: {e}; {}", stderr(&out))),
+    }
     out
 }
 
