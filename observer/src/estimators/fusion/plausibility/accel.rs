@@ -270,9 +270,10 @@ impl AccelCheck {
                     self.readmit_after(s, time_s);
                 }
             }
-            Some(AccelFault::Sign) if !was_reversed => {
+            Some(AccelFault::Sign) => {
                 // Turned round, does it read what the braked wheels do, for a while? Then it is
-                // mounted backwards, and of use again; else (stuck forward) it stays out.
+                // mounted backwards, and of use again; read as it is and agreeing (a false
+                // alarm), it is taken back; else (stuck forward) it stays out.
                 let turned = -accel_mps2 - bias_mps2;
                 if view.all_braked && decelerating {
                     let explained = view
@@ -289,17 +290,20 @@ impl AccelCheck {
                 let regression_reversed = scale.is_some_and(|e| {
                     (e.scale + 1.0).abs() < s.accel_scale_tolerance + 3.0 * e.scale_std
                 });
+                let braking_agrees = braking_hard && forward < -0.5 * s.braked_decel_mps2;
                 if self.reversal_agree_s >= s.readmit_after_s || regression_reversed {
                     self.reverse();
-                }
-            }
-            Some(AccelFault::Sign | AccelFault::Scale) => {
-                // Agreement: a regression inside the tolerance, or a hard deceleration read as
-                // one.
-                let braking_agrees = braking_hard && forward < -0.5 * s.braked_decel_mps2;
-                if scale_agrees || (braking_agrees && self.fault == Some(AccelFault::Sign)) {
+                } else if scale_agrees || braking_agrees {
                     self.readmit_after(s, time_s);
                 } else if reads_forward || scale_fault.is_some() {
+                    self.agree_since_s = None;
+                }
+            }
+            Some(AccelFault::Scale) => {
+                // Agreement: a regression inside the tolerance.
+                if scale_agrees {
+                    self.readmit_after(s, time_s);
+                } else if scale_fault.is_some() {
                     self.agree_since_s = None;
                 }
             }
@@ -374,5 +378,57 @@ impl AccelCheck {
         if let (Some(a), Some(d)) = (self.accel_slope.slope(), self.speed_slope.slope()) {
             self.regression.add(dt, s.accel_cal_tau_s, d, a);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Four braked wheels decelerating at 8 m/s².
+    fn braking() -> WheelsView {
+        WheelsView {
+            mean_trend_mps2: Some(-8.0),
+            max_trend_mps2: Some(-7.0),
+            all_braked: true,
+            free_median_mps: None,
+            fastest_mps: Some(20.0),
+        }
+    }
+
+    #[test]
+    fn a_false_sign_alarm_is_taken_back_once_the_reading_agrees() {
+        let s = PlausibilitySettings::default();
+        let mut check = AccelCheck::default();
+        let mut t = 0.0;
+        let mut step = |check: &mut AccelCheck, reading: f64, k: u32| {
+            t += 0.01;
+            // A live sensor's noise, so nothing reads as stuck.
+            let noise = if k % 2 == 0 { 0.01 } else { -0.01 };
+            check.observe(&s, t, 0.01, reading + noise, 0.0, &braking())
+        };
+        // A burst that reads forward while every wheel brakes: isolated for its sign.
+        for k in 0..10 {
+            step(&mut check, 8.0, k);
+        }
+        assert_eq!(check.fault, Some(AccelFault::Sign));
+        // Then it reads the deceleration the wheels show: taken back after 1 s, not reversed.
+        for k in 0..120 {
+            step(&mut check, -8.0, k);
+        }
+        assert_eq!(check.fault, None);
+    }
+
+    #[test]
+    fn a_reading_that_turned_round_matches_the_braked_wheels_is_reversed() {
+        let s = PlausibilitySettings::default();
+        let mut check = AccelCheck::default();
+        for k in 0..150u32 {
+            let noise = if k % 2 == 0 { 0.01 } else { -0.01 };
+            let t = f64::from(k + 1) * 0.01;
+            check.observe(&s, t, 0.01, 8.0 + noise, 0.0, &braking());
+        }
+        assert_eq!(check.fault, Some(AccelFault::Reversed));
+        assert!(check.reversed() && !check.isolated());
     }
 }
