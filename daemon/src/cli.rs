@@ -231,7 +231,7 @@ pub fn shutdown_signal() -> Result<impl Future<Output = ()>, std::io::Error> {
 
 fn load(config: &Path) -> Result<Setup, CliError> {
     let setup = Setup::load(config)?;
-    for w in setup.unit_warnings() {
+    for w in setup.warnings() {
         tracing::warn!("{w}");
     }
     Ok(setup)
@@ -519,7 +519,7 @@ fn replay_stream(setup: &Setup, job: &ReplayJob, options: ReplayOptions) -> Resu
 fn check_command(config: &Path) -> Result<(), CliError> {
     let setup = load(config)?;
     let mut text = setup.describe();
-    let warnings = setup.unit_warnings();
+    let warnings = setup.warnings();
     if warnings.is_empty() {
         text.push_str("ok\n");
     } else {

@@ -23,6 +23,10 @@ pub const DEFAULT_SUMMARY_INTERVAL_S: f64 = 10.0;
 pub const DEFAULT_TIMEOUT_PERIODS: u64 = 5;
 /// Period assumed for a message whose DBC declares no `GenMsgCycleTime`.
 pub const DEFAULT_PERIOD_MS: u64 = 10;
+/// How long a timed-out brake input is believed by default, ms: it bridges most gaps of a
+/// logger that drops frames (100–700 ms seen on a real car) while staying well short of the
+/// time a brake onset takes to make the wheels slip by much.
+pub const DEFAULT_BRAKE_HOLD_MS: u64 = 300;
 /// Largest alive-counter delta accepted by default: one lost (or corrupted) frame is
 /// tolerated, so it costs that frame alone and not the good one after it as well.
 pub const DEFAULT_MAX_COUNTER_DELTA: u8 = 2;
@@ -113,13 +117,18 @@ pub enum PressureUnit {
     /// megapascal.
     #[serde(rename = "MPa")]
     MPa,
+    /// Whatever the DBC's physical value is (many cars send a master-cylinder pressure with
+    /// no unit, or a percentage): the gain is then N·m per unit of it
+    /// (`brake_gain_nm_per_unit`).
+    #[serde(rename = "raw")]
+    Raw,
 }
 
 impl PressureUnit {
-    /// Factor from the signal's unit to bar.
+    /// Factor from the signal's unit to the unit its gain is in: bar, or the raw unit.
     pub const fn to_bar_factor(self) -> f64 {
         match self {
-            PressureUnit::Bar => 1.0,
+            PressureUnit::Bar | PressureUnit::Raw => 1.0,
             PressureUnit::KPa => 0.01,
             PressureUnit::MPa => 10.0,
         }
@@ -131,6 +140,7 @@ impl PressureUnit {
             PressureUnit::Bar => "bar",
             PressureUnit::KPa => "kPa",
             PressureUnit::MPa => "MPa",
+            PressureUnit::Raw => "raw",
         }
     }
 }
@@ -201,6 +211,10 @@ impl Fusion {
 struct RawConfig {
     gains: PathBuf,
     dbc: Option<PathBuf>,
+    output_dbc: Option<PathBuf>,
+    interfaces: Option<Vec<String>>,
+    #[serde(default)]
+    allow_unit_mismatch: bool,
     bus: Option<String>,
     output_bus: Option<String>,
     summary_interval_s: Option<f64>,
@@ -212,12 +226,17 @@ struct RawConfig {
     #[serde(default, rename = "wheel")]
     wheels: Vec<RawWheel>,
     accel: Option<RawAccel>,
+    brake: Option<RawBrake>,
     #[serde(default)]
     sensors: SensorsConfig,
     #[serde(default)]
     outputs: RawOutputs,
     #[serde(default)]
     e2e: BTreeMap<String, RawE2e>,
+    #[serde(default, rename = "message")]
+    messages: BTreeMap<String, RawMessage>,
+    #[serde(default, rename = "signal")]
+    signals: BTreeMap<String, RawSignal>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -245,6 +264,7 @@ struct RawEstimator {
     braked_torque_nm: Option<f64>,
     release_s: Option<f64>,
     valid_max_stddev_mps: Option<f64>,
+    pressure_hold_ms: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -257,7 +277,8 @@ struct RawWheel {
     pressure_signal: Option<String>,
     #[serde(default)]
     pressure_unit: PressureUnit,
-    brake_gain_nm_per_bar: f64,
+    brake_gain_nm_per_bar: Option<f64>,
+    brake_gain_nm_per_unit: Option<f64>,
     corner_speed_signal: Option<String>,
     slip_signal: Option<String>,
     valid_signal: Option<String>,
@@ -276,6 +297,26 @@ struct RawAccel {
     fault_signal: Option<String>,
     scale: Option<f64>,
     offset_mps2: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBrake {
+    switch_signal: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMessage {
+    cycle_ms: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSignal {
+    min: Option<f64>,
+    max: Option<f64>,
+    range_check: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -297,8 +338,12 @@ struct RawOutputs {
 struct RawE2e {
     #[serde(default = "yes")]
     enabled: bool,
+    profile: Option<String>,
     counter: Option<String>,
     checksum: Option<String>,
+    data_id: Option<i64>,
+    data_id_mode: Option<String>,
+    data_id_list: Option<Vec<i64>>,
 }
 
 fn yes() -> bool {
@@ -316,8 +361,16 @@ pub struct Config {
     pub path: PathBuf,
     /// The gains file.
     pub gains_path: PathBuf,
-    /// The DBC file; `None` for the built-in `vehicle.dbc`.
+    /// The DBC the inputs are read with (the car's); `None` for the built-in `vehicle.dbc`.
     pub dbc_path: Option<PathBuf>,
+    /// The DBC the outputs are sent with; `None` for the built-in `vehicle.dbc`, whatever
+    /// `dbc_path` is (a car's DBC does not carry the estimator's messages).
+    pub output_dbc_path: Option<PathBuf>,
+    /// Log lines whose interface column is not one of these are ignored (empty: all are
+    /// read). SocketCAN buses are one interface each and are not filtered.
+    pub interfaces: Vec<String>,
+    /// A DBC unit that contradicts the configured one is a warning, not an error.
+    pub allow_unit_mismatch: bool,
     /// Input bus for `run`.
     pub bus: BusSpec,
     /// Output bus for `run`; `None` sends on the input bus.
@@ -334,12 +387,43 @@ pub struct Config {
     pub wheels: Vec<WheelConfig>,
     /// The acceleration input, if the vehicle has one.
     pub accel: Option<AccelConfig>,
+    /// The brake switch input, if mapped.
+    pub brake: Option<BrakeConfig>,
     /// The sensors' noise figures, for the Kalman filter.
     pub sensors: SensorsConfig,
     /// Output names and switches.
     pub outputs: OutputsConfig,
     /// E2E overrides by message name.
     pub e2e: BTreeMap<String, E2eOverride>,
+    /// Timing overrides by message name.
+    pub messages: BTreeMap<String, MessageOverride>,
+    /// Range overrides by signal name.
+    pub signals: BTreeMap<String, SignalOverride>,
+}
+
+/// The brake switch: a signal that is 1 while the driver (or a system) brakes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BrakeConfig {
+    /// Input signal (e.g. opendbc's `BRAKE_PRESSED`).
+    pub switch_signal: String,
+}
+
+/// A message's timing, overriding the DBC.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MessageOverride {
+    /// Its period, overriding `GenMsgCycleTime` (opendbc's DBCs carry none).
+    pub cycle: Option<Duration>,
+}
+
+/// A signal's physical range, overriding the DBC's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SignalOverride {
+    /// Lowest accepted value (the DBC's if `None`).
+    pub min: Option<f64>,
+    /// Highest accepted value.
+    pub max: Option<f64>,
+    /// `false`: accept any decodable value.
+    pub range_check: bool,
 }
 
 /// Inputs of the LMI design (`estimatord design`).
@@ -385,6 +469,10 @@ pub struct EstimatorConfig {
     /// With `fusion = "kalman"`, `VehicleSpeedValid` is 1 only while the filter's 1σ is at
     /// most this, m/s.
     pub valid_max_stddev_mps: f64,
+    /// How long a timed-out brake input (pressure or switch) is still believed, flagged,
+    /// before its wheels count as brake-unknown: a logger that drops a few frames must not
+    /// make every wheel unusable, a silence longer than a brake onset must.
+    pub brake_hold: Duration,
 }
 
 /// The sensors' noise figures the Kalman filter (`fusion = "kalman"`) is tuned with. A key
@@ -426,11 +514,12 @@ pub struct WheelConfig {
     pub speed_signal: String,
     /// Its unit.
     pub speed_unit: SpeedUnit,
-    /// Brake pressure input signal.
-    pub pressure_signal: String,
+    /// Brake pressure input signal; `None` where only the brake switch is mapped (the
+    /// torque-based per-wheel observers are then not available). Several wheels may share one.
+    pub pressure_signal: Option<String>,
     /// Its unit.
     pub pressure_unit: PressureUnit,
-    /// K_b in T_b = K_b·P_b, N·m per bar.
+    /// K_b in T_b = K_b·P_b: N·m per bar, or per unit with `pressure_unit = "raw"`.
     pub brake_gain_nm_per_bar: f64,
     /// Output: this wheel observer's velocity.
     pub corner_speed_signal: String,
@@ -489,15 +578,32 @@ pub struct OutputsConfig {
 /// E2E of one message, overriding the naming convention.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum E2eOverride {
-    /// The message carries no alive counter or checksum.
+    /// The message carries no alive counter or checksum (`enabled = false` or
+    /// `profile = "none"`).
     Disabled,
-    /// Counter and checksum signal names.
+    /// Counter and checksum signal names, checked with the default `crc8-j1850` profile.
     Signals {
         /// Alive counter signal.
         counter: String,
         /// Checksum signal.
         checksum: String,
     },
+    /// A named profile (`profile = ...`) other than `none`.
+    Profile(E2eProfileOverride),
+}
+
+/// `[e2e.NAME]` with a `profile`: which algorithm, which signals, which parameters.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct E2eProfileOverride {
+    /// The profile (never [`dbc::ProfileKind::None`], which is [`E2eOverride::Disabled`]).
+    pub kind: dbc::ProfileKind,
+    /// Alive counter signal; `None`: the message's `COUNTER` if it has one (for
+    /// `crc8-j1850`: the DBC's naming convention, with `checksum` also `None`).
+    pub counter: Option<String>,
+    /// Checksum signal; `None`: `CHECKSUM` (for `crc8-j1850`: the naming convention).
+    pub checksum: Option<String>,
+    /// Data ID, data-ID mode and data-ID list, as the profile takes them.
+    pub params: dbc::ProfileParams,
 }
 
 impl Config {
@@ -612,6 +718,42 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
         Some(p) => Some(resolve(base, &p)),
         None => None,
     };
+    let output_dbc_path = match raw.output_dbc {
+        Some(p) if p.as_os_str().is_empty() => {
+            return Err(invalid(
+                "output_dbc",
+                "empty path (leave the key out for the built-in DBC)".into(),
+            ));
+        }
+        Some(p) => Some(resolve(base, &p)),
+        None => None,
+    };
+    let interfaces = raw.interfaces.unwrap_or_default();
+    if let Some(bad) = interfaces
+        .iter()
+        .find(|i| i.is_empty() || i.len() > 15 || i.contains(|c: char| c.is_whitespace()))
+    {
+        return Err(invalid(
+            "interfaces",
+            format!("{bad:?} is not an interface name (1–15 characters, no spaces)"),
+        ));
+    }
+    let brake = match raw.brake {
+        None => None,
+        Some(RawBrake {
+            switch_signal: None,
+        }) => {
+            return Err(invalid(
+                "brake",
+                "[brake] names no `switch_signal` (leave the table out if there is none)".into(),
+            ));
+        }
+        Some(RawBrake {
+            switch_signal: Some(name),
+        }) => Some(BrakeConfig {
+            switch_signal: name_or(Some(name), "brake.switch_signal", &invalid, String::new)?,
+        }),
+    };
     let parse_bus =
         |key: &str, spec: &str| BusSpec::from_str(spec).map_err(|e| invalid(key, e.to_string()));
     let bus = parse_bus("bus", raw.bus.as_deref().unwrap_or(DEFAULT_BUS))?;
@@ -665,23 +807,66 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
                 format!("wheel {} is listed twice", w.name),
             ));
         }
-        let gain = w.brake_gain_nm_per_bar;
-        if !(gain.is_finite() && gain > 0.0) {
+        let n = w.name;
+        // With a brake switch, a wheel without a pressure signal is braked by the switch
+        // alone; without one, the built-in DBC's per-wheel pressure is the default.
+        let pressure_signal = match (w.pressure_signal, &brake) {
+            (None, Some(_)) => None,
+            (given, _) => Some(name_or(given, &key("pressure_signal"), &invalid, || {
+                format!("BrakePressure_{n}")
+            })?),
+        };
+        let gain = match (
+            pressure_signal.is_some(),
+            w.pressure_unit,
+            w.brake_gain_nm_per_bar,
+            w.brake_gain_nm_per_unit,
+        ) {
+            (false, _, None, None) => 0.0,
+            (false, _, _, _) => {
+                return Err(invalid(
+                    &key("brake_gain_nm_per_bar"),
+                    "a brake gain needs a `pressure_signal`".into(),
+                ));
+            }
+            (true, PressureUnit::Raw, None, Some(g)) => g,
+            (true, PressureUnit::Raw, _, _) => {
+                return Err(invalid(
+                    &key("brake_gain_nm_per_unit"),
+                    "pressure_unit = \"raw\" needs `brake_gain_nm_per_unit` (N·m per unit of \
+                     the signal), not brake_gain_nm_per_bar"
+                        .into(),
+                ));
+            }
+            (true, _, Some(g), None) => g,
+            (true, unit, _, _) => {
+                return Err(invalid(
+                    &key("brake_gain_nm_per_bar"),
+                    format!(
+                        "pressure_unit = {:?} needs `brake_gain_nm_per_bar` (N·m per bar){}",
+                        unit.as_str(),
+                        " and no brake_gain_nm_per_unit (that is for pressure_unit = \"raw\")"
+                    ),
+                ));
+            }
+        };
+        if pressure_signal.is_some() && !(gain.is_finite() && gain > 0.0) {
             return Err(invalid(
-                &key("brake_gain_nm_per_bar"),
-                format!("{gain} must be positive and finite (N·m per bar)"),
+                &key(if w.pressure_unit == PressureUnit::Raw {
+                    "brake_gain_nm_per_unit"
+                } else {
+                    "brake_gain_nm_per_bar"
+                }),
+                format!("{gain} must be positive and finite"),
             ));
         }
-        let n = w.name;
         wheels.push(WheelConfig {
             name: n,
             speed_signal: name_or(w.speed_signal, &key("speed_signal"), &invalid, || {
                 format!("WheelSpeed_{n}")
             })?,
             speed_unit: w.speed_unit,
-            pressure_signal: name_or(w.pressure_signal, &key("pressure_signal"), &invalid, || {
-                format!("BrakePressure_{n}")
-            })?,
+            pressure_signal,
             pressure_unit: w.pressure_unit,
             brake_gain_nm_per_bar: gain,
             corner_speed_signal: name_or(
@@ -800,29 +985,70 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
         )?,
     };
 
-    let mut e2e = BTreeMap::new();
-    for (message, r) in raw.e2e {
-        let key = format!("e2e.{message}");
-        let value = match (r.enabled, r.counter, r.checksum) {
-            (false, None, None) => E2eOverride::Disabled,
-            (false, _, _) => {
-                return Err(invalid(
-                    &key,
-                    "enabled = false takes no counter or checksum".into(),
-                ));
+    if estimator.fusion != Fusion::Kalman {
+        if let Some(w) = wheels.iter().find(|w| w.pressure_signal.is_none()) {
+            return Err(invalid(
+                "estimator.fusion",
+                format!(
+                    "fusion = {:?} fuses the per-wheel observers, which need a brake pressure; \
+                     wheel {} has none (use fusion = \"kalman\")",
+                    estimator.fusion.as_str(),
+                    w.name
+                ),
+            ));
+        }
+    }
+
+    let mut messages = BTreeMap::new();
+    for (name, m) in raw.messages {
+        let cycle = match m.cycle_ms {
+            None => None,
+            Some(ms) if ms.is_finite() && (1.0..=60_000.0).contains(&ms) => {
+                Some(Duration::from_secs_f64(ms / 1000.0))
             }
-            (true, Some(counter), Some(checksum))
-                if !counter.is_empty() && !checksum.is_empty() =>
-            {
-                E2eOverride::Signals { counter, checksum }
-            }
-            (true, _, _) => {
+            Some(ms) => {
                 return Err(invalid(
-                    &key,
-                    "name both `counter` and `checksum`, or set `enabled = false`".into(),
+                    &format!("message.{name}.cycle_ms"),
+                    format!("{ms} must be in [1, 60000] ms"),
                 ));
             }
         };
+        messages.insert(name, MessageOverride { cycle });
+    }
+    let mut signals = BTreeMap::new();
+    for (name, r) in raw.signals {
+        let key = |k: &str| format!("signal.{name}.{k}");
+        for (k, v) in [("min", r.min), ("max", r.max)] {
+            if v.is_some_and(|v| !v.is_finite()) {
+                return Err(invalid(&key(k), "must be finite".into()));
+            }
+        }
+        if let (Some(lo), Some(hi)) = (r.min, r.max) {
+            if lo > hi {
+                return Err(invalid(&key("min"), format!("{lo} is above max = {hi}")));
+            }
+        }
+        let range_check = r.range_check.unwrap_or(true);
+        if !range_check && (r.min.is_some() || r.max.is_some()) {
+            return Err(invalid(
+                &key("range_check"),
+                "range_check = false takes no min or max".into(),
+            ));
+        }
+        signals.insert(
+            name,
+            SignalOverride {
+                min: r.min,
+                max: r.max,
+                range_check,
+            },
+        );
+    }
+
+    let mut e2e = BTreeMap::new();
+    for (message, r) in raw.e2e {
+        let key = format!("e2e.{message}");
+        let value = validate_e2e(&key, r, &invalid)?;
         e2e.insert(message, value);
     }
 
@@ -830,6 +1056,9 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
         path: path.to_path_buf(),
         gains_path,
         dbc_path,
+        output_dbc_path,
+        interfaces,
+        allow_unit_mismatch: raw.allow_unit_mismatch,
         bus,
         output_bus,
         summary_interval,
@@ -838,9 +1067,12 @@ fn validate(raw: RawConfig, path: &Path) -> Result<Config, ConfigError> {
         estimator,
         wheels,
         accel,
+        brake,
         sensors,
         outputs,
         e2e,
+        messages,
+        signals,
     })
 }
 
@@ -966,7 +1198,145 @@ fn validate_estimator(
         valid_max_stddev_mps: e
             .valid_max_stddev_mps
             .unwrap_or(FusionSettings::default().valid_max_stddev_mps),
+        brake_hold: match e.pressure_hold_ms {
+            None => Duration::from_millis(DEFAULT_BRAKE_HOLD_MS),
+            Some(ms) if ms.is_finite() && (0.0..=5_000.0).contains(&ms) => {
+                Duration::from_secs_f64(ms / 1000.0)
+            }
+            Some(ms) => {
+                return Err(invalid(
+                    "estimator.pressure_hold_ms",
+                    format!("{ms} must be in [0, 5000] ms"),
+                ));
+            }
+        },
     })
+}
+
+/// One `[e2e.NAME]` table (`key` is `e2e.NAME`).
+fn validate_e2e(
+    key: &str,
+    r: RawE2e,
+    invalid: &impl Fn(&str, String) -> ConfigError,
+) -> Result<E2eOverride, ConfigError> {
+    use dbc::ProfileKind;
+    let sub = |k: &str| format!("{key}.{k}");
+    for (k, v) in [("counter", &r.counter), ("checksum", &r.checksum)] {
+        if v.as_deref().is_some_and(|s| s.trim().is_empty()) {
+            return Err(invalid(&sub(k), "must name a signal".into()));
+        }
+    }
+    let has_params = r.data_id.is_some() || r.data_id_mode.is_some() || r.data_id_list.is_some();
+    if !r.enabled {
+        if r.profile.is_some() || r.counter.is_some() || r.checksum.is_some() || has_params {
+            return Err(invalid(
+                key,
+                "enabled = false takes no profile, counter, checksum or data ID".into(),
+            ));
+        }
+        return Ok(E2eOverride::Disabled);
+    }
+    let Some(name) = r.profile else {
+        // No profile: today's scheme with both signals named.
+        if has_params {
+            let k = if r.data_id.is_some() {
+                "data_id"
+            } else if r.data_id_mode.is_some() {
+                "data_id_mode"
+            } else {
+                "data_id_list"
+            };
+            return Err(invalid(&sub(k), "needs a `profile` that takes it".into()));
+        }
+        return match (r.counter, r.checksum) {
+            (Some(counter), Some(checksum)) => Ok(E2eOverride::Signals { counter, checksum }),
+            _ => Err(invalid(
+                key,
+                "name both `counter` and `checksum`, set a `profile`, or set `enabled = false`"
+                    .into(),
+            )),
+        };
+    };
+    let kind: ProfileKind = name
+        .parse()
+        .map_err(|e: dbc::UnknownName| invalid(&sub("profile"), e.to_string()))?;
+    if kind == ProfileKind::None {
+        if r.counter.is_some() || r.checksum.is_some() || has_params {
+            return Err(invalid(
+                key,
+                "profile = \"none\" takes no counter, checksum or data ID".into(),
+            ));
+        }
+        return Ok(E2eOverride::Disabled);
+    }
+    let not_for = |k: &str| {
+        invalid(
+            &sub(k),
+            format!("profile {kind} takes no {k}"),
+        )
+    };
+    let data_id = match r.data_id {
+        Some(_) if !kind.takes_data_id() => return Err(not_for("data_id")),
+        Some(v) => Some(u16::try_from(v).map_err(|_| {
+            invalid(&sub("data_id"), format!("{v} is not a 16-bit data ID (0..=65535)"))
+        })?),
+        None if kind.takes_data_id() => {
+            return Err(invalid(
+                &sub("data_id"),
+                format!("profile {kind} needs its 16-bit data ID (0..=65535)"),
+            ));
+        }
+        None => None,
+    };
+    let p1_mode = match r.data_id_mode {
+        Some(_) if kind != ProfileKind::AutosarP1 => return Err(not_for("data_id_mode")),
+        Some(m) => m
+            .parse()
+            .map_err(|e: dbc::UnknownName| invalid(&sub("data_id_mode"), e.to_string()))?,
+        None => dbc::P1DataIdMode::default(),
+    };
+    let data_id_list = match r.data_id_list {
+        Some(_) if !kind.takes_data_id_list() => return Err(not_for("data_id_list")),
+        Some(list) => {
+            let bytes: Vec<u8> = list
+                .iter()
+                .map(|&v| u8::try_from(v))
+                .collect::<Result<_, _>>()
+                .map_err(|_| invalid(&sub("data_id_list"), "values must be 0..=255".into()))?;
+            Some(<[u8; 16]>::try_from(bytes).map_err(|b| {
+                invalid(
+                    &sub("data_id_list"),
+                    format!("needs 16 values (one per counter value), has {}", b.len()),
+                )
+            })?)
+        }
+        None if kind == ProfileKind::AutosarP2 => {
+            return Err(invalid(
+                &sub("data_id_list"),
+                "profile autosar-p2 needs its 16 data IDs (one per counter value)".into(),
+            ));
+        }
+        None => None,
+    };
+    if kind == ProfileKind::Crc8J1850 && r.counter.is_some() != r.checksum.is_some() {
+        let missing = if r.counter.is_some() { "checksum" } else { "counter" };
+        return Err(invalid(
+            &sub(missing),
+            "crc8-j1850 takes both `counter` and `checksum`, or neither (the DBC's naming \
+             convention)"
+                .into(),
+        ));
+    }
+    Ok(E2eOverride::Profile(E2eProfileOverride {
+        kind,
+        counter: r.counter,
+        checksum: r.checksum,
+        params: dbc::ProfileParams {
+            data_id,
+            p1_mode,
+            data_id_list,
+        },
+    }))
 }
 
 #[cfg(test)]
@@ -1002,7 +1372,7 @@ brake_gain_nm_per_bar = 12.0
         assert_eq!(c.estimator.max_counter_delta, 2);
         let w = &c.wheels[0];
         assert_eq!(w.speed_signal, "WheelSpeed_FL");
-        assert_eq!(w.pressure_signal, "BrakePressure_FL");
+        assert_eq!(w.pressure_signal.as_deref(), Some("BrakePressure_FL"));
         assert_eq!(w.corner_speed_signal, "CornerSpeed_FL");
         assert_eq!(w.slip_signal, "Slip_FL");
         assert_eq!(w.valid_signal, "WheelValid_FL");

@@ -9,7 +9,9 @@ use std::time::Duration;
 use dbc::{Database, E2e, LookupError, Message, Signal};
 use observer::QuarterVehicle;
 
-use crate::config::{Config, DEFAULT_PERIOD_MS, DEFAULT_TIMEOUT_PERIODS, E2eOverride, WheelName};
+use crate::config::{
+    Config, DEFAULT_PERIOD_MS, DEFAULT_TIMEOUT_PERIODS, E2eOverride, SignalOverride, WheelName,
+};
 
 /// Most bytes of an output frame (classic CAN).
 pub const MAX_FRAME_LEN: usize = 8;
@@ -63,6 +65,30 @@ pub enum MappingError {
         /// The signal.
         name: String,
     },
+    /// A `[message.NAME]` table for a message the input DBC does not have.
+    #[error("message.{message}: no message of that name in the input DBC")]
+    UnknownMessage {
+        /// The name.
+        message: String,
+    },
+    /// A `[signal.NAME]` table for a signal the input DBC does not have (or has twice).
+    #[error("signal.{name}: {source}")]
+    UnknownSignal {
+        /// The name.
+        name: String,
+        /// Why it does not resolve.
+        source: LookupError,
+    },
+    /// A `[signal.NAME]` range that is not a range.
+    #[error("signal.{name}: min {min} is above max {max} (one bound given, the other the DBC's)")]
+    EmptyRange {
+        /// The signal.
+        name: String,
+        /// The lower bound in effect.
+        min: f64,
+        /// The upper bound in effect.
+        max: f64,
+    },
     /// An `[e2e.NAME]` table for a message the DBC does not have.
     #[error("e2e.{message}: no message of that name in the DBC")]
     E2eUnknownMessage {
@@ -103,6 +129,8 @@ pub enum InputRole {
     BrakePressure(usize),
     /// Longitudinal acceleration.
     LongAccel,
+    /// The brake switch (1: braking).
+    BrakeSwitch,
 }
 
 /// One mapped input signal.
@@ -125,11 +153,24 @@ pub struct InputPlan {
     pub e2e: Option<E2e>,
     /// No accepted frame for this long: its inputs are stale and its counter resyncs.
     pub timeout: Duration,
+    /// The period the timeout was worked out from, and where it came from.
+    pub period: (Duration, PeriodSource),
     /// The mapped signals.
     pub fields: Vec<InputField>,
     /// Output messages (indices into [`Mapping::outputs`], ascending id) sent on each
     /// frame of this message; empty unless it carries a wheel speed.
     pub triggers: Vec<usize>,
+}
+
+/// Where an input message's period comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PeriodSource {
+    /// `[message.NAME] cycle_ms`.
+    Config,
+    /// The DBC's `GenMsgCycleTime`.
+    Dbc,
+    /// Neither: the default (`DEFAULT_PERIOD_MS`), which is likely wrong for a real car.
+    Default,
 }
 
 /// What an output signal carries.
@@ -213,8 +254,8 @@ pub struct WheelPlan {
     pub brake_gain_nm_per_bar: f64,
     /// Id of the message carrying its speed.
     pub speed_message: u32,
-    /// Id of the message carrying its brake pressure.
-    pub pressure_message: u32,
+    /// Id of the message carrying its brake pressure, if it has one.
+    pub pressure_message: Option<u32>,
     /// Wheel speed timeout.
     pub speed_timeout: Duration,
     /// Brake pressure timeout.
@@ -232,6 +273,8 @@ pub struct Mapping {
     pub wheels: Vec<WheelPlan>,
     /// Acceleration message id and timeout, if mapped.
     pub accel: Option<(u32, Duration)>,
+    /// Brake switch message id and timeout, if mapped.
+    pub brake_switch: Option<(u32, Duration)>,
     /// Output messages sent when a wheel times out (fused speed and status).
     pub timeout_triggers: Vec<usize>,
     /// The vehicle the estimators run on.
@@ -239,48 +282,51 @@ pub struct Mapping {
 }
 
 impl Mapping {
-    /// Resolves every role of `config` in `db`.
-    pub fn new(config: &Config, db: &Database) -> Result<Self, MappingError> {
-        let mut used: BTreeMap<String, String> = BTreeMap::new();
+    /// Resolves every role of `config`: inputs in `input_db` (the car's DBC), outputs in
+    /// `output_db` (the built-in `vehicle.dbc` unless the config names another).
+    pub fn new(
+        config: &Config,
+        input_db: &Database,
+        output_db: &Database,
+    ) -> Result<Self, MappingError> {
+        for name in config.messages.keys() {
+            if input_db.message_by_name(name).is_none() {
+                return Err(MappingError::UnknownMessage {
+                    message: name.clone(),
+                });
+            }
+        }
+        for name in config.signals.keys() {
+            input_db
+                .lookup_signal(name)
+                .map_err(|source| MappingError::UnknownSignal {
+                    name: name.clone(),
+                    source,
+                })?;
+        }
+        // signal name -> (first key, may be shared): inputs and outputs apart, since they may
+        // come from different DBCs (a signal in both is caught by the message overlap check).
+        let mut used_in: BTreeMap<String, (String, bool)> = BTreeMap::new();
+        let mut used_out: BTreeMap<String, (String, bool)> = BTreeMap::new();
         // message id -> (fields, first key), for inputs and outputs separately.
         let mut inputs: BTreeMap<u32, (Vec<InputField>, String)> = BTreeMap::new();
         let mut outputs: BTreeMap<u32, (Vec<OutputField>, String)> = BTreeMap::new();
 
-        let mut resolve = |key: String, name: &str| -> Result<(u32, Signal), MappingError> {
-            let r = db
-                .lookup_signal(name)
-                .map_err(|source| MappingError::Signal {
-                    key: key.clone(),
-                    name: name.to_owned(),
-                    source,
-                })?;
-            if let Some(first) = used.get(name) {
-                return Err(MappingError::SignalReused {
-                    name: name.to_owned(),
-                    first: first.clone(),
-                    second: key,
-                });
+        let mut resolve_in = |key: String, name: &str, shared: bool| {
+            let (id, mut signal) = resolve(input_db, &mut used_in, key, name, shared)?;
+            if let Some(o) = config.signals.get(name) {
+                apply_override(&mut signal, o)?;
             }
-            used.insert(name.to_owned(), key.clone());
-            let signal = db.signal(r).cloned().ok_or_else(|| MappingError::Signal {
-                key: key.clone(),
-                name: name.to_owned(),
-                source: LookupError::NotFound(name.to_owned()),
-            })?;
-            if !matches!(signal.multiplex(), dbc::Multiplex::Plain) {
-                return Err(MappingError::Multiplexed {
-                    key,
-                    name: name.to_owned(),
-                });
-            }
-            Ok((r.message_id, signal))
+            Ok::<_, MappingError>((id, signal))
         };
+        let mut resolve_out =
+            |key: String, name: &str| resolve(output_db, &mut used_out, key, name, false);
 
         let radius = config.vehicle.wheel_radius_m;
         let mut wheel_msgs = Vec::with_capacity(config.wheels.len());
         for (i, w) in config.wheels.iter().enumerate() {
             let key = |k: &str| format!("wheel[{}].{k}", w.name);
-            let (speed_id, signal) = resolve(key("speed_signal"), &w.speed_signal)?;
+            let (speed_id, signal) = resolve_in(key("speed_signal"), &w.speed_signal, false)?;
             push_input(
                 &mut inputs,
                 speed_id,
@@ -291,17 +337,22 @@ impl Mapping {
                     to_si: w.speed_unit.to_radps_factor(radius),
                 },
             );
-            let (pressure_id, signal) = resolve(key("pressure_signal"), &w.pressure_signal)?;
-            push_input(
-                &mut inputs,
-                pressure_id,
-                key("pressure_signal"),
-                InputField {
-                    signal,
-                    role: InputRole::BrakePressure(i),
-                    to_si: w.pressure_unit.to_bar_factor(),
-                },
-            );
+            let mut pressure_id = None;
+            if let Some(pressure) = &w.pressure_signal {
+                // One master-cylinder pressure may brake every wheel (each with its gain).
+                let (id, signal) = resolve_in(key("pressure_signal"), pressure, true)?;
+                push_input(
+                    &mut inputs,
+                    id,
+                    key("pressure_signal"),
+                    InputField {
+                        signal,
+                        role: InputRole::BrakePressure(i),
+                        to_si: w.pressure_unit.to_bar_factor(),
+                    },
+                );
+                pressure_id = Some(id);
+            }
             wheel_msgs.push((speed_id, pressure_id));
             for (k, name, role) in [
                 (
@@ -323,13 +374,28 @@ impl Mapping {
                 ),
                 ("fault_signal", &w.fault_signal, OutputRole::WheelFault(i)),
             ] {
-                let (id, signal) = resolve(key(k), name)?;
+                let (id, signal) = resolve_out(key(k), name)?;
                 push_output(&mut outputs, id, key(k), OutputField { signal, role });
             }
         }
+        let mut switch_id = None;
+        if let Some(b) = &config.brake {
+            let (id, signal) = resolve_in("brake.switch_signal".into(), &b.switch_signal, false)?;
+            push_input(
+                &mut inputs,
+                id,
+                "brake.switch_signal".into(),
+                InputField {
+                    signal,
+                    role: InputRole::BrakeSwitch,
+                    to_si: 1.0,
+                },
+            );
+            switch_id = Some(id);
+        }
         let mut accel_id = None;
         if let Some(a) = &config.accel {
-            let (id, signal) = resolve("accel.signal".into(), &a.signal)?;
+            let (id, signal) = resolve_in("accel.signal".into(), &a.signal, false)?;
             push_input(
                 &mut inputs,
                 id,
@@ -341,7 +407,7 @@ impl Mapping {
                 },
             );
             accel_id = Some(id);
-            let (id, signal) = resolve("accel.timeout_signal".into(), &a.timeout_signal)?;
+            let (id, signal) = resolve_out("accel.timeout_signal".into(), &a.timeout_signal)?;
             push_output(
                 &mut outputs,
                 id,
@@ -351,7 +417,7 @@ impl Mapping {
                     role: OutputRole::AccelTimeout,
                 },
             );
-            let (id, signal) = resolve("accel.fault_signal".into(), &a.fault_signal)?;
+            let (id, signal) = resolve_out("accel.fault_signal".into(), &a.fault_signal)?;
             push_output(
                 &mut outputs,
                 id,
@@ -406,21 +472,23 @@ impl Mapping {
             ]);
         }
         for (key, name, role) in global {
-            let (id, signal) = resolve(key.into(), name)?;
+            let (id, signal) = resolve_out(key.into(), name)?;
             push_output(&mut outputs, id, key.into(), OutputField { signal, role });
         }
 
         for (id, (_, input_key)) in &inputs {
             if let Some((_, output_key)) = outputs.get(id) {
                 return Err(MappingError::InputOutputOverlap {
-                    message: message_name(db, *id),
+                    message: message_name(input_db, *id),
                     input_key: input_key.clone(),
                     output_key: output_key.clone(),
                 });
             }
         }
         for message in config.e2e.keys() {
-            if db.message_by_name(message).is_none() {
+            if input_db.message_by_name(message).is_none()
+                && output_db.message_by_name(message).is_none()
+            {
                 return Err(MappingError::E2eUnknownMessage {
                     message: message.clone(),
                 });
@@ -429,7 +497,7 @@ impl Mapping {
 
         let mut output_plans = Vec::with_capacity(outputs.len());
         for (id, (fields, _)) in outputs {
-            let Some(message) = db.message(id) else {
+            let Some(message) = output_db.message(id) else {
                 continue;
             };
             if message.size() > MAX_FRAME_LEN {
@@ -456,14 +524,19 @@ impl Mapping {
             });
         }
 
-        let timeout_of = |message: &Message, given: Option<Duration>| {
-            given.unwrap_or_else(|| {
-                let period_ms = message
-                    .cycle_time_ms()
-                    .filter(|p| *p > 0)
-                    .unwrap_or(DEFAULT_PERIOD_MS);
-                Duration::from_millis(period_ms.saturating_mul(DEFAULT_TIMEOUT_PERIODS))
-            })
+        let period_of = |message: &Message| {
+            let configured = config
+                .messages
+                .get(message.name())
+                .and_then(|m| m.cycle);
+            match (configured, message.cycle_time_ms().filter(|p| *p > 0)) {
+                (Some(p), _) => (p, PeriodSource::Config),
+                (None, Some(ms)) => (Duration::from_millis(ms), PeriodSource::Dbc),
+                (None, None) => (
+                    Duration::from_millis(DEFAULT_PERIOD_MS),
+                    PeriodSource::Default,
+                ),
+            }
         };
         let outputs_where = |pred: &dyn Fn(OutputRole) -> bool| -> Vec<usize> {
             output_plans
@@ -484,7 +557,7 @@ impl Mapping {
 
         let mut input_plans = Vec::with_capacity(inputs.len());
         for (id, (fields, _)) in inputs {
-            let Some(message) = db.message(id) else {
+            let Some(message) = input_db.message(id) else {
                 continue;
             };
             let e2e = e2e_of(config, message)?;
@@ -525,8 +598,14 @@ impl Mapping {
             } else {
                 Vec::new()
             };
+            let period = period_of(message);
             input_plans.push(InputPlan {
-                timeout: timeout_of(message, given),
+                timeout: given.unwrap_or_else(|| {
+                    period
+                        .0
+                        .saturating_mul(u32::try_from(DEFAULT_TIMEOUT_PERIODS).unwrap_or(5))
+                }),
+                period,
                 message: message.clone(),
                 e2e,
                 fields,
@@ -550,16 +629,18 @@ impl Mapping {
                 speed_message,
                 pressure_message,
                 speed_timeout: timeout_for(speed_message),
-                pressure_timeout: timeout_for(pressure_message),
+                pressure_timeout: pressure_message.map_or(Duration::ZERO, timeout_for),
             })
             .collect();
         let accel = accel_id.map(|id| (id, timeout_for(id)));
+        let brake_switch = switch_id.map(|id| (id, timeout_for(id)));
 
         Ok(Self {
             inputs: input_plans,
             outputs: output_plans,
             wheels,
             accel,
+            brake_switch,
             timeout_triggers,
             vehicle: config.vehicle,
         })
@@ -578,6 +659,65 @@ impl Mapping {
             }
         })
     }
+}
+
+/// Looks a role's signal up, refusing a second use unless both uses may share it.
+fn resolve(
+    db: &Database,
+    used: &mut BTreeMap<String, (String, bool)>,
+    key: String,
+    name: &str,
+    shared: bool,
+) -> Result<(u32, Signal), MappingError> {
+    let r = db
+        .lookup_signal(name)
+        .map_err(|source| MappingError::Signal {
+            key: key.clone(),
+            name: name.to_owned(),
+            source,
+        })?;
+    if let Some((first, first_shared)) = used.get(name) {
+        if !(shared && *first_shared) {
+            return Err(MappingError::SignalReused {
+                name: name.to_owned(),
+                first: first.clone(),
+                second: key,
+            });
+        }
+    } else {
+        used.insert(name.to_owned(), (key.clone(), shared));
+    }
+    let signal = db.signal(r).cloned().ok_or_else(|| MappingError::Signal {
+        key: key.clone(),
+        name: name.to_owned(),
+        source: LookupError::NotFound(name.to_owned()),
+    })?;
+    if !matches!(signal.multiplex(), dbc::Multiplex::Plain) {
+        return Err(MappingError::Multiplexed {
+            key,
+            name: name.to_owned(),
+        });
+    }
+    Ok((r.message_id, signal))
+}
+
+/// A `[signal.NAME]` range override on an input signal.
+fn apply_override(signal: &mut Signal, o: &SignalOverride) -> Result<(), MappingError> {
+    if !o.range_check {
+        signal.disable_range_check();
+        return Ok(());
+    }
+    if o.min.is_some() || o.max.is_some() {
+        signal.set_range(o.min, o.max);
+        if signal.min() > signal.max() {
+            return Err(MappingError::EmptyRange {
+                name: signal.name().to_owned(),
+                min: signal.min(),
+                max: signal.max(),
+            });
+        }
+    }
+    Ok(())
 }
 
 fn push_input(
@@ -631,6 +771,7 @@ impl fmt::Display for InputRole {
             InputRole::WheelSpeed(w) => write!(f, "wheel speed #{w}"),
             InputRole::BrakePressure(w) => write!(f, "brake pressure #{w}"),
             InputRole::LongAccel => f.write_str("longitudinal acceleration"),
+            InputRole::BrakeSwitch => f.write_str("brake switch"),
         }
     }
 }

@@ -310,7 +310,7 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
     format!(
         "frames in={} out={} sent={} accepted={} ignored={} rejected={} ({reasons}) \
          counter_lost={} error_frames={} bus_off={} timeouts wheel={} pressure={} accel={} \
-         resumes={} malformed_lines={} time_backwards={} rx_failures={} rx_dropped={} \
+         switch={} resumes={} malformed_lines={} time_backwards={} rx_failures={} rx_dropped={} \
          tx_failures={} tx_dropped={} clamped={} resets={} sensor_isolations={}",
         c.frames_in,
         c.frames_out,
@@ -324,6 +324,7 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
         c.wheel_timeouts,
         c.pressure_timeouts,
         c.accel_timeouts,
+        c.brake_switch_timeouts,
         c.wheel_resumes,
         s.malformed_lines,
         c.time_backwards,
@@ -364,6 +365,7 @@ pub fn log_summary(format: LogFormat, c: &Counters, s: &RunStats) {
                 timeouts_wheel = c.wheel_timeouts,
                 timeouts_pressure = c.pressure_timeouts,
                 timeouts_accel = c.accel_timeouts,
+                timeouts_switch = c.brake_switch_timeouts,
                 resumes = c.wheel_resumes,
                 malformed_lines = s.malformed_lines,
                 time_backwards = c.time_backwards,

@@ -8,7 +8,7 @@ use dbc::Database;
 use observer::{Gains, QuarterVehicle};
 
 use crate::config::{Config, ConfigError};
-use crate::mapping::{InputRole, Mapping, MappingError, OutputRole};
+use crate::mapping::{InputRole, Mapping, MappingError, OutputRole, PeriodSource};
 use crate::pipeline::Pipeline;
 
 /// A start-up failure.
@@ -41,6 +41,18 @@ pub enum SetupError {
         /// Which parameters differ.
         detail: String,
     },
+    /// A DBC unit contradicts the configured unit.
+    #[error(
+        "config {path}: {}; fix the unit in the config, or set allow_unit_mismatch = true \
+         if the DBC's unit string is wrong",
+        mismatches.join("; ")
+    )]
+    UnitMismatch {
+        /// The config file.
+        path: PathBuf,
+        /// One line per signal.
+        mismatches: Vec<String>,
+    },
     /// The config's roles do not fit the DBC.
     #[error("config {path}: {source}")]
     Mapping {
@@ -56,8 +68,10 @@ pub enum SetupError {
 pub struct Setup {
     /// The validated config.
     pub config: Config,
-    /// The DBC.
+    /// The DBC the inputs are read with.
     pub database: Database,
+    /// The DBC the outputs are sent with.
+    pub output_database: Database,
     /// The gains.
     pub gains: Gains,
     /// The resolved roles.
@@ -79,19 +93,50 @@ impl Setup {
         Self::new(config, database, gains)
     }
 
-    /// Builds the mapping from parts already loaded.
+    /// Builds the mapping from parts already loaded (the output DBC is loaded here).
     pub fn new(config: Config, database: Database, gains: Gains) -> Result<Self, SetupError> {
         check_vehicle(&config, &gains)?;
-        let mapping = Mapping::new(&config, &database).map_err(|source| SetupError::Mapping {
-            path: config.path.clone(),
-            source,
+        let output_database = load_output_database(&config)?;
+        let mapping = Mapping::new(&config, &database, &output_database).map_err(|source| {
+            SetupError::Mapping {
+                path: config.path.clone(),
+                source,
+            }
         })?;
-        Ok(Self {
+        let setup = Self {
             config,
             database,
+            output_database,
             gains,
             mapping,
-        })
+        };
+        let mismatches = setup.unit_warnings();
+        if !mismatches.is_empty() && !setup.config.allow_unit_mismatch {
+            return Err(SetupError::UnitMismatch {
+                path: setup.config.path.clone(),
+                mismatches,
+            });
+        }
+        Ok(setup)
+    }
+
+    /// What `check` warns about: DBC units overridden by `allow_unit_mismatch`, and input
+    /// messages whose period nobody declared (their timeouts are then a guess).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut warnings = self.unit_warnings();
+        for p in &self.mapping.inputs {
+            if p.period.1 == PeriodSource::Default {
+                warnings.push(format!(
+                    "message {} has no cycle time (no GenMsgCycleTime in the DBC, no \
+                     [message.{}] cycle_ms): its timeout assumes a {} ms period; measure it \
+                     with `estimatord check --config C --input LOG`",
+                    p.message.name(),
+                    p.message.name(),
+                    p.period.0.as_millis()
+                ));
+            }
+        }
+        warnings
     }
 
     /// A fresh pipeline on this setup.
@@ -105,14 +150,21 @@ impl Setup {
         let m = &self.mapping;
         let mut s = String::new();
         let _ = writeln!(s, "config:    {}", c.path.display());
-        let _ = writeln!(
-            s,
-            "dbc:       {}",
-            c.dbc_path.as_deref().map_or_else(
+        let dbc_name = |p: &Option<PathBuf>| {
+            p.as_deref().map_or_else(
                 || "built-in vehicle.dbc".to_owned(),
-                |p| p.display().to_string()
+                |p| p.display().to_string(),
             )
-        );
+        };
+        let _ = writeln!(s, "dbc:       inputs {}", dbc_name(&c.dbc_path));
+        let _ = writeln!(s, "           outputs {}", dbc_name(&c.output_dbc_path));
+        if !c.interfaces.is_empty() {
+            let _ = writeln!(
+                s,
+                "interface: log lines of {} only",
+                c.interfaces.join(", ")
+            );
+        }
         let _ = writeln!(
             s,
             "gains:     {} (gamma = {:.6}, tyre {:?})",
@@ -180,21 +232,48 @@ impl Setup {
         );
         let _ = writeln!(s, "wheels:");
         for (w, cw) in m.wheels.iter().zip(&c.wheels) {
+            let pressure = match (&cw.pressure_signal, w.pressure_message) {
+                (Some(name), Some(id)) => format!(
+                    "pressure {name} [{}] in {:#05x}, K_b = {} N·m/{}, timeout {} ms",
+                    cw.pressure_unit.as_str(),
+                    id & 0x1FFF_FFFF,
+                    w.brake_gain_nm_per_bar,
+                    if cw.pressure_unit == crate::config::PressureUnit::Raw {
+                        "unit"
+                    } else {
+                        "bar"
+                    },
+                    w.pressure_timeout.as_millis()
+                ),
+                _ => "no pressure (braked by the brake switch; per-wheel observers not \
+                      available)"
+                    .to_owned(),
+            };
             let _ = writeln!(
                 s,
-                "  {}: speed {} [{}] in {:#05x}, pressure {} [{}] in {:#05x}, K_b = {} N·m/bar, timeouts {} ms / {} ms",
+                "  {}: speed {} [{}] in {:#05x}, timeout {} ms; {pressure}",
                 w.name,
                 cw.speed_signal,
                 cw.speed_unit.as_str(),
                 w.speed_message & 0x1FFF_FFFF,
-                cw.pressure_signal,
-                cw.pressure_unit.as_str(),
-                w.pressure_message & 0x1FFF_FFFF,
-                w.brake_gain_nm_per_bar,
                 w.speed_timeout.as_millis(),
-                w.pressure_timeout.as_millis()
             );
         }
+        if let (Some(b), Some((id, timeout))) = (&c.brake, m.brake_switch) {
+            let _ = writeln!(
+                s,
+                "brake:     switch {} in {:#05x} (1: braking), timeout {} ms",
+                b.switch_signal,
+                id & 0x1FFF_FFFF,
+                timeout.as_millis()
+            );
+        }
+        let _ = writeln!(
+            s,
+            "           a timed-out brake input is believed for {} ms more (pressure_hold_ms), \
+             then its wheels count as brake-unknown",
+            c.estimator.brake_hold.as_millis()
+        );
         let _ = writeln!(s, "inputs:");
         for p in &m.inputs {
             let fields: Vec<String> = p
@@ -205,10 +284,31 @@ impl Setup {
                         InputRole::WheelSpeed(w) => format!("speed {}", wheel_name(m, w)),
                         InputRole::BrakePressure(w) => format!("pressure {}", wheel_name(m, w)),
                         InputRole::LongAccel => "accel".into(),
+                        InputRole::BrakeSwitch => "brake switch".into(),
                     };
                     let unit = f.signal.unit();
+                    let range = if f.signal.range_derived() {
+                        format!(
+                            "; DBC range is the raw range, read as physical [{}|{}]",
+                            f.signal.min(),
+                            f.signal.max()
+                        )
+                    } else if c.signals.contains_key(f.signal.name()) {
+                        if f.signal.has_range() {
+                            format!(
+                                "; range [{}|{}] from [signal.{}]",
+                                f.signal.min(),
+                                f.signal.max(),
+                                f.signal.name()
+                            )
+                        } else {
+                            format!("; no range check ([signal.{}])", f.signal.name())
+                        }
+                    } else {
+                        String::new()
+                    };
                     format!(
-                        "{} ({what}; DBC unit {:?}, x{} to SI)",
+                        "{} ({what}; DBC unit {:?}, x{} to SI{range})",
                         f.signal.name(),
                         unit,
                         f.to_si
@@ -217,7 +317,7 @@ impl Setup {
                 .collect();
             let _ = writeln!(
                 s,
-                "  {:#05x} {} DLC {}: {}; E2E {}; timeout {} ms{}",
+                "  {:#05x} {} DLC {}: {}; E2E {}; period {} ms ({}), timeout {} ms{}",
                 p.message.arbitration_id(),
                 p.message.name(),
                 p.message.size(),
@@ -226,6 +326,12 @@ impl Setup {
                     "counter+checksum"
                 } else {
                     "NONE (frames are not checked)"
+                },
+                p.period.0.as_millis(),
+                match p.period.1 {
+                    PeriodSource::Config => "cycle_ms",
+                    PeriodSource::Dbc => "GenMsgCycleTime",
+                    PeriodSource::Default => "assumed: no cycle time declared",
                 },
                 p.timeout.as_millis(),
                 if p.triggers.is_empty() {
@@ -307,6 +413,7 @@ impl Setup {
                         self.config.accel.as_ref().map_or("", |a| a.unit.as_str()),
                         &["m/s2", "g"],
                     ),
+                    InputRole::BrakeSwitch => continue,
                 };
                 let canonical = if dbc_unit == "m/s^2" || dbc_unit == "m/s²" {
                     "m/s2"
@@ -358,6 +465,17 @@ fn output_role_name(m: &Mapping, role: OutputRole) -> String {
 /// Loads the DBC the config names, or the built-in one.
 pub fn load_database(config: &Config) -> Result<Database, SetupError> {
     match &config.dbc_path {
+        None => Database::builtin().map_err(|source| SetupError::Dbc { path: None, source }),
+        Some(p) => Database::from_path(p).map_err(|source| SetupError::Dbc {
+            path: Some(p.clone()),
+            source,
+        }),
+    }
+}
+
+/// Loads the DBC the outputs are sent with: the config's `output_dbc`, or the built-in one.
+pub fn load_output_database(config: &Config) -> Result<Database, SetupError> {
+    match &config.output_dbc_path {
         None => Database::builtin().map_err(|source| SetupError::Dbc { path: None, source }),
         Some(p) => Database::from_path(p).map_err(|source| SetupError::Dbc {
             path: Some(p.clone()),

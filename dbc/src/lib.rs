@@ -15,7 +15,10 @@
 //!   wrapping counts declare none, because all-ones is a real value for them. A vehicle DBC
 //!   without such entries can set one with [`Signal::set_not_available_raw`].
 //! - **Range**: `[min|max]` is enforced on decode and encode unless `min >= max` (DBC writes
-//!   `[0|0]` for "unbounded"). Encoding rounds to the nearest step of the factor.
+//!   `[0|0]` for "unbounded"). Encoding rounds to the nearest step of the factor. A range
+//!   that is just the raw range of the field's width while factor or offset change it (as
+//!   opendbc writes `[0|65535]` for a scaled, offset 16-bit value) is taken as the physical
+//!   range of the field ([`Signal::range_derived`] says so).
 //! - **E2E**: found per message from a `<PFX>_AliveCounter` / `<PFX>_Checksum` pair, or set
 //!   from explicit names with [`Message::e2e_with`]. The checksum is CRC-8/SAE-J1850 over the
 //!   id's low and high byte and every data byte but the checksum's own. The alive counter
@@ -324,6 +327,8 @@ fn build_signal(
         numeric(s.max),
         s.unit.clone(),
     );
+    // A raw range read as physical would reject valid values (see `range_is_raw`).
+    signal.derive_range_if_raw();
     signal.value_descriptions = ast
         .value_descriptions_for_signal(m.id, &s.name)
         .unwrap_or_default()

@@ -270,6 +270,9 @@ pub struct Signal {
     pub(crate) comment: Option<String>,
     pub(crate) receivers: Vec<String>,
     pub(crate) multiplex: Multiplex,
+    /// The DBC's `[min|max]` was the raw range of the field, and the physical range was
+    /// derived from it (see [`Signal::derive_range_if_raw`]).
+    pub(crate) range_derived: bool,
 }
 
 impl Signal {
@@ -301,9 +304,85 @@ impl Signal {
             comment: None,
             receivers: Vec::new(),
             multiplex: Multiplex::Plain,
+            range_derived: false,
         };
         signal.compute_raw_bounds();
         signal
+    }
+
+    /// The integer range the field's width can hold, `None` for floats.
+    fn width_range(&self) -> Option<(f64, f64)> {
+        let bits = i32::from(self.layout.len);
+        match self.kind {
+            ValueKind::Unsigned => Some((0.0, 2f64.powi(bits) - 1.0)),
+            ValueKind::Signed => Some((-(2f64.powi(bits - 1)), 2f64.powi(bits - 1) - 1.0)),
+            ValueKind::Float32 | ValueKind::Float64 => None,
+        }
+    }
+
+    /// Whether the DBC's `[min|max]` is just the raw range of the field's width (unsigned or
+    /// signed) while factor and offset make the physical range different: opendbc writes
+    /// `[0|65535]` for a 16-bit acceleration with factor 0.03589 and offset −18.375, whose
+    /// physical values run from −18.375 to 2333.6. Read as physical, that range would reject
+    /// every negative acceleration.
+    pub fn range_is_raw(&self) -> bool {
+        if self.width_range().is_none() {
+            return false;
+        }
+        let bits = i32::from(self.layout.len);
+        let scaled = self.factor != 1.0 || self.offset != 0.0;
+        let unsigned = (0.0, 2f64.powi(bits) - 1.0);
+        let signed = (-(2f64.powi(bits - 1)), 2f64.powi(bits - 1) - 1.0);
+        let declared = (self.min, self.max);
+        scaled && self.has_range() && (declared == unsigned || declared == signed)
+    }
+
+    /// Replaces a raw `[min|max]` (see [`Signal::range_is_raw`]) by the physical range of the
+    /// field; true if it did.
+    pub fn derive_range_if_raw(&mut self) -> bool {
+        if !self.range_is_raw() {
+            return false;
+        }
+        if let Some((lo, hi)) = self.width_range() {
+            let a = lo * self.factor + self.offset;
+            let b = hi * self.factor + self.offset;
+            (self.min, self.max) = if a <= b { (a, b) } else { (b, a) };
+            self.range_derived = true;
+            self.compute_raw_bounds();
+        }
+        self.range_derived
+    }
+
+    /// Whether [`Signal::derive_range_if_raw`] replaced the DBC's range.
+    pub const fn range_derived(&self) -> bool {
+        self.range_derived
+    }
+
+    /// Overrides the accepted physical range: a bound left `None` keeps the DBC's (or, if the
+    /// DBC has none, is what the field can hold).
+    pub fn set_range(&mut self, min: Option<f64>, max: Option<f64>) {
+        let (field_lo, field_hi) =
+            self.width_range()
+                .map_or((f64::NEG_INFINITY, f64::INFINITY), |(lo, hi)| {
+                    let a = lo * self.factor + self.offset;
+                    let b = hi * self.factor + self.offset;
+                    if a <= b { (a, b) } else { (b, a) }
+                });
+        let (dbc_lo, dbc_hi) = if self.has_range() {
+            (self.min, self.max)
+        } else {
+            (field_lo, field_hi)
+        };
+        self.min = min.unwrap_or(dbc_lo);
+        self.max = max.unwrap_or(dbc_hi);
+        self.compute_raw_bounds();
+    }
+
+    /// Accepts every value the field can hold (SNA is still rejected).
+    pub fn disable_range_check(&mut self) {
+        self.min = 0.0;
+        self.max = 0.0;
+        self.compute_raw_bounds();
     }
 
     fn compute_raw_bounds(&mut self) {

@@ -50,10 +50,14 @@
 //! not finite resets the wheel's estimators; values outside a signal's range are clamped and
 //! counted, so no NaN or ∞ ever reaches the encoder.
 
-use std::cell::Cell;
+mod counters;
+mod freshness;
+mod input;
+mod output;
+mod time;
 
 use canbus::{CanId, Frame, Timestamp};
-use dbc::{CounterStatus, DecodeError, E2e, E2eError, Signal};
+use dbc::Signal;
 use observer::Gains;
 use observer::estimators::{
     AccelFault, AnyEstimator, Brake, BrakeArmed, Estimate, Estimator, EstimatorKind, Measurement,
@@ -64,6 +68,12 @@ use observer::slip::slip;
 use crate::config::{Config, Fusion, WheelName};
 use crate::mapping::{InputRole, Mapping, MappingError, OutputRole};
 
+pub use counters::{Counters, RejectReason};
+use freshness::{Expiry, Freshness};
+use input::{Input, Rejection, RejectionDetail};
+use output::{Output, field_encoders};
+use time::{MonotonicClock, RateLimiter, Throttle, TimingEvent, TimingLog};
+
 /// The comparison estimators, in `ComparisonSpeeds` order.
 pub const COMPARISON_KINDS: [EstimatorKind; 3] = [
     EstimatorKind::Linear,
@@ -72,106 +82,7 @@ pub const COMPARISON_KINDS: [EstimatorKind; 3] = [
 ];
 
 /// Most mapped signals in one input message (4 speeds + 4 pressures + 1 acceleration fit).
-const MAX_INPUT_FIELDS: usize = 16;
-
-/// Why an input frame was rejected.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum RejectReason {
-    /// Length differs from the DBC.
-    WrongDlc,
-    /// E2E checksum mismatch.
-    BadChecksum,
-    /// Same alive counter as the previous frame.
-    CounterRepeated,
-    /// Alive counter jumped (frames lost or reordered).
-    CounterSkipped,
-    /// A signal holds its "not available" value.
-    NotAvailable,
-    /// A signal is outside its DBC range (or not finite).
-    OutOfRange,
-}
-
-impl RejectReason {
-    /// Every reason, in counter order.
-    pub const ALL: [RejectReason; 6] = [
-        RejectReason::WrongDlc,
-        RejectReason::BadChecksum,
-        RejectReason::CounterRepeated,
-        RejectReason::CounterSkipped,
-        RejectReason::NotAvailable,
-        RejectReason::OutOfRange,
-    ];
-
-    /// Short name used in logs and summaries.
-    pub const fn as_str(self) -> &'static str {
-        match self {
-            RejectReason::WrongDlc => "dlc",
-            RejectReason::BadChecksum => "checksum",
-            RejectReason::CounterRepeated => "counter_repeated",
-            RejectReason::CounterSkipped => "counter_skipped",
-            RejectReason::NotAvailable => "sna",
-            RejectReason::OutOfRange => "range",
-        }
-    }
-
-    const fn index(self) -> usize {
-        self as usize
-    }
-}
-
-/// What the pipeline has seen and done since it was built.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct Counters {
-    /// Every frame handed to [`Pipeline::on_frame`].
-    pub frames_in: u64,
-    /// Frames produced.
-    pub frames_out: u64,
-    /// Input frames that passed every check, signals included.
-    pub accepted: u64,
-    /// Frames with ids the config does not use, and remote frames.
-    pub ignored: u64,
-    /// SocketCAN error frames.
-    pub error_frames: u64,
-    /// Error frames reporting bus-off.
-    pub bus_off: u64,
-    /// Rejected input frames by reason ([`RejectReason::ALL`] order). A frame with a bad
-    /// signal counts here too, though its good signals were used.
-    pub rejected: [u64; 6],
-    /// Frames missing between two frames whose alive counters were further apart than +1
-    /// but within `max_counter_delta` (the sum of [`CounterStatus::Lost`]'s `lost`): lost on
-    /// the bus or rejected here (a corrupted frame is counted in `rejected` too). The frames
-    /// that revealed the gap were accepted; this does not count towards `frames_in`.
-    pub counter_lost: u64,
-    /// Wheels that went stale (speed frames stopped).
-    pub wheel_timeouts: u64,
-    /// Brake pressure inputs that went stale.
-    pub pressure_timeouts: u64,
-    /// Acceleration input going stale.
-    pub accel_timeouts: u64,
-    /// Wheels re-initialised after a timeout.
-    pub wheel_resumes: u64,
-    /// Estimators reset because an estimate was not finite.
-    pub estimator_resets: u64,
-    /// Output values clamped into their signal's range (or sent as SNA).
-    pub clamped_outputs: u64,
-    /// Frames stamped earlier than the frame before them (processed at the pipeline's clock,
-    /// see [`Pipeline::on_frame`]).
-    pub time_backwards: u64,
-    /// Sensors isolated by the cross-checks (each isolation counted once).
-    pub sensor_isolations: u64,
-}
-
-impl Counters {
-    /// Rejected frames, all reasons.
-    pub fn rejected_total(&self) -> u64 {
-        self.rejected.iter().sum()
-    }
-
-    /// Rejected frames for one reason.
-    pub fn rejected_for(&self, reason: RejectReason) -> u64 {
-        self.rejected.get(reason.index()).copied().unwrap_or(0)
-    }
-}
+pub(crate) const MAX_INPUT_FIELDS: usize = 16;
 
 /// `EstimatorMode` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -216,294 +127,21 @@ pub struct WheelEstimate {
 #[derive(Debug, Clone)]
 struct Wheel {
     name: WheelName,
+    /// N·m per unit of the pressure signal (bar, or its raw unit).
     brake_gain_nm_per_bar: f64,
     speed_timeout_us: u64,
     pressure_timeout_us: u64,
+    /// A brake pressure is mapped: the torque-based observers can run.
+    has_pressure: bool,
     primary: BrakeArmed<AnyEstimator>,
     comparison: Option<Box<[BrakeArmed<AnyEstimator>; 3]>>,
     /// Last accepted wheel speed, rad/s (a magnitude).
     omega_radps: f64,
-    /// Timestamp of the last accepted speed frame.
-    last_speed_us: Option<u64>,
-    /// Fresh: an accepted speed frame within the timeout.
-    valid: bool,
-    speed_timed_out: bool,
+    /// The speed input: the wheel is valid while it is fresh.
+    speed: Freshness,
     pressure_bar: f64,
-    last_pressure_us: Option<u64>,
-    pressure_timed_out: bool,
+    pressure: Freshness,
     estimate: Option<WheelEstimate>,
-}
-
-#[derive(Debug, Clone)]
-struct Input {
-    id: u32,
-    name: String,
-    size: usize,
-    e2e: Option<E2e>,
-    tracker: Option<dbc::CounterTracker>,
-    timeout_us: u64,
-    /// Last frame with this id that passed the DLC check (accepted or not).
-    last_seen_us: Option<u64>,
-    fields: Vec<(Signal, InputRole, f64)>,
-    triggers: Vec<usize>,
-}
-
-#[derive(Debug, Clone)]
-struct Output {
-    can_id: CanId,
-    size: usize,
-    e2e: Option<E2e>,
-    counter: u8,
-    template: [u8; 8],
-    fields: Vec<(Signal, OutputRole)>,
-    /// How each field is encoded, in `fields` order.
-    encoders: Vec<FieldEncoder>,
-}
-
-/// What encoding one output field needs beside its signal.
-#[derive(Debug, Clone)]
-struct FieldEncoder {
-    /// The signal's `encodable_range()`, worked out once: it is asked for on every frame.
-    range: (f64, f64),
-    /// The last value encoded, with the field bits and clamp count it gave, while the value
-    /// repeats (flags, the mode, counters: most of a status frame) the bits are copied, not
-    /// worked out again. Exact, because an encode is a function of the value alone, and a
-    /// field's bits are then its alone: `None` (no memo) in a message whose fields overlap.
-    memo: Option<Cell<FieldMemo>>,
-}
-
-#[derive(Debug, Clone, Copy, Default)]
-struct FieldMemo {
-    /// Something is remembered.
-    filled: bool,
-    /// The value was `Some`, with these bits.
-    some: bool,
-    bits: u64,
-    raw: u64,
-    clamped: u64,
-}
-
-impl FieldEncoder {
-    /// `encode_value` for this field, through the memo. The hit is inline; the rest is not,
-    /// so the loop over a frame's fields stays small.
-    #[inline(always)]
-    fn encode(&self, signal: &Signal, value: Option<f64>, payload: &mut [u8]) -> u64 {
-        let Some(memo) = &self.memo else {
-            return encode_value(signal, self.range, value, payload);
-        };
-        let m = memo.get();
-        let bits = value.map_or(0, f64::to_bits);
-        if m.filled
-            && m.some == value.is_some()
-            && m.bits == bits
-            && signal.layout().insert(m.raw, payload).is_some()
-        {
-            return m.clamped;
-        }
-        self.encode_and_remember(memo, signal, value, payload)
-    }
-
-    #[inline(never)]
-    fn encode_and_remember(
-        &self,
-        memo: &Cell<FieldMemo>,
-        signal: &Signal,
-        value: Option<f64>,
-        payload: &mut [u8],
-    ) -> u64 {
-        // `encode_value`'s common case, keeping the raw value it writes for the memo.
-        if let Some(v) = value.filter(|v| v.is_finite()) {
-            let clamped = v.clamp(self.range.0, self.range.1);
-            if let Some(raw) = signal.raw_if_encodable(clamped) {
-                if signal.encode_raw(raw, payload).is_ok() {
-                    let clamped = u64::from(clamped != v);
-                    memo.set(FieldMemo {
-                        filled: true,
-                        some: true,
-                        bits: v.to_bits(),
-                        raw,
-                        clamped,
-                    });
-                    return clamped;
-                }
-            }
-        }
-        let clamped = encode_value_slow(signal, self.range, value, payload);
-        memo.set(match signal.layout().extract(payload) {
-            Some(raw) => FieldMemo {
-                filled: true,
-                some: value.is_some(),
-                bits: value.map_or(0, f64::to_bits),
-                raw,
-                clamped,
-            },
-            None => FieldMemo::default(),
-        });
-        clamped
-    }
-}
-
-/// Encoders for the fields of one output message; memos only if no two fields share a bit.
-fn field_encoders(fields: &[(Signal, OutputRole)]) -> Vec<FieldEncoder> {
-    let mut taken = [0u8; 8];
-    let mut disjoint = true;
-    for (signal, _) in fields {
-        // The field's bits: all ones written into an empty payload.
-        let mut bits = [0u8; 8];
-        disjoint &= signal.encode_raw(signal.layout().mask(), &mut bits).is_ok();
-        for (t, b) in taken.iter_mut().zip(bits) {
-            disjoint &= *t & b == 0;
-            *t |= b;
-        }
-    }
-    fields
-        .iter()
-        .map(|(signal, _)| FieldEncoder {
-            range: signal.encodable_range(),
-            memo: disjoint.then(Cell::default),
-        })
-        .collect()
-}
-
-/// Logs one kind of line at most once per interval, counting what it held back.
-#[derive(Debug, Clone, Copy, Default)]
-struct Throttle {
-    last_us: Option<u64>,
-    suppressed: u64,
-}
-
-/// Interval between two log lines of one kind (a rejection reason, time going backwards).
-const LOG_INTERVAL_US: u64 = 1_000_000;
-
-impl Throttle {
-    /// `Some(suppressed since the last line)` when a line may be logged now.
-    fn allow(&mut self, now_us: u64) -> Option<u64> {
-        let due = match self.last_us {
-            None => true,
-            Some(t) => now_us < t || now_us - t >= LOG_INTERVAL_US,
-        };
-        if due {
-            self.last_us = Some(now_us);
-            Some(std::mem::take(&mut self.suppressed))
-        } else {
-            self.suppressed += 1;
-            None
-        }
-    }
-}
-
-/// A [`Throttle`] per rejection reason.
-#[derive(Debug, Clone, Default)]
-struct RateLimiter {
-    reasons: [Throttle; 6],
-}
-
-impl RateLimiter {
-    /// `Some(suppressed since the last line)` when a line may be logged now.
-    fn allow(&mut self, reason: RejectReason, now_us: u64) -> Option<u64> {
-        self.reasons.get_mut(reason.index())?.allow(now_us)
-    }
-}
-
-/// The pipeline's clock: monotonic, whatever the frames' timestamps do.
-///
-/// It advances by the step between a frame's timestamp and the one before it. A frame
-/// stamped before its predecessor is processed at the last good time (a zero-length step:
-/// nothing is dropped). What comes next decides which time line goes on:
-/// - a frame back on the earlier time line: the step back was a lone stray frame, and time
-///   goes on from the last good frame as if it had not been there;
-/// - a frame on the new time line (a log spliced from two recordings, a wall clock set back
-///   under a live bus: the kernel stamps frames with CLOCK_REALTIME): the clock follows it
-///   from there, keeping its spacing. Clamping to the last good time instead would freeze
-///   every estimator until the new timestamps caught up with the old ones.
-#[derive(Debug, Clone, Copy, Default)]
-struct MonotonicClock {
-    /// The last frame's timestamp and the clock's time for it.
-    last: Option<(u64, u64)>,
-    /// While the last frame went back: the last good frame's timestamp and time.
-    before_back: Option<(u64, u64)>,
-}
-
-impl MonotonicClock {
-    /// The clock's time for a frame stamped `stamp_us`, and how far the stamp went back
-    /// from the frame before (0 if it did not).
-    fn frame(&mut self, stamp_us: u64) -> (u64, u64) {
-        let (now, back) = match (self.last, self.before_back) {
-            (None, _) => (stamp_us, 0),
-            (Some(_), Some((good_stamp, good_time))) if stamp_us >= good_stamp => {
-                (good_time.saturating_add(stamp_us - good_stamp), 0)
-            }
-            (Some((last_stamp, time)), _) if stamp_us >= last_stamp => {
-                (time.saturating_add(stamp_us - last_stamp), 0)
-            }
-            (Some((last_stamp, time)), _) => (time, last_stamp - stamp_us),
-        };
-        self.before_back = if back > 0 {
-            self.before_back.or(self.last)
-        } else {
-            None
-        };
-        self.last = Some((stamp_us, now));
-        (now, back)
-    }
-
-    /// The clock's time at `stamp_us` on the last frame's time line without a frame (a
-    /// timer); never before the last frame's time.
-    fn at(&self, stamp_us: u64) -> u64 {
-        match self.last {
-            None => stamp_us,
-            Some((last_stamp, time)) => time.saturating_add(stamp_us.saturating_sub(last_stamp)),
-        }
-    }
-}
-
-/// Why a frame was rejected, with the detail for the log line.
-#[derive(Debug, Clone, Copy)]
-enum Rejection {
-    Dlc { expected: usize, found: usize },
-    Checksum(E2eError),
-    Counter(CounterStatus),
-    Signal(DecodeError, usize),
-}
-
-/// A rejection's log text, written when the line is formatted.
-struct RejectionDetail<'a> {
-    rejection: Rejection,
-    /// The signal's name, for `Rejection::Signal`.
-    field: &'a str,
-}
-
-impl std::fmt::Display for RejectionDetail<'_> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self.rejection {
-            Rejection::Dlc { expected, found } => {
-                write!(f, "wrong DLC: expected {expected} bytes, found {found}")
-            }
-            Rejection::Checksum(e) => write!(f, "{e}"),
-            Rejection::Counter(CounterStatus::Repeated) => f.write_str("alive counter repeated"),
-            Rejection::Counter(CounterStatus::Skipped { expected, found }) => {
-                write!(
-                    f,
-                    "alive counter skipped: expected {expected}, found {found}"
-                )
-            }
-            Rejection::Counter(s) => write!(f, "alive counter {s:?}"),
-            Rejection::Signal(e, _) => write!(f, "{}: {e}", self.field),
-        }
-    }
-}
-
-impl Rejection {
-    fn reason(&self) -> RejectReason {
-        match self {
-            Rejection::Dlc { .. } => RejectReason::WrongDlc,
-            Rejection::Checksum(_) => RejectReason::BadChecksum,
-            Rejection::Counter(CounterStatus::Repeated) => RejectReason::CounterRepeated,
-            Rejection::Counter(_) => RejectReason::CounterSkipped,
-            Rejection::Signal(DecodeError::NotAvailable, _) => RejectReason::NotAvailable,
-            Rejection::Signal(..) => RejectReason::OutOfRange,
-        }
-    }
 }
 
 /// The estimator pipeline. See the module docs.
@@ -515,8 +153,11 @@ pub struct Pipeline {
     wheels: Vec<Wheel>,
     accel_timeout_us: Option<u64>,
     accel_mps2: Option<f64>,
-    last_accel_us: Option<u64>,
-    accel_timed_out: bool,
+    accel: Freshness,
+    /// The brake switch, if mapped.
+    switch: Option<BrakeSwitch>,
+    /// How long a timed-out brake input is still believed (flagged), µs.
+    brake_hold_us: u64,
     fusion: Fusion,
     /// The vehicle-level filter behind `VehicleSpeed` with `fusion = "kalman"`.
     speed_fusion: SpeedFusion,
@@ -545,6 +186,16 @@ pub struct Pipeline {
     /// Frame time, made monotonic: every time above is on this clock.
     time: MonotonicClock,
     time_backwards_log: Throttle,
+    timing_log: TimingLog,
+}
+
+/// The brake switch input.
+#[derive(Debug, Clone, Copy)]
+struct BrakeSwitch {
+    timeout_us: u64,
+    /// The last accepted reading: braking.
+    on: bool,
+    fresh: Freshness,
 }
 
 fn micros(d: std::time::Duration) -> u64 {
@@ -552,9 +203,15 @@ fn micros(d: std::time::Duration) -> u64 {
 }
 
 impl Pipeline {
-    /// Builds the pipeline for a config on a DBC, with designed gains.
-    pub fn new(config: &Config, db: &dbc::Database, gains: &Gains) -> Result<Self, MappingError> {
-        let mapping = Mapping::new(config, db)?;
+    /// Builds the pipeline for a config, reading inputs with `input_db` and sending outputs
+    /// with `output_db`, with designed gains.
+    pub fn new(
+        config: &Config,
+        input_db: &dbc::Database,
+        output_db: &dbc::Database,
+        gains: &Gains,
+    ) -> Result<Self, MappingError> {
+        let mapping = Mapping::new(config, input_db, output_db)?;
         Ok(Self::from_mapping(&mapping, config, gains))
     }
 
@@ -576,15 +233,13 @@ impl Pipeline {
                 brake_gain_nm_per_bar: w.brake_gain_nm_per_bar,
                 speed_timeout_us: micros(w.speed_timeout),
                 pressure_timeout_us: micros(w.pressure_timeout),
+                has_pressure: w.pressure_message.is_some(),
                 primary: armed(config.estimator.primary),
                 comparison: comparison.then(|| Box::new(COMPARISON_KINDS.map(armed))),
                 omega_radps: 0.0,
-                last_speed_us: None,
-                valid: false,
-                speed_timed_out: false,
+                speed: Freshness::default(),
                 pressure_bar: 0.0,
-                last_pressure_us: None,
-                pressure_timed_out: false,
+                pressure: Freshness::default(),
                 estimate: None,
             })
             .collect();
@@ -647,8 +302,13 @@ impl Pipeline {
             wheels,
             accel_timeout_us: mapping.accel.map(|(_, t)| micros(t)),
             accel_mps2: None,
-            last_accel_us: None,
-            accel_timed_out: false,
+            accel: Freshness::default(),
+            switch: mapping.brake_switch.map(|(_, timeout)| BrakeSwitch {
+                timeout_us: micros(timeout),
+                on: false,
+                fresh: Freshness::default(),
+            }),
+            brake_hold_us: micros(config.estimator.brake_hold),
             fusion: config.estimator.fusion,
             // `Config` checked these settings when it was loaded.
             speed_fusion: SpeedFusion::new(config.fusion_settings()),
@@ -670,6 +330,7 @@ impl Pipeline {
             start_us: None,
             time: MonotonicClock::default(),
             time_backwards_log: Throttle::default(),
+            timing_log: TimingLog::default(),
         }
     }
 
@@ -687,7 +348,7 @@ impl Pipeline {
     pub fn wheel_estimate(&self, corner: WheelName) -> Option<WheelEstimate> {
         self.wheels
             .iter()
-            .find(|w| w.name == corner && w.valid)
+            .find(|w| w.name == corner && w.speed.is_fresh())
             .and_then(|w| w.estimate)
     }
 
@@ -718,7 +379,7 @@ impl Pipeline {
                     self.speed_fusion.estimate()
                 };
                 let v = e.speed_mps;
-                (e.initialised && self.wheels.iter().any(|w| w.valid) && v.is_finite()).then(|| {
+                (e.initialised && self.wheels.iter().any(|w| w.speed.is_fresh()) && v.is_finite()).then(|| {
                     VehicleSpeedEstimate {
                         speed_mps: v.max(0.0),
                         // A σ that is not a number is not known to be small.
@@ -761,11 +422,11 @@ impl Pipeline {
     /// The status mode as it would be sent now.
     pub fn mode(&self) -> StatusMode {
         // Starting up: nothing estimated yet, or a wheel not heard from and not yet overdue.
-        let pending = |w: &Wheel| w.last_speed_us.is_none() && !w.speed_timed_out;
+        let pending = |w: &Wheel| w.speed.last_us.is_none() && !w.speed.timed_out;
         if self.wheels.iter().all(|w| w.estimate.is_none()) || self.wheels.iter().any(pending) {
             return StatusMode::Init;
         }
-        let valid = self.wheels.iter().filter(|w| w.valid).count();
+        let valid = self.wheels.iter().filter(|w| w.speed.is_fresh()).count();
         if valid == 0 {
             StatusMode::NoWheels
         } else if valid < self.wheels.len() {
@@ -886,40 +547,63 @@ impl Pipeline {
     /// Marks inputs stale; true if a wheel became invalid.
     fn check_timeouts(&mut self, now_us: u64) -> bool {
         let start = self.start_us.unwrap_or(now_us);
-        let older_than = |last: Option<u64>, timeout_us: u64| {
-            now_us.saturating_sub(last.unwrap_or(start)) > timeout_us
-        };
         let mut wheel_lost = false;
         for (index, w) in self.wheels.iter_mut().enumerate() {
-            if !w.speed_timed_out && older_than(w.last_speed_us, w.speed_timeout_us) {
-                w.speed_timed_out = true;
+            let was_valid = w.speed.is_fresh();
+            if w.speed.expire(now_us, start, w.speed_timeout_us) != Expiry::Unchanged {
                 // The fusion forgets the wheel too: on resume it must settle again.
                 self.speed_fusion.forget_wheel(index);
-                if w.valid || w.last_speed_us.is_none() {
-                    self.counters.wheel_timeouts += 1;
+                self.counters.wheel_timeouts += 1;
+                if let Some(suppressed) =
+                    self.timing_log.allow(TimingEvent::WheelTimeout, now_us)
+                {
                     tracing::warn!(
                         wheel = w.name.as_str(),
+                        suppressed,
                         "wheel speed timed out; wheel invalid"
                     );
                 }
-                wheel_lost |= w.valid;
-                w.valid = false;
+                wheel_lost |= was_valid;
             }
-            if !w.pressure_timed_out && older_than(w.last_pressure_us, w.pressure_timeout_us) {
-                w.pressure_timed_out = true;
+            if w.has_pressure
+                && w.pressure.expire(now_us, start, w.pressure_timeout_us) != Expiry::Unchanged
+            {
                 self.counters.pressure_timeouts += 1;
-                tracing::warn!(
-                    wheel = w.name.as_str(),
-                    "brake pressure timed out; holding last value"
-                );
+                if let Some(suppressed) =
+                    self.timing_log.allow(TimingEvent::PressureTimeout, now_us)
+                {
+                    tracing::warn!(
+                        wheel = w.name.as_str(),
+                        suppressed,
+                        hold_ms = self.brake_hold_us / 1000,
+                        "brake pressure timed out; last value held, then brake unknown"
+                    );
+                }
             }
         }
         if let Some(timeout_us) = self.accel_timeout_us {
-            if !self.accel_timed_out && older_than(self.last_accel_us, timeout_us) {
-                self.accel_timed_out = true;
+            if self.accel.expire(now_us, start, timeout_us) != Expiry::Unchanged {
                 self.accel_mps2 = None;
                 self.counters.accel_timeouts += 1;
-                tracing::warn!("longitudinal acceleration timed out");
+                if let Some(suppressed) =
+                    self.timing_log.allow(TimingEvent::AccelTimeout, now_us)
+                {
+                    tracing::warn!(suppressed, "longitudinal acceleration timed out");
+                }
+            }
+        }
+        if let Some(sw) = &mut self.switch {
+            if sw.fresh.expire(now_us, start, sw.timeout_us) != Expiry::Unchanged {
+                self.counters.brake_switch_timeouts += 1;
+                if let Some(suppressed) =
+                    self.timing_log.allow(TimingEvent::SwitchTimeout, now_us)
+                {
+                    tracing::warn!(
+                        suppressed,
+                        hold_ms = self.brake_hold_us / 1000,
+                        "brake switch timed out; last value held, then brake unknown"
+                    );
+                }
             }
         }
         wheel_lost
@@ -935,51 +619,10 @@ impl Pipeline {
         data: &[u8],
         values: &mut [Option<f64>; MAX_INPUT_FIELDS],
     ) -> Result<Option<Rejection>, Rejection> {
-        let Some(input) = self.inputs.get_mut(index) else {
-            return Ok(None);
-        };
-        if data.len() != input.size {
-            return Err(Rejection::Dlc {
-                expected: input.size,
-                found: data.len(),
-            });
+        match self.inputs.get_mut(index) {
+            Some(input) => input.check(now_us, data, values, &mut self.counters),
+            None => Ok(None),
         }
-        // A message silent for longer than its timeout starts a fresh counter sequence.
-        let silent = input
-            .last_seen_us
-            .is_some_and(|t| now_us.saturating_sub(t) > input.timeout_us);
-        input.last_seen_us = Some(now_us);
-        if let (Some(e2e), Some(tracker)) = (&input.e2e, &mut input.tracker) {
-            let counter = e2e.check(input.id, data).map_err(Rejection::Checksum)?;
-            if silent {
-                tracker.reset();
-            }
-            match tracker.observe(counter) {
-                CounterStatus::Ok | CounterStatus::Resync => {}
-                CounterStatus::Lost { lost } => self.counters.counter_lost += u64::from(lost),
-                status => return Err(Rejection::Counter(status)),
-            }
-        }
-        let mut first_bad = None;
-        for ((i, (signal, _, to_si)), slot) in
-            input.fields.iter().enumerate().zip(values.iter_mut())
-        {
-            let value = signal.decode(data).map(|raw| raw * to_si).and_then(|v| {
-                if v.is_finite() {
-                    Ok(v)
-                } else {
-                    Err(DecodeError::NotFinite)
-                }
-            });
-            match value {
-                Ok(v) => *slot = Some(v),
-                Err(e) => {
-                    *slot = None;
-                    first_bad.get_or_insert(Rejection::Signal(e, i));
-                }
-            }
-        }
-        Ok(first_bad)
     }
 
     fn reject(&mut self, index: usize, now_us: u64, rejection: Rejection) {
@@ -1013,8 +656,8 @@ impl Pipeline {
         let Some(input) = self.inputs.get(index) else {
             return;
         };
-        // Pressures and acceleration first, so a frame that carries both a wheel speed and
-        // its pressure steps the estimator with the new pressure.
+        // Pressures, the switch and acceleration first, so a frame that carries both a wheel
+        // speed and its brake input steps the estimator with the new brake input.
         let mut speeds = [None::<(usize, f64)>; 4];
         let mut n_speeds = 0;
         let mut accel_arrived = false;
@@ -1024,21 +667,44 @@ impl Pipeline {
             match *role {
                 InputRole::BrakePressure(w) => {
                     if let Some(wheel) = self.wheels.get_mut(w) {
-                        if wheel.pressure_timed_out && wheel.last_pressure_us.is_some() {
-                            tracing::info!(wheel = wheel.name.as_str(), "brake pressure resumed");
-                        }
                         // A negative gauge reading brakes nothing.
                         wheel.pressure_bar = value.max(0.0);
-                        wheel.last_pressure_us = Some(now_us);
-                        wheel.pressure_timed_out = false;
+                        if wheel.pressure.accept(now_us) {
+                            if let Some(suppressed) =
+                                self.timing_log.allow(TimingEvent::PressureResume, now_us)
+                            {
+                                tracing::info!(
+                                    wheel = wheel.name.as_str(),
+                                    suppressed,
+                                    "brake pressure resumed"
+                                );
+                            }
+                        }
+                    }
+                }
+                InputRole::BrakeSwitch => {
+                    if let Some(sw) = &mut self.switch {
+                        sw.on = *value >= 0.5;
+                        if sw.fresh.accept(now_us) {
+                            if let Some(suppressed) =
+                                self.timing_log.allow(TimingEvent::SwitchResume, now_us)
+                            {
+                                tracing::info!(suppressed, "brake switch resumed");
+                            }
+                        }
                     }
                 }
                 InputRole::LongAccel => {
                     // A known mounting (backwards, tilted) is undone before anything uses it.
                     let (scale, offset) = self.accel_mounting;
                     new_accel = Some((*value - offset) / scale);
-                    self.last_accel_us = Some(now_us);
-                    self.accel_timed_out = false;
+                    if self.accel.accept(now_us) {
+                        if let Some(suppressed) =
+                            self.timing_log.allow(TimingEvent::AccelResume, now_us)
+                        {
+                            tracing::info!(suppressed, "longitudinal acceleration resumed");
+                        }
+                    }
                     accel_arrived = true;
                 }
                 InputRole::WheelSpeed(w) => {
@@ -1052,30 +718,33 @@ impl Pipeline {
         if new_accel.is_some() {
             self.accel_mps2 = new_accel;
         }
-        if accel_arrived || (n_speeds > 0 && (!self.has_accel || self.accel_timed_out)) {
+        if accel_arrived || (n_speeds > 0 && (!self.has_accel || self.accel.timed_out)) {
             // An acceleration sample is the mean over the interval that ends now: propagate
             // with it over that interval. Without one, the wheel frames drive the clock.
             self.advance_fusion(now_us);
         }
         self.clock_us = self.clock_us.max(now_us);
         let accel = self.accel_mps2;
+        let (hold_us, braked_torque_nm, switch) =
+            (self.brake_hold_us, self.braked_torque_nm, self.switch);
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
-                step_wheel(wheel, now_us, *omega, accel, &mut self.counters);
-                // Taking an unknown pressure for zero would trust a wheel that may be
-                // slipping (the daemon joined mid-stop, or the pressure went silent).
-                let brake = if wheel.last_pressure_us.is_none() || wheel.pressure_timed_out {
-                    Brake::Unknown
-                } else if wheel.brake_gain_nm_per_bar * wheel.pressure_bar >= self.braked_torque_nm
-                {
-                    Brake::Applied
-                } else {
-                    Brake::Released
-                };
+                if step_wheel(wheel, now_us, *omega, accel, &mut self.counters) {
+                    if let Some(suppressed) =
+                        self.timing_log.allow(TimingEvent::WheelResume, now_us)
+                    {
+                        tracing::info!(
+                            wheel = wheel.name.as_str(),
+                            suppressed,
+                            "wheel speed resumed; estimators re-initialised"
+                        );
+                    }
+                }
+                let brake = brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm);
                 self.speed_fusion.update_wheel(*w, wheel.omega_radps, brake);
             }
         }
-        if self.accel_timed_out && self.wheels.iter().all(|w| !w.valid) {
+        if self.accel.timed_out && self.wheels.iter().all(|w| !w.speed.is_fresh()) {
             // Nothing left to carry the estimate: start over from the next wheel.
             self.speed_fusion.reset();
         }
@@ -1127,7 +796,7 @@ impl Pipeline {
     fn fused(&self, pick: impl Fn(&WheelEstimate) -> f64) -> Option<f64> {
         let mut speeds = [0.0f64; 4];
         let mut n = 0;
-        for w in self.wheels.iter().filter(|w| w.valid) {
+        for w in self.wheels.iter().filter(|w| w.speed.is_fresh() && w.has_pressure) {
             if let (Some(e), Some(slot)) = (w.estimate.as_ref(), speeds.get_mut(n)) {
                 *slot = pick(e);
                 n += 1;
@@ -1138,7 +807,12 @@ impl Pipeline {
 
     fn value_of(&self, role: OutputRole) -> Option<f64> {
         let wheel = |w: usize| self.wheels.get(w);
-        let valid_estimate = |w: usize| wheel(w).filter(|w| w.valid).and_then(|w| w.estimate);
+        // The torque-based observers' estimates: not available without a brake pressure.
+        let valid_estimate = |w: usize| {
+            wheel(w)
+                .filter(|w| w.speed.is_fresh() && w.has_pressure)
+                .and_then(|w| w.estimate)
+        };
         let bit = |b: bool| Some(if b { 1.0 } else { 0.0 });
         let sent = self.sent_speed;
         match role {
@@ -1152,7 +826,7 @@ impl Pipeline {
             OutputRole::Slip(w) => match self.fusion {
                 // Slip against the vehicle-level speed, the one a slip controller needs, and
                 // only while that speed is trusted: a slip against an untrusted speed is SNA.
-                Fusion::Kalman => wheel(w).filter(|w| w.valid).and_then(|wh| {
+                Fusion::Kalman => wheel(w).filter(|w| w.speed.is_fresh()).and_then(|wh| {
                     let v = sent.filter(|v| v.valid)?.speed_mps;
                     let low = v < self.min_speed_mps;
                     Some(if low {
@@ -1163,10 +837,10 @@ impl Pipeline {
                 }),
                 Fusion::Median | Fusion::Mean => valid_estimate(w).map(|e| -e.slip),
             },
-            OutputRole::WheelValid(w) => bit(wheel(w).is_some_and(|w| w.valid)),
-            OutputRole::SpeedTimeout(w) => bit(wheel(w).is_some_and(|w| w.speed_timed_out)),
-            OutputRole::PressureTimeout(w) => bit(wheel(w).is_some_and(|w| w.pressure_timed_out)),
-            OutputRole::AccelTimeout => bit(self.accel_timed_out),
+            OutputRole::WheelValid(w) => bit(wheel(w).is_some_and(|w| w.speed.is_fresh())),
+            OutputRole::SpeedTimeout(w) => bit(wheel(w).is_some_and(|w| w.speed.timed_out)),
+            OutputRole::PressureTimeout(w) => bit(wheel(w).is_some_and(|w| w.pressure.timed_out)),
+            OutputRole::AccelTimeout => bit(self.accel.timed_out),
             OutputRole::AccelFault => bit(self.speed_fusion.faults().accel.is_some()),
             OutputRole::WheelFault(w) => bit(self
                 .speed_fusion
@@ -1237,14 +911,55 @@ impl Pipeline {
     }
 }
 
-/// Steps one wheel's estimators on an accepted speed sample.
+/// Whether a wheel is braked, from its pressure and the brake switch, whichever are mapped.
+///
+/// Either one saying "braking" makes it braked. An input that has not been heard from, or
+/// whose timeout and hold have run out, makes it unknown unless the other says braking:
+/// taking an unknown brake for released would trust a wheel that may be slipping (the
+/// daemon joined mid-stop, or the input went silent).
+fn brake_state(
+    wheel: &Wheel,
+    switch: Option<&BrakeSwitch>,
+    now_us: u64,
+    hold_us: u64,
+    braked_torque_nm: f64,
+) -> Brake {
+    let pressure = wheel.has_pressure.then(|| {
+        if !wheel.pressure.is_believed(now_us, wheel.pressure_timeout_us, hold_us) {
+            Brake::Unknown
+        } else if wheel.brake_gain_nm_per_bar * wheel.pressure_bar >= braked_torque_nm {
+            Brake::Applied
+        } else {
+            Brake::Released
+        }
+    });
+    let switch = switch.map(|sw| {
+        if !sw.fresh.is_believed(now_us, sw.timeout_us, hold_us) {
+            Brake::Unknown
+        } else if sw.on {
+            Brake::Applied
+        } else {
+            Brake::Released
+        }
+    });
+    match (pressure, switch) {
+        (Some(Brake::Applied), _) | (_, Some(Brake::Applied)) => Brake::Applied,
+        (Some(Brake::Released), None | Some(Brake::Released)) | (None, Some(Brake::Released)) => {
+            Brake::Released
+        }
+        _ => Brake::Unknown,
+    }
+}
+
+/// Steps one wheel's estimators on an accepted speed sample; true if the wheel resumed
+/// after a timeout (its estimators were re-initialised).
 fn step_wheel(
     wheel: &mut Wheel,
     now_us: u64,
     omega_radps: f64,
     accel_mps2: Option<f64>,
     counters: &mut Counters,
-) {
+) -> bool {
     let m = Measurement {
         // Speeds are magnitudes: rolling backwards brakes like rolling forwards.
         wheel_speed_radps: omega_radps.abs(),
@@ -1252,18 +967,15 @@ fn step_wheel(
         long_accel_mps2: accel_mps2,
     };
     wheel.omega_radps = m.wheel_speed_radps;
-    let fresh = !wheel.valid;
-    if fresh && wheel.last_speed_us.is_some() {
-        counters.wheel_resumes += 1;
-        tracing::info!(
-            wheel = wheel.name.as_str(),
-            "wheel speed resumed; estimators re-initialised"
-        );
-    }
-    let dt_s = match (fresh, wheel.last_speed_us) {
+    let fresh = !wheel.speed.is_fresh();
+    let dt_s = match (fresh, wheel.speed.last_us) {
         (false, Some(last)) if now_us > last => (now_us - last) as f64 * 1e-6,
         _ => 0.0,
     };
+    let resumed = wheel.speed.accept(now_us);
+    if resumed {
+        counters.wheel_resumes += 1;
+    }
     if fresh {
         wheel.primary.reset(&m);
         if let Some(c) = wheel.comparison.as_deref_mut() {
@@ -1285,9 +997,7 @@ fn step_wheel(
         low_speed,
         comparison_mps,
     });
-    wheel.last_speed_us = Some(now_us);
-    wheel.valid = true;
-    wheel.speed_timed_out = false;
+    resumed
 }
 
 /// A step whose result is finite and non-negative; a non-finite estimate resets the estimator.
@@ -1337,60 +1047,6 @@ pub fn fuse(fusion: Fusion, speeds: &mut [f64]) -> Option<f64> {
     value.is_finite().then_some(value)
 }
 
-/// Encodes `value` (`None`: not available) into `data`, clamping into the signal's
-/// encodable `range`. Returns 1 when the value had to be clamped or replaced by SNA, else 0.
-#[inline]
-fn encode_value(signal: &Signal, range: (f64, f64), value: Option<f64>, data: &mut [u8]) -> u64 {
-    // The common case inline: a finite value that encodes once clamped. The same arithmetic
-    // as `Signal::encode`, without building its errors.
-    if let Some(v) = value.filter(|v| v.is_finite()) {
-        let clamped = v.clamp(range.0, range.1);
-        if let Some(raw) = signal.raw_if_encodable(clamped) {
-            if signal.encode_raw(raw, data).is_ok() {
-                return u64::from(clamped != v);
-            }
-        }
-    }
-    encode_value_slow(signal, range, value, data)
-}
-
-#[cold]
-fn encode_value_slow(
-    signal: &Signal,
-    range: (f64, f64),
-    value: Option<f64>,
-    data: &mut [u8],
-) -> u64 {
-    let sna_or_zero = |data: &mut [u8]| {
-        if signal.encode_not_available(data).is_err() {
-            let _ = signal.encode_raw(0, data);
-        }
-    };
-    let Some(value) = value else {
-        sna_or_zero(data);
-        return 0;
-    };
-    if !value.is_finite() {
-        sna_or_zero(data);
-        return 1;
-    }
-    let (lo, hi) = range;
-    let clamped = value.clamp(lo, hi);
-    if signal.encode(clamped, data).is_ok() {
-        return u64::from(clamped != value);
-    }
-    // Rounding put it on the SNA raw value or past the edge: step one resolution inwards.
-    let inward = if clamped > 0.5 * (lo + hi) {
-        clamped - signal.factor().abs()
-    } else {
-        clamped + signal.factor().abs()
-    };
-    if signal.encode(inward, data).is_err() {
-        sna_or_zero(data);
-    }
-    1
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1406,50 +1062,4 @@ mod tests {
         assert_eq!(fuse(Fusion::Mean, &mut [f64::NAN]), None);
     }
 
-    #[test]
-    fn rate_limiter_counts_what_it_holds_back() {
-        let mut r = RateLimiter::default();
-        assert_eq!(r.allow(RejectReason::BadChecksum, 0), Some(0));
-        for t in 1..10 {
-            assert_eq!(r.allow(RejectReason::BadChecksum, t * 1000), None);
-        }
-        // Other reasons are limited separately.
-        assert_eq!(r.allow(RejectReason::WrongDlc, 5000), Some(0));
-        assert_eq!(r.allow(RejectReason::BadChecksum, 1_000_000), Some(9));
-        assert_eq!(r.allow(RejectReason::BadChecksum, 1_000_001), None);
-        // Time going backwards (a spliced log) does not silence it for good.
-        assert_eq!(r.allow(RejectReason::BadChecksum, 10), Some(1));
-    }
-
-    #[test]
-    fn the_clock_follows_a_new_time_line_after_a_step_back() {
-        let mut c = MonotonicClock::default();
-        assert_eq!(c.at(5), 5);
-        assert_eq!(c.frame(1_000), (1_000, 0));
-        assert_eq!(c.frame(1_010), (1_010, 0));
-        // Back by 510: processed at the last good time.
-        assert_eq!(c.frame(500), (1_010, 510));
-        // The next frame stays on the new time line: on with its spacing.
-        assert_eq!(c.frame(510), (1_020, 0));
-        assert_eq!(c.frame(510), (1_020, 0));
-        // A timer on the last frame's time line, never before that frame.
-        assert_eq!(c.at(530), 1_040);
-        assert_eq!(c.at(0), 1_020);
-        // Now the old time line is history: 1_015 is just later.
-        assert_eq!(c.frame(1_015), (1_525, 0));
-    }
-
-    #[test]
-    fn a_lone_stray_frame_does_not_move_the_clock() {
-        let mut c = MonotonicClock::default();
-        assert_eq!(c.frame(1_000_000), (1_000_000, 0));
-        // Stamped an hour early, then two more in the same hour, back on time.
-        assert_eq!(c.frame(1_000), (1_000_000, 999_000));
-        assert_eq!(c.frame(900), (1_000_000, 100));
-        assert_eq!(c.frame(1_010_000), (1_010_000, 0));
-        assert_eq!(c.frame(1_020_000), (1_020_000, 0));
-        // Jitter: a frame 5 µs behind its predecessor costs nothing later.
-        assert_eq!(c.frame(1_019_995), (1_020_000, 5));
-        assert_eq!(c.frame(1_030_000), (1_030_000, 0));
-    }
 }
