@@ -54,6 +54,12 @@ pub enum Command {
     /// Design the observer gains (LMI) for the config's vehicle, tyre and envelope.
     #[cfg(feature = "design")]
     Design(DesignArgs),
+    /// Not in this build: the LMI gain design is `estimatord-design design` (package
+    /// estimatord-design). Hidden from the help, man page and completions, which describe what
+    /// this build does; running it prints that one line and fails.
+    #[cfg(not(feature = "design"))]
+    #[command(hide = true, disable_help_flag = true)]
+    Design(DesignUnavailableArgs),
     /// Validate config, DBC, mapping and gains, and print what the daemon will do.
     Check(CheckArgs),
 }
@@ -100,9 +106,14 @@ pub struct ReplayArgs {
     /// Skip and count malformed lines instead of stopping at the first.
     #[arg(long)]
     pub skip_malformed: bool,
-    /// Interface name written on output lines; default: the config bus's interface, else vcan0.
-    #[arg(long)]
-    pub interface: Option<String>,
+    /// Read only the input lines of this interface (repeat for several): a log of can0 and
+    /// can1 holds two buses. Default: the config's `interfaces`, else every line.
+    #[arg(long, value_name = "NAME")]
+    pub interface: Vec<String>,
+    /// Interface name written on output lines. Default: the interface of the input line that
+    /// gave them (from a pipe: the first of --interface / `interfaces`, else vcan0).
+    #[arg(long, value_name = "NAME")]
+    pub output_interface: Option<String>,
 }
 
 /// `estimatord design`.
@@ -117,12 +128,40 @@ pub struct DesignArgs {
     pub output: PathBuf,
 }
 
+/// `estimatord design` in a build without the `design` feature: whatever follows is accepted,
+/// so that every form of the command gets the one message naming the package to install.
+#[cfg(not(feature = "design"))]
+#[derive(Debug, Args)]
+pub struct DesignUnavailableArgs {
+    /// Ignored.
+    #[arg(
+        num_args = 0..,
+        trailing_var_arg = true,
+        allow_hyphen_values = true,
+        hide = true
+    )]
+    pub ignored: Vec<std::ffi::OsString>,
+}
+
+/// What `estimatord design` says in a build without the `design` feature.
+pub const DESIGN_UNAVAILABLE: &str = "the LMI gain design is not in this build of estimatord \
+     (it links OpenBLAS/LAPACK and is an offline step): install the package estimatord-design \
+     and run `estimatord-design design --config FILE --output gains.toml`";
+
 /// `estimatord check`.
 #[derive(Debug, Args)]
 pub struct CheckArgs {
     /// Config file.
     #[arg(long, short)]
     pub config: PathBuf,
+    /// A candump -L log of the real bus: measure each mapped message's period and gaps on
+    /// it and print the cycle times and timeouts it suggests.
+    #[arg(long, short, value_name = "LOG")]
+    pub input: Option<PathBuf>,
+    /// With --input: read only the lines of this interface (repeat for several). Default:
+    /// the config's `interfaces`, else every line.
+    #[arg(long, value_name = "NAME")]
+    pub interface: Vec<String>,
 }
 
 /// A command that failed.
@@ -151,6 +190,10 @@ pub enum CliError {
     #[cfg(feature = "design")]
     #[error("design: {0}")]
     Design(String),
+    /// `design` in a build without the `design` feature.
+    #[cfg(not(feature = "design"))]
+    #[error("design: {DESIGN_UNAVAILABLE}")]
+    DesignUnavailable,
     /// The gains file could not be written.
     #[error(transparent)]
     Gains(#[from] observer::GainsError),
@@ -200,7 +243,9 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
         Command::Replay(args) => replay_command(args, cli.log_format),
         #[cfg(feature = "design")]
         Command::Design(args) => design_command(args),
-        Command::Check(args) => check_command(&args.config),
+        #[cfg(not(feature = "design"))]
+        Command::Design(_) => Err(CliError::DesignUnavailable),
+        Command::Check(args) => check_command(&args),
     }
 }
 
@@ -331,6 +376,7 @@ fn run_command(args: RunArgs, log_format: LogFormat) -> Result<(), CliError> {
             filter: Some(setup.mapping.input_ids().collect()),
             receive_error_frames: true,
             skip_malformed: false,
+            interfaces: config.interfaces.clone(),
         };
         let source = open_source(&bus, &source_options)
             .await
@@ -340,7 +386,10 @@ fn run_command(args: RunArgs, log_format: LogFormat) -> Result<(), CliError> {
                 source,
             })?;
         let sink_options = SinkOptions {
-            log_interface: interface_of(&bus).unwrap_or("vcan0").to_owned(),
+            log_interface: interface_of(&bus)
+                .or(config.interfaces.first().map(String::as_str))
+                .unwrap_or("vcan0")
+                .to_owned(),
         };
         let sink = open_sink(&output_bus, &sink_options)
             .await
@@ -385,11 +434,15 @@ fn log_path(p: &Path) -> LogPath {
 
 fn replay_command(args: ReplayArgs, log_format: LogFormat) -> Result<(), CliError> {
     let setup = load(&args.config)?;
-    let interface = args
-        .interface
-        .clone()
-        .or_else(|| interface_of(&setup.config.bus).map(str::to_owned))
-        .unwrap_or_else(|| "vcan0".to_owned());
+    let interfaces = if args.interface.is_empty() {
+        setup.config.interfaces.clone()
+    } else {
+        args.interface.clone()
+    };
+    for name in &interfaces {
+        canbus::validate_interface(name)
+            .map_err(|e| CliError::Usage(format!("interface {name:?}: {e}")))?;
+    }
     let jobs = replay_jobs(&args)?;
     let mut inputs = setup_inputs(&setup);
     let mut outputs = Vec::new();
@@ -414,7 +467,8 @@ fn replay_command(args: ReplayArgs, log_format: LogFormat) -> Result<(), CliErro
     }
     let options = ReplayOptions {
         skip_malformed: args.skip_malformed,
-        interface,
+        interfaces,
+        output_interface: args.output_interface.clone(),
         log_format,
     };
     // A pipe, FIFO or terminal can block a read for as long as its writer likes: that one
@@ -485,7 +539,11 @@ fn replay_stream(setup: &Setup, job: &ReplayJob, options: ReplayOptions) -> Resu
     let output = BusSpec::Log(log_path(&job.output));
     block_on(async {
         let shutdown = shutdown_signal().map_err(CliError::Runtime)?;
-        let source = open_source(&input, &SourceOptions::default())
+        let source_options = SourceOptions {
+            interfaces: options.interfaces.clone(),
+            ..SourceOptions::default()
+        };
+        let source = open_source(&input, &source_options)
             .await
             .map_err(|source| CliError::Open {
                 what: "input log",
@@ -495,7 +553,11 @@ fn replay_stream(setup: &Setup, job: &ReplayJob, options: ReplayOptions) -> Resu
         let sink = open_sink(
             &output,
             &SinkOptions {
-                log_interface: options.interface,
+                log_interface: options
+                    .output_interface
+                    .clone()
+                    .or_else(|| options.interfaces.first().cloned())
+                    .unwrap_or_else(|| "vcan0".to_owned()),
             },
         )
         .await
@@ -516,9 +578,22 @@ fn replay_stream(setup: &Setup, job: &ReplayJob, options: ReplayOptions) -> Resu
     })
 }
 
-fn check_command(config: &Path) -> Result<(), CliError> {
-    let setup = load(config)?;
+fn check_command(args: &CheckArgs) -> Result<(), CliError> {
+    // Not `load`: check prints its warnings with the plan instead of logging them too.
+    let setup = Setup::load(&args.config)?;
     let mut text = setup.describe();
+    if let Some(log) = &args.input {
+        let body = std::fs::read_to_string(log)
+            .map_err(|e| CliError::Usage(format!("cannot read --input {}: {e}", log.display())))?;
+        let interfaces = if args.interface.is_empty() {
+            &setup.config.interfaces
+        } else {
+            &args.interface
+        };
+        let timings = crate::timing::measure(&setup.mapping, &body, interfaces)
+            .map_err(|e| CliError::Usage(format!("--input {}: {e}", log.display())))?;
+        text.push_str(&crate::timing::report(&timings));
+    }
     let warnings = setup.warnings();
     if warnings.is_empty() {
         text.push_str("ok\n");

@@ -1269,16 +1269,14 @@ fn validate_e2e(
         }
         return Ok(E2eOverride::Disabled);
     }
-    let not_for = |k: &str| {
-        invalid(
-            &sub(k),
-            format!("profile {kind} takes no {k}"),
-        )
-    };
+    let not_for = |k: &str| invalid(&sub(k), format!("profile {kind} takes no {k}"));
     let data_id = match r.data_id {
         Some(_) if !kind.takes_data_id() => return Err(not_for("data_id")),
         Some(v) => Some(u16::try_from(v).map_err(|_| {
-            invalid(&sub("data_id"), format!("{v} is not a 16-bit data ID (0..=65535)"))
+            invalid(
+                &sub("data_id"),
+                format!("{v} is not a 16-bit data ID (0..=65535)"),
+            )
         })?),
         None if kind.takes_data_id() => {
             return Err(invalid(
@@ -1319,7 +1317,11 @@ fn validate_e2e(
         None => None,
     };
     if kind == ProfileKind::Crc8J1850 && r.counter.is_some() != r.checksum.is_some() {
-        let missing = if r.counter.is_some() { "checksum" } else { "counter" };
+        let missing = if r.counter.is_some() {
+            "checksum"
+        } else {
+            "counter"
+        };
         return Err(invalid(
             &sub(missing),
             "crc8-j1850 takes both `counter` and `checksum`, or neither (the DBC's naming \
@@ -1642,5 +1644,89 @@ brake_gain_nm_per_bar = 12.0
             })
         );
         assert_eq!(c.e2e.get("VehicleAccel"), Some(&E2eOverride::Disabled));
+    }
+
+    #[test]
+    fn e2e_profiles_parse_with_their_parameters() {
+        let text = format!(
+            "{MINIMAL}[e2e.SPEED]\nprofile = \"toyota\"\n\
+             [e2e.Brake]\nprofile = \"autosar-p5\"\ndata_id = 0x1234\ncounter = \"C\"\nchecksum = \"S\"\n\
+             [e2e.P1]\nprofile = \"autosar-p1\"\ndata_id = 291\ndata_id_mode = \"alternating\"\n\
+             [e2e.P2]\nprofile = \"autosar-p2\"\ndata_id_list = [0,1,2,3,4,5,6,7,8,9,10,11,12,13,14,15]\n\
+             [e2e.ESP_05]\nprofile = \"vw-mqb\"\n\
+             [e2e.Off]\nprofile = \"none\"\n\
+             [e2e.Conv]\nprofile = \"crc8-j1850\"\n"
+        );
+        let c = parse(&text).unwrap();
+        let profile = |name: &str| match c.e2e.get(name) {
+            Some(E2eOverride::Profile(p)) => p.clone(),
+            other => panic!("{name}: {other:?}"),
+        };
+        let toyota = profile("SPEED");
+        assert_eq!(toyota.kind, dbc::ProfileKind::Toyota);
+        assert_eq!((toyota.counter, toyota.checksum), (None, None));
+        let p5 = profile("Brake");
+        assert_eq!(p5.kind, dbc::ProfileKind::AutosarP5);
+        assert_eq!(p5.params.data_id, Some(0x1234));
+        assert_eq!(p5.counter.as_deref(), Some("C"));
+        assert_eq!(p5.checksum.as_deref(), Some("S"));
+        assert_eq!(profile("P1").params.p1_mode, dbc::P1DataIdMode::Alternating);
+        let list = profile("P2").params.data_id_list.unwrap();
+        assert_eq!(list[15], 15);
+        assert_eq!(profile("ESP_05").params.data_id_list, None);
+        assert_eq!(c.e2e.get("Off"), Some(&E2eOverride::Disabled));
+        assert_eq!(profile("Conv").kind, dbc::ProfileKind::Crc8J1850);
+    }
+
+    #[test]
+    fn bad_e2e_tables_name_their_key() {
+        let cases = [
+            ("profile = \"toyata\"", "e2e.M.profile"),
+            ("profile = \"autosar-p5\"", "e2e.M.data_id"),
+            ("profile = \"autosar-p1\"\ndata_id = 70000", "e2e.M.data_id"),
+            ("profile = \"autosar-p1\"\ndata_id = -1", "e2e.M.data_id"),
+            (
+                "profile = \"autosar-p1\"\ndata_id = 1\ndata_id_mode = \"odd\"",
+                "e2e.M.data_id_mode",
+            ),
+            ("profile = \"autosar-p2\"", "e2e.M.data_id_list"),
+            (
+                "profile = \"autosar-p2\"\ndata_id_list = [1, 2]",
+                "e2e.M.data_id_list",
+            ),
+            (
+                "profile = \"vw-mqb\"\ndata_id_list = [256,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0]",
+                "e2e.M.data_id_list",
+            ),
+            ("profile = \"toyota\"\ndata_id = 1", "e2e.M.data_id"),
+            (
+                "profile = \"honda\"\ndata_id_list = [0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0]",
+                "e2e.M.data_id_list",
+            ),
+            (
+                "profile = \"autosar-p5\"\ndata_id = 1\ndata_id_mode = \"low\"",
+                "e2e.M.data_id_mode",
+            ),
+            (
+                "profile = \"crc8-j1850\"\ncounter = \"A\"",
+                "e2e.M.checksum",
+            ),
+            ("profile = \"toyota\"\nchecksum = \" \"", "e2e.M.checksum"),
+            ("profile = \"none\"\ncounter = \"A\"", "e2e.M"),
+            ("enabled = false\nprofile = \"toyota\"", "e2e.M"),
+            (
+                "data_id = 5\ncounter = \"A\"\nchecksum = \"B\"",
+                "e2e.M.data_id",
+            ),
+        ];
+        for (body, key) in cases {
+            let text = format!("{MINIMAL}[e2e.M]\n{body}\n");
+            match parse(&text) {
+                Err(ConfigError::Invalid { key: k, reason, .. }) => {
+                    assert_eq!(k, key, "{body}: {reason}");
+                }
+                other => panic!("{body}: expected an invalid key, got {other:?}"),
+            }
+        }
     }
 }

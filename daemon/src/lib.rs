@@ -25,6 +25,7 @@ pub mod pipeline;
 pub mod replay;
 pub mod service;
 pub mod setup;
+pub mod timing;
 
 pub use config::{Config, ConfigError, Fusion, WheelName};
 pub use mapping::{Mapping, MappingError};

@@ -118,6 +118,24 @@ pub enum MappingError {
         /// Why.
         source: dbc::E2eConfigError,
     },
+    /// An `[e2e.NAME]` profile lacking a parameter (the config check normally catches it).
+    #[error("e2e.{message}: {source}")]
+    E2eParameter {
+        /// The message.
+        message: String,
+        /// Which parameter.
+        source: dbc::MissingParameter,
+    },
+    /// `profile = "crc8-j1850"` without signal names, on a message with no
+    /// `<PFX>_AliveCounter` / `<PFX>_Checksum` pair.
+    #[error(
+        "e2e.{message}: profile crc8-j1850 without `counter`/`checksum` needs the DBC's \
+         <PFX>_AliveCounter / <PFX>_Checksum pair, and the message has none"
+    )]
+    E2eNoConvention {
+        /// The message.
+        message: String,
+    },
 }
 
 /// What an input signal feeds.
@@ -525,10 +543,7 @@ impl Mapping {
         }
 
         let period_of = |message: &Message| {
-            let configured = config
-                .messages
-                .get(message.name())
-                .and_then(|m| m.cycle);
+            let configured = config.messages.get(message.name()).and_then(|m| m.cycle);
             match (configured, message.cycle_time_ms().filter(|p| *p > 0)) {
                 (Some(p), _) => (p, PeriodSource::Config),
                 (None, Some(ms)) => (Duration::from_millis(ms), PeriodSource::Dbc),
@@ -561,7 +576,8 @@ impl Mapping {
                 continue;
             };
             let e2e = e2e_of(config, message)?;
-            if let Some(modulus) = e2e.map(|e| e.counter_modulus()) {
+            // A profile without a counter (Toyota) has no sequence to bound.
+            if let Some(modulus) = e2e.filter(|e| e.has_counter()).map(|e| e.counter_modulus()) {
                 let max_counter_delta = config.estimator.max_counter_delta;
                 if u16::from(max_counter_delta) >= modulus {
                     return Err(MappingError::CounterDelta {
@@ -762,8 +778,47 @@ fn e2e_of(config: &Config, message: &Message) -> Result<Option<E2e>, MappingErro
                 message: message.name().to_owned(),
                 source,
             }),
+        Some(E2eOverride::Profile(p)) => {
+            let name = || message.name().to_owned();
+            let e2e_err = |source| MappingError::E2e {
+                message: name(),
+                source,
+            };
+            let Some(profile) = p.kind.profile(message.id(), &p.params).map_err(|source| {
+                MappingError::E2eParameter {
+                    message: name(),
+                    source,
+                }
+            })?
+            else {
+                return Ok(None);
+            };
+            if p.kind == dbc::ProfileKind::Crc8J1850 && p.checksum.is_none() {
+                // Both names absent (the config checked it): the naming convention.
+                return match message.e2e_by_convention().map_err(e2e_err)? {
+                    Some(e) => Ok(Some(e)),
+                    None => Err(MappingError::E2eNoConvention { message: name() }),
+                };
+            }
+            // opendbc's names when none are given; the counter only if the message has one.
+            let checksum = p.checksum.as_deref().unwrap_or(DEFAULT_CHECKSUM_SIGNAL);
+            let counter = p.counter.as_deref().or_else(|| {
+                message
+                    .signal(DEFAULT_COUNTER_SIGNAL)
+                    .map(|_| DEFAULT_COUNTER_SIGNAL)
+            });
+            message
+                .e2e_profile(profile, counter, checksum)
+                .map(Some)
+                .map_err(e2e_err)
+        }
     }
 }
+
+/// Checksum signal of a `[e2e.NAME]` profile that names none (opendbc's name).
+pub const DEFAULT_CHECKSUM_SIGNAL: &str = "CHECKSUM";
+/// Counter signal of a `[e2e.NAME]` profile that names none, used when the message has it.
+pub const DEFAULT_COUNTER_SIGNAL: &str = "COUNTER";
 
 impl fmt::Display for InputRole {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -773,5 +828,100 @@ impl fmt::Display for InputRole {
             InputRole::LongAccel => f.write_str("longitudinal acceleration"),
             InputRole::BrakeSwitch => f.write_str("brake switch"),
         }
+    }
+}
+
+#[cfg(test)]
+mod e2e_tests {
+    use super::*;
+    use std::path::Path;
+
+    /// One wheel on vehicle.dbc, as the config tests' minimal file.
+    const MINIMAL: &str = r#"
+gains = "gains.toml"
+[vehicle]
+mass_kg = 275.0
+wheel_inertia_kgm2 = 12.891
+wheel_radius_m = 0.25
+[[wheel]]
+name = "FL"
+brake_gain_nm_per_bar = 12.0
+"#;
+
+    fn mapping(e2e: &str) -> Result<Mapping, MappingError> {
+        let text = format!("{MINIMAL}{e2e}");
+        let config = Config::from_toml_str(&text, Path::new("/etc/estimatord/estimatord.toml"))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let db = Database::builtin().unwrap();
+        Mapping::new(&config, &db, &db)
+    }
+
+    fn input_e2e(m: &Mapping, name: &str) -> Option<E2e> {
+        m.inputs
+            .iter()
+            .find(|p| p.message.name() == name)
+            .unwrap_or_else(|| panic!("no input {name}"))
+            .e2e
+    }
+
+    #[test]
+    fn a_profile_replaces_the_convention() {
+        let default = input_e2e(&mapping("").unwrap(), "WheelSpeedsFront").unwrap();
+        assert_eq!(default.profile(), &dbc::Profile::Crc8J1850);
+        // crc8-j1850 without names is the convention itself.
+        let conv = mapping("[e2e.WheelSpeedsFront]\nprofile = \"crc8-j1850\"\n").unwrap();
+        assert_eq!(input_e2e(&conv, "WheelSpeedsFront"), Some(default));
+        // A counterless Toyota checksum: max_counter_delta (2) does not apply to it.
+        let toyota =
+            mapping("[e2e.WheelSpeedsFront]\nprofile = \"toyota\"\nchecksum = \"WSF_Checksum\"\n")
+                .unwrap();
+        let e = input_e2e(&toyota, "WheelSpeedsFront").unwrap();
+        assert_eq!(e.profile(), &dbc::Profile::Toyota);
+        assert!(!e.has_counter());
+        let p2 = mapping(
+            "[e2e.WheelSpeedsFront]\nprofile = \"autosar-p2\"\ncounter = \"WSF_AliveCounter\"\n\
+             checksum = \"WSF_Checksum\"\ndata_id_list = [7,7,7,7,7,7,7,7,7,7,7,7,7,7,7,7]\n",
+        )
+        .unwrap();
+        assert_eq!(
+            input_e2e(&p2, "WheelSpeedsFront").unwrap().profile(),
+            &dbc::Profile::AutosarP2 { data_ids: [7; 16] }
+        );
+        let none = mapping("[e2e.WheelSpeedsFront]\nprofile = \"none\"\n").unwrap();
+        assert_eq!(input_e2e(&none, "WheelSpeedsFront"), None);
+    }
+
+    #[test]
+    fn unfit_signals_and_missing_defaults_are_errors() {
+        // Profile 5 needs a 16-bit checksum.
+        assert!(matches!(
+            mapping(
+                "[e2e.WheelSpeedsFront]\nprofile = \"autosar-p5\"\ndata_id = 1\n\
+                 counter = \"WSF_AliveCounter\"\nchecksum = \"WSF_Checksum\"\n"
+            ),
+            Err(MappingError::E2e {
+                source: dbc::E2eConfigError::ChecksumPlacement { .. },
+                ..
+            })
+        ));
+        // vehicle.dbc has no CHECKSUM signal.
+        assert!(matches!(
+            mapping("[e2e.WheelSpeedsFront]\nprofile = \"toyota\"\n"),
+            Err(MappingError::E2e {
+                source: dbc::E2eConfigError::NoSuchSignal { .. },
+                ..
+            })
+        ));
+        // No COUNTER either, and profile 2 needs one.
+        assert!(matches!(
+            mapping(
+                "[e2e.WheelSpeedsFront]\nprofile = \"autosar-p2\"\nchecksum = \"WSF_Checksum\"\n\
+                 data_id_list = [0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0]\n"
+            ),
+            Err(MappingError::E2e {
+                source: dbc::E2eConfigError::CounterRequired { .. },
+                ..
+            })
+        ));
     }
 }

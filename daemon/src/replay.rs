@@ -18,7 +18,7 @@ use std::io::{ErrorKind, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use canbus::candump::parse_line_frame;
+use canbus::candump::parse_line;
 use canbus::transport::{BusError, MAX_LOG_LINE};
 use canbus::{CandumpError, LineFormatter};
 
@@ -38,8 +38,10 @@ const WRITE_CHUNK: usize = 128 * 1024;
 pub struct ReplayOptions {
     /// Skip and count malformed lines instead of failing on the first one.
     pub skip_malformed: bool,
-    /// Interface name written on output lines.
-    pub interface: String,
+    /// Read only the lines of these interfaces (empty: every line).
+    pub interfaces: Vec<String>,
+    /// Interface name written on output lines; `None`: the input line's.
+    pub output_interface: Option<String>,
     /// How the counters summary is logged.
     pub log_format: LogFormat,
 }
@@ -75,7 +77,7 @@ pub fn replay_log(
 ) -> Result<RunReport, RunError> {
     let mut pipeline = setup.pipeline();
     let mut lines = Lines::new(input, stop);
-    let mut formatter = LineFormatter::new(&options.interface);
+    let mut formatter = LineFormatter::new(options.output_interface.as_deref().unwrap_or("vcan0"));
     // Room for a full chunk plus the output set of the frame that crossed it.
     let mut out: Vec<u8> = Vec::with_capacity(WRITE_CHUNK + 4096);
     let mut stats = RunStats::default();
@@ -85,7 +87,7 @@ pub fn replay_log(
 
     let ended: Result<(), RunError> = loop {
         let parsed = match lines.next() {
-            Ok(Next::Line(line)) => parse_line_frame(line),
+            Ok(Next::Line(line)) => parse_line(line),
             Ok(Next::TooLong) => Err(CandumpError::LineTooLong { max: MAX_LOG_LINE }),
             Ok(Next::End) => {
                 input_ended = true;
@@ -100,7 +102,19 @@ pub fn replay_log(
             }
         };
         match parsed {
-            Ok((ts, frame)) => {
+            Ok(record)
+                if !options.interfaces.is_empty()
+                    && !options.interfaces.iter().any(|i| i == record.interface) =>
+            {
+                stats.other_interface += 1;
+            }
+            Ok(record) => {
+                // Outputs carry the input's interface unless one was given; the formatter
+                // is made again only when the interface changes (rarely: a two-bus log).
+                if options.output_interface.is_none() && formatter.interface() != record.interface {
+                    formatter = LineFormatter::new(record.interface);
+                }
+                let (ts, frame) = (record.timestamp, record.frame);
                 let sent = &mut stats.frames_sent;
                 pipeline.on_frame(ts, &frame, &mut |f| {
                     formatter.format(&mut out, ts, &f);
@@ -340,11 +354,13 @@ fn run_job(
     stop: &AtomicBool,
 ) -> Result<RunReport, CliError> {
     // Checked before the output is created, so a bad name truncates nothing.
-    canbus::validate_interface(&options.interface).map_err(|e| CliError::Open {
-        what: "output log",
-        spec: job.output.display().to_string(),
-        source: BusError::InvalidInterface(e),
-    })?;
+    if let Some(name) = &options.output_interface {
+        canbus::validate_interface(name).map_err(|e| CliError::Open {
+            what: "output log",
+            spec: job.output.display().to_string(),
+            source: BusError::InvalidInterface(e),
+        })?;
+    }
     let input = open_input(&job.input)?;
     let output = create_output(&job.output)?;
     let report = replay_log(setup, input, output, options, stop)?;

@@ -97,6 +97,8 @@ impl RunOptions {
 pub struct RunStats {
     /// Frames written to the sink.
     pub frames_sent: u64,
+    /// Log lines skipped because their interface is not one of `interfaces`.
+    pub other_interface: u64,
     /// Malformed log lines skipped.
     pub malformed_lines: u64,
     /// Receives that failed with a retryable error.
@@ -310,7 +312,7 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
     format!(
         "frames in={} out={} sent={} accepted={} ignored={} rejected={} ({reasons}) \
          counter_lost={} error_frames={} bus_off={} timeouts wheel={} pressure={} accel={} \
-         switch={} resumes={} malformed_lines={} time_backwards={} rx_failures={} rx_dropped={} \
+         switch={} resumes={} malformed_lines={} other_interface={} time_backwards={} rx_failures={} rx_dropped={} \
          tx_failures={} tx_dropped={} clamped={} resets={} sensor_isolations={}",
         c.frames_in,
         c.frames_out,
@@ -327,6 +329,7 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
         c.brake_switch_timeouts,
         c.wheel_resumes,
         s.malformed_lines,
+        s.other_interface,
         c.time_backwards,
         s.rx_failures,
         s.rx_dropped,
@@ -368,6 +371,7 @@ pub fn log_summary(format: LogFormat, c: &Counters, s: &RunStats) {
                 timeouts_switch = c.brake_switch_timeouts,
                 resumes = c.wheel_resumes,
                 malformed_lines = s.malformed_lines,
+                other_interface = s.other_interface,
                 time_backwards = c.time_backwards,
                 rx_failures = s.rx_failures,
                 rx_dropped = s.rx_dropped,
@@ -428,8 +432,8 @@ where
     // Each item carries the source's drop count as of that receive.
     let frames = futures::stream::unfold(source, |mut s| async move {
         let r = s.recv().await;
-        let dropped = s.rx_dropped();
-        Some(((r, dropped), s))
+        let counts = (s.rx_dropped(), s.other_interface());
+        Some(((r, counts), s))
     });
     tokio::pin!(frames);
     tokio::pin!(shutdown);
@@ -485,8 +489,9 @@ where
                     None => break,
                 },
             };
-            let item = item.map(|(r, dropped)| {
+            let item = item.map(|(r, (dropped, other_interface))| {
                 shell.rx_dropped(dropped);
+                shell.stats.other_interface = other_interface;
                 r
             });
             match item {

@@ -287,13 +287,7 @@ impl Setup {
                         InputRole::BrakeSwitch => "brake switch".into(),
                     };
                     let unit = f.signal.unit();
-                    let range = if f.signal.range_derived() {
-                        format!(
-                            "; DBC range is the raw range, read as physical [{}|{}]",
-                            f.signal.min(),
-                            f.signal.max()
-                        )
-                    } else if c.signals.contains_key(f.signal.name()) {
+                    let range = if c.signals.contains_key(f.signal.name()) {
                         if f.signal.has_range() {
                             format!(
                                 "; range [{}|{}] from [signal.{}]",
@@ -304,6 +298,12 @@ impl Setup {
                         } else {
                             format!("; no range check ([signal.{}])", f.signal.name())
                         }
+                    } else if f.signal.range_derived() {
+                        format!(
+                            "; DBC range is the raw range, read as physical [{}|{}]",
+                            f.signal.min(),
+                            f.signal.max()
+                        )
                     } else {
                         String::new()
                     };
@@ -322,10 +322,11 @@ impl Setup {
                 p.message.name(),
                 p.message.size(),
                 fields.join(", "),
-                if p.e2e.is_some() {
-                    "counter+checksum"
-                } else {
-                    "NONE (frames are not checked)"
+                match &p.e2e {
+                    Some(e) if e.has_counter() =>
+                        format!("{} counter+checksum", e.profile().kind()),
+                    Some(e) => format!("{} checksum, no counter", e.profile().kind()),
+                    None => "NONE (frames are not checked)".to_owned(),
                 },
                 p.period.0.as_millis(),
                 match p.period.1 {
@@ -420,7 +421,8 @@ impl Setup {
                 } else {
                     dbc_unit
                 };
-                if known.contains(&canonical) && canonical != configured {
+                // "raw" takes the DBC's value as it is, whatever its unit.
+                if known.contains(&canonical) && canonical != configured && configured != "raw" {
                     warnings.push(format!(
                         "signal {} has DBC unit {dbc_unit:?} but the config says {configured:?}",
                         f.signal.name()

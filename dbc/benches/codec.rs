@@ -5,7 +5,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dbc::{CounterTracker, Database, Message};
+use dbc::{CounterTracker, Database, E2e, Message, P1DataIdMode, Profile};
 
 /// Decodes one input frame the way the daemon does; returns the sum so nothing is elided.
 fn decode_frame(db: &Database, tracker: &mut CounterTracker, id: u32, data: &[u8]) -> f64 {
@@ -63,6 +63,59 @@ fn bench(c: &mut Criterion) {
     };
     c.bench_function("e2e_check_0x1A0", |b| {
         b.iter(|| in_msg.check(black_box(&input)));
+    });
+    // The other profiles on the same frame and layout (vehicle.dbc's counter and checksum).
+    let layouts = (
+        in_msg.signal("WSF_AliveCounter"),
+        in_msg.signal("WSF_Checksum"),
+    );
+    let (Some(counter), Some(checksum)) = layouts else {
+        panic!("WheelSpeedsFront E2E signals missing");
+    };
+    let profiles = [
+        ("toyota", Profile::Toyota),
+        (
+            "vw_mqb",
+            Profile::VwMqb {
+                data_ids: Some([0x5A; 16]),
+            },
+        ),
+        (
+            "autosar_p1",
+            Profile::AutosarP1 {
+                data_id: 0x123,
+                mode: P1DataIdMode::Both,
+            },
+        ),
+    ];
+    for (name, profile) in profiles {
+        let Ok(e) = E2e::with_profile(profile, Some(counter), checksum) else {
+            panic!("{name} fits WheelSpeedsFront");
+        };
+        let mut data = input;
+        let _ = e.protect(0x1A0, &mut data, 5);
+        c.bench_function(&format!("e2e_check_{name}"), |b| {
+            b.iter(|| e.check(black_box(0x1A0), black_box(&data)));
+        });
+    }
+    // A nibble-wise profile (Honda) on a Honda-style 4-bit checksum and 2-bit counter.
+    let honda = Database::parse(
+        "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: X\n\nBO_ 464 WHEEL_SPEEDS: 8 X\n \
+         SG_ CHECKSUM : 59|4@0+ (1,0) [0|15] \"\" X\n SG_ COUNTER : 61|2@0+ (1,0) [0|3] \"\" X\n",
+    );
+    let Ok(honda) = honda else {
+        panic!("Honda test DBC must parse");
+    };
+    let Some(hm) = honda.message(464) else {
+        panic!("WHEEL_SPEEDS missing");
+    };
+    let Ok(he) = hm.e2e_profile(Profile::Honda, Some("COUNTER"), "CHECKSUM") else {
+        panic!("Honda profile fits");
+    };
+    // 1D0#01C403F807080F7A: a real 2019 Civic Type R frame (see dbc/tests/e2e_profiles.rs).
+    let honda_frame = [0x01, 0xC4, 0x03, 0xF8, 0x07, 0x08, 0x0F, 0x7A];
+    c.bench_function("e2e_check_honda", |b| {
+        b.iter(|| he.check(black_box(464), black_box(&honda_frame)));
     });
     c.bench_function("decode_plus_encode", |b| {
         b.iter(|| {

@@ -74,10 +74,14 @@ pub enum DlcError {
 pub enum E2eError {
     #[error("frame carries {found} data bytes, E2E needs {needed}")]
     ShortData { needed: usize, found: usize },
+    /// Up to 16 bits wide (AUTOSAR profile 5, Hyundai CAN-FD); 8 or 4 for the others.
     #[error("bad checksum: expected {expected:#04x}, found {found:#04x}")]
-    BadChecksum { expected: u8, found: u8 },
+    BadChecksum { expected: u16, found: u16 },
     #[error("message has no alive counter / checksum configured")]
     NotProtected,
+    /// More than CAN FD's 64 data bytes.
+    #[error("frame carries {found} data bytes, more than CAN FD's 64")]
+    TooLong { found: usize },
 }
 
 /// The signals named for E2E protection cannot serve as counter and checksum.
@@ -91,4 +95,21 @@ pub enum E2eConfigError {
     CounterWidth { signal: String, bits: u8 },
     #[error("alive counter {counter} overlaps checksum byte {checksum}")]
     Overlap { counter: String, checksum: String },
+    #[error("checksum signal {signal} does not fit profile {profile}: {reason}")]
+    ChecksumPlacement {
+        signal: String,
+        profile: &'static str,
+        reason: String,
+    },
+    #[error(
+        "alive counter signal {signal} must be {expected} bits wide for profile {profile}, is {bits}"
+    )]
+    ProfileCounterWidth {
+        signal: String,
+        profile: &'static str,
+        bits: u8,
+        expected: u8,
+    },
+    #[error("profile {profile} needs an alive counter signal")]
+    CounterRequired { profile: &'static str },
 }

@@ -2,9 +2,12 @@
 //! vehicle's own DBC). The DBC text is parsed once with `can-dbc`; every signal then gets a
 //! plain decoder/encoder (bit position, Intel or Motorola order, sign, factor, offset,
 //! min/max, "signal not available" value) that works on `&[u8]` without allocating.
-//! Messages carry end-to-end protection: a CRC-8 checksum over id and payload plus an alive
-//! counter, checked on inputs with [`CounterTracker`] and written on outputs with
-//! [`E2e::protect`]. The daemon and the simulator both use this crate, by signal name.
+//! Messages carry end-to-end protection: a checksum over id and payload, most often with an
+//! alive counter, checked on inputs with [`CounterTracker`] and written on outputs with
+//! [`E2e::protect`]. The checksum is one of several [`Profile`]s: estimatord's own CRC-8
+//! (the default), AUTOSAR E2E profiles 1, 2 and 5, and the brand checksums opendbc knows for
+//! Toyota, Honda, Volkswagen MQB, Hyundai/Kia and Subaru (the `e2e` module's table lists
+//! them). The daemon and the simulator both use this crate, by signal name.
 //!
 //! Conventions the codec applies to any DBC:
 //! - **Ids**: [`Message::id`] is `can-dbc`'s raw id, so extended ids carry bit 31 (like
@@ -20,8 +23,10 @@
 //!   opendbc writes `[0|65535]` for a scaled, offset 16-bit value) is taken as the physical
 //!   range of the field ([`Signal::range_derived`] says so).
 //! - **E2E**: found per message from a `<PFX>_AliveCounter` / `<PFX>_Checksum` pair, or set
-//!   from explicit names with [`Message::e2e_with`]. The checksum is CRC-8/SAE-J1850 over the
-//!   id's low and high byte and every data byte but the checksum's own. The alive counter
+//!   from explicit names with [`Message::e2e_with`] (today's scheme) or
+//!   [`Message::e2e_profile`] (any [`Profile`]). The convention's checksum is
+//!   CRC-8/SAE-J1850 over the id's low and high byte and every data byte but the checksum's
+//!   own ([`Profile::Crc8J1850`]). The alive counter
 //!   is checked against a maximum delta ([`CounterTracker::with_max_delta`], AUTOSAR's
 //!   `MaxDeltaCounter`): a counter up to that far ahead is accepted as
 //!   [`CounterStatus::Lost`], further is [`CounterStatus::Skipped`]; the default is strict (1).
@@ -54,7 +59,10 @@ use can_dbc::{
     SignalExtendedValueType, ValueType,
 };
 
-pub use crate::e2e::{CounterStatus, CounterTracker, E2e};
+pub use crate::e2e::{
+    CounterStatus, CounterTracker, E2e, MissingParameter, P1DataIdMode, Profile, ProfileKind,
+    ProfileParams, UnknownName, vw_mqb_data_ids,
+};
 pub use crate::error::{DbcError, DecodeError, DlcError, E2eConfigError, E2eError, EncodeError};
 pub use crate::message::{ALIVE_COUNTER_SUFFIX, CHECKSUM_SUFFIX, Message};
 pub use crate::signal::{BitLayout, ByteOrder, LayoutError, Multiplex, Signal, ValueKind};
@@ -81,7 +89,10 @@ pub struct SignalRef {
 pub enum LookupError {
     #[error("no signal named {0} in the DBC")]
     NotFound(String),
-    #[error("signal name {name} is used by several messages ({message_ids:x?})")]
+    #[error(
+        "signal name {name} is used by several messages ({message_ids:x?}); name one as \
+         MESSAGE.{name}"
+    )]
     Ambiguous { name: String, message_ids: Vec<u32> },
 }
 
@@ -166,9 +177,24 @@ impl Database {
     }
 
     /// The one signal with this name, or why there is not exactly one.
+    ///
+    /// A name no signal has that reads `MESSAGE.SIGNAL` names signal `SIGNAL` of message
+    /// `MESSAGE`: the way to pick one of several signals of the same name (opendbc's DBCs
+    /// have `BRAKE_PRESSED` or `WHEEL_SPEED_FL` in several messages). DBC names are C
+    /// identifiers, so no plain name contains a dot.
     pub fn lookup_signal(&self, name: &str) -> Result<SignalRef, LookupError> {
         let mut refs = self.find_signals(name);
         let Some(first) = refs.next() else {
+            if let Some((message, signal)) = name.split_once('.') {
+                if let Some(m) = self.message_by_name(message) {
+                    if let Some(index) = m.signal_index(signal) {
+                        return Ok(SignalRef {
+                            message_id: m.id,
+                            index,
+                        });
+                    }
+                }
+            }
             return Err(LookupError::NotFound(name.to_owned()));
         };
         let rest: Vec<u32> = refs.map(|r| r.message_id).collect();

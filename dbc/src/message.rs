@@ -1,6 +1,6 @@
 //! One CAN message: its signals, DLC, cycle time and E2E protection.
 
-use crate::e2e::E2e;
+use crate::e2e::{E2e, Profile};
 use crate::error::{DecodeError, DlcError, E2eConfigError, E2eError};
 use crate::signal::{Multiplex, Signal};
 
@@ -111,6 +111,25 @@ impl Message {
                 })
         };
         E2e::new(find(counter_name)?, find(checksum_name)?)
+    }
+
+    /// E2E protection by `profile` from explicitly named signals; `counter_name` may be
+    /// `None` where the profile has no counter (Toyota).
+    pub fn e2e_profile(
+        &self,
+        profile: Profile,
+        counter_name: Option<&str>,
+        checksum_name: &str,
+    ) -> Result<E2e, E2eConfigError> {
+        let find = |name: &str| {
+            self.signal(name)
+                .ok_or_else(|| E2eConfigError::NoSuchSignal {
+                    message: self.name.clone(),
+                    signal: name.to_owned(),
+                })
+        };
+        let counter = counter_name.map(find).transpose()?;
+        E2e::with_profile(profile, counter, find(checksum_name)?)
     }
 
     /// E2E protection by the naming convention: exactly one `<PFX>_AliveCounter` with a

@@ -320,21 +320,24 @@ impl Signal {
         }
     }
 
-    /// Whether the DBC's `[min|max]` is just the raw range of the field's width (unsigned or
-    /// signed) while factor and offset make the physical range different: opendbc writes
-    /// `[0|65535]` for a 16-bit acceleration with factor 0.03589 and offset −18.375, whose
-    /// physical values run from −18.375 to 2333.6. Read as physical, that range would reject
-    /// every negative acceleration.
+    /// Whether the DBC's `[min|max]` is just a raw integer range — unsigned `[0|2^k−1]` or
+    /// signed `[−2^(k−1)|2^(k−1)−1]` for the field's width or wider — while factor and offset
+    /// make the physical range different. opendbc writes `[0|65535]` for a 10-bit
+    /// acceleration with factor 0.03589 and offset −18.375, whose physical values run from
+    /// −18.375 to 18.34: read as physical, that range would reject every negative value.
     pub fn range_is_raw(&self) -> bool {
-        if self.width_range().is_none() {
+        if self.width_range().is_none() || !self.has_range() {
             return false;
         }
-        let bits = i32::from(self.layout.len);
-        let scaled = self.factor != 1.0 || self.offset != 0.0;
-        let unsigned = (0.0, 2f64.powi(bits) - 1.0);
-        let signed = (-(2f64.powi(bits - 1)), 2f64.powi(bits - 1) - 1.0);
+        if self.factor == 1.0 && self.offset == 0.0 {
+            return false;
+        }
         let declared = (self.min, self.max);
-        scaled && self.has_range() && (declared == unsigned || declared == signed)
+        (i32::from(self.layout.len)..=64).any(|k| {
+            let unsigned = (0.0, 2f64.powi(k) - 1.0);
+            let signed = (-(2f64.powi(k - 1)), 2f64.powi(k - 1) - 1.0);
+            declared == unsigned || declared == signed
+        })
     }
 
     /// Replaces a raw `[min|max]` (see [`Signal::range_is_raw`]) by the physical range of the

@@ -26,6 +26,9 @@ pub struct LogSource<R> {
     skip_malformed: bool,
     malformed: u64,
     last_malformed: Option<(u64, CandumpError)>,
+    /// Read only lines of these interfaces (empty: all).
+    interfaces: Vec<String>,
+    other_interface: u64,
 }
 
 // By hand, so boxed readers/writers (which are not Debug) still print.
@@ -57,7 +60,22 @@ impl<R: AsyncBufRead + Unpin> LogSource<R> {
             skip_malformed: false,
             malformed: 0,
             last_malformed: None,
+            interfaces: Vec::new(),
+            other_interface: 0,
         }
+    }
+
+    /// Reads only the lines whose interface column is one of `interfaces` (empty: every
+    /// line); the others are skipped and counted ([`Self::other_interface_lines`]). A logger
+    /// that recorded two buses in one file would otherwise mix them.
+    pub fn only_interfaces(mut self, interfaces: Vec<String>) -> Self {
+        self.interfaces = interfaces;
+        self
+    }
+
+    /// Well-formed lines skipped for their interface so far.
+    pub fn other_interface_lines(&self) -> u64 {
+        self.other_interface
     }
 
     /// Skip and count malformed lines instead of failing on them.
@@ -111,6 +129,13 @@ impl<R: AsyncBufRead + Unpin> LogSource<R> {
                 None => return Ok(None),
                 Some(Err(too_long)) => too_long,
                 Some(Ok(())) => match parse_line(&self.line) {
+                    Ok(rec)
+                        if !self.interfaces.is_empty()
+                            && !self.interfaces.iter().any(|i| i == rec.interface) =>
+                    {
+                        self.other_interface += 1;
+                        continue;
+                    }
                     Ok(rec) => {
                         let start = (rec.interface.as_ptr() as usize)
                             .saturating_sub(self.line.as_ptr() as usize);
@@ -185,6 +210,10 @@ impl<R: AsyncBufRead + Unpin + Send> FrameSource for LogSource<R> {
             .next_parsed()
             .await?
             .map(|(timestamp, frame, _)| Received { timestamp, frame }))
+    }
+
+    fn other_interface(&self) -> u64 {
+        self.other_interface
     }
 }
 
@@ -262,6 +291,24 @@ mod tests {
                        (1718031234.587890) vcan0 1A0#0Z\n\
                        garbage\n\
                        (1718031234.597890) vcan0 00000123#R";
+
+    #[tokio::test]
+    async fn lines_of_other_interfaces_are_skipped_and_counted() {
+        let log = "(1.000000) can0 1A0#01\n(1.001000) can1 1A0#02\n(1.002000) can0 1A0#03\n";
+        let mut src = LogSource::new(log.as_bytes()).only_interfaces(vec!["can0".into()]);
+        let got: Vec<u8> = drain(&mut src)
+            .await
+            .unwrap()
+            .iter()
+            .map(|r| r.frame.data()[0])
+            .collect();
+        assert_eq!(got, [1, 3]);
+        assert_eq!(src.other_interface_lines(), 1);
+        // No filter: every line.
+        let mut src = LogSource::new(log.as_bytes());
+        assert_eq!(drain(&mut src).await.unwrap().len(), 3);
+        assert_eq!(src.other_interface_lines(), 0);
+    }
 
     #[tokio::test]
     async fn strict_mode_names_the_line() {

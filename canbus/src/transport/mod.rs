@@ -50,6 +50,12 @@ pub trait FrameSource {
     fn rx_dropped(&self) -> u64 {
         0
     }
+
+    /// Well-formed log lines skipped because their interface column was not one the source
+    /// was told to read; 0 for a bus.
+    fn other_interface(&self) -> u64 {
+        0
+    }
 }
 
 /// Something frames go into.

@@ -24,6 +24,8 @@ pub struct SourceOptions {
     pub receive_error_frames: bool,
     /// Logs: skip and count malformed lines instead of failing.
     pub skip_malformed: bool,
+    /// Logs: read only lines of these interfaces (empty: all).
+    pub interfaces: Vec<String>,
 }
 
 impl Default for SourceOptions {
@@ -33,6 +35,7 @@ impl Default for SourceOptions {
             filter: None,
             receive_error_frames: true,
             skip_malformed: false,
+            interfaces: Vec::new(),
         }
     }
 }
@@ -115,7 +118,9 @@ pub async fn open_source(spec: &BusSpec, options: &SourceOptions) -> Result<BusS
                 }
             };
             Ok(BusSource::Log(
-                LogSource::new(reader).skip_malformed(options.skip_malformed),
+                LogSource::new(reader)
+                    .skip_malformed(options.skip_malformed)
+                    .only_interfaces(options.interfaces.clone()),
             ))
         }
     }
@@ -172,6 +177,13 @@ impl FrameSource for BusSource {
         match self {
             Self::Can(bus) => bus.rx_dropped(),
             Self::Log(_) => 0,
+        }
+    }
+
+    fn other_interface(&self) -> u64 {
+        match self {
+            Self::Can(_) => 0,
+            Self::Log(log) => log.other_interface_lines(),
         }
     }
 }

@@ -100,4 +100,3 @@ impl Counters {
         self.rejected.get(reason.index()).copied().unwrap_or(0)
     }
 }
-

@@ -57,8 +57,7 @@ impl Input {
             }
         }
         let mut first_bad = None;
-        for ((i, (signal, _, to_si)), slot) in
-            self.fields.iter().enumerate().zip(values.iter_mut())
+        for ((i, (signal, _, to_si)), slot) in self.fields.iter().enumerate().zip(values.iter_mut())
         {
             let value = signal.decode(data).map(|raw| raw * to_si).and_then(|v| {
                 if v.is_finite() {
@@ -127,4 +126,3 @@ impl Rejection {
         }
     }
 }
-

@@ -4,8 +4,14 @@
 //! frame to a callback; [`Pipeline::on_tick`] advances time without a frame (timeouts). All
 //! time comes from the caller, so replaying a log is deterministic and tests drive time
 //! directly; the pipeline keeps it monotonic (a frame stamped before its predecessor is
-//! counted and processed at the last good time, see [`Pipeline::on_frame`]). Nothing on the per-frame path allocates or formats a string (rejections are
-//! logged at most once per second per reason, and only then formatted).
+//! counted and processed at the last good time, see [`Pipeline::on_frame`]). Nothing on the
+//! per-frame path allocates or formats a string: rejections, timeouts and resumes are logged
+//! at most once per second per kind (with the count held back and the frame's time), and
+//! only then formatted.
+//!
+//! The parts: `input` checks and decodes an input frame, `output` encodes an output frame,
+//! `freshness` is the one record of when each input was last heard from (validity is derived
+//! from it), `time` the monotonic clock and the log throttles, `counters` what is counted.
 //!
 //! Per frame:
 //! 1. Unknown ids and remote frames are ignored; error frames are counted.
@@ -20,9 +26,14 @@
 //!    does not is rejected on its own, and the frame's other signals are still used, so a
 //!    failed sensor does not take its axle partner down. Either way the frame counts as
 //!    rejected, once per reason, and is logged rate-limited.
-//! 3. An accepted pressure or acceleration frame updates the held input. An accepted wheel
-//!    speed frame steps that wheel's estimators with dt from the frame timestamps, the
-//!    latest brake pressure (T_b = K_b·P_b) and the latest acceleration while fresh.
+//! 3. An accepted pressure, brake switch or acceleration frame updates the held input. An
+//!    accepted wheel speed frame steps that wheel's estimators with dt from the frame
+//!    timestamps, the latest brake pressure (T_b = K_b·P_b) and the latest acceleration while
+//!    fresh, and tells the vehicle-level filter whether the wheel is braked: yes if its
+//!    pressure or the switch says so, unknown if either has not been heard from within its
+//!    timeout plus `pressure_hold_ms` (a held value is flagged but still believed), else no.
+//!    Without a pressure the torque-based per-wheel observers are not available (their
+//!    outputs are SNA); the vehicle-level filter needs no torque.
 //! 4. Every wheel speed frame, accepted or not, produces one output set stamped with its
 //!    timestamp: the fused speed, the corner speeds of the wheels it carries, the slips,
 //!    the status and (if enabled) the comparison speeds.
@@ -72,7 +83,7 @@ pub use counters::{Counters, RejectReason};
 use freshness::{Expiry, Freshness};
 use input::{Input, Rejection, RejectionDetail};
 use output::{Output, field_encoders};
-use time::{MonotonicClock, RateLimiter, Throttle, TimingEvent, TimingLog};
+use time::{LogTime, MonotonicClock, RateLimiter, Throttle, TimingEvent, TimingLog};
 
 /// The comparison estimators, in `ComparisonSpeeds` order.
 pub const COMPARISON_KINDS: [EstimatorKind; 3] = [
@@ -80,6 +91,17 @@ pub const COMPARISON_KINDS: [EstimatorKind; 3] = [
     EstimatorKind::Nonlinear,
     EstimatorKind::Ekf,
 ];
+
+/// A wheel frame finding the filter more than this many acceleration periods behind it
+/// brings the filter up to its time (see [`Pipeline::on_frame`]): one late sample is jitter,
+/// more is a gap.
+const ACCEL_LAG_PERIODS: f64 = 1.5;
+
+/// After a wheel's brake input went silent past its hold, `VehicleSpeedValid` stays 0 for
+/// this long, µs: the fusion treats the wheel as possibly braked meanwhile, and fits a held
+/// slip on it that is only dropped once the wheel has been seen free for its settling time
+/// (0.2 s) and a margin.
+const BRAKE_UNKNOWN_INVALID_US: u64 = 500_000;
 
 /// Most mapped signals in one input message (4 speeds + 4 pressures + 1 acceleration fit).
 pub(crate) const MAX_INPUT_FIELDS: usize = 16;
@@ -152,12 +174,19 @@ pub struct Pipeline {
     timeout_triggers: Vec<usize>,
     wheels: Vec<Wheel>,
     accel_timeout_us: Option<u64>,
+    /// The acceleration message's period, µs.
+    accel_period_us: u64,
     accel_mps2: Option<f64>,
     accel: Freshness,
     /// The brake switch, if mapped.
     switch: Option<BrakeSwitch>,
     /// How long a timed-out brake input is still believed (flagged), µs.
     brake_hold_us: u64,
+    /// A wheel's brake state has been known (so an unknown one now means an input went
+    /// silent, not that the daemon has just started).
+    brake_was_known: bool,
+    /// `VehicleSpeedValid` is 0 until then: a brake input went silent past its hold.
+    brake_unknown_until_us: u64,
     fusion: Fusion,
     /// The vehicle-level filter behind `VehicleSpeed` with `fusion = "kalman"`.
     speed_fusion: SpeedFusion,
@@ -301,6 +330,10 @@ impl Pipeline {
             timeout_triggers: mapping.timeout_triggers.clone(),
             wheels,
             accel_timeout_us: mapping.accel.map(|(_, t)| micros(t)),
+            accel_period_us: mapping
+                .accel
+                .and_then(|(id, _)| mapping.inputs.iter().find(|p| p.message.id() == id))
+                .map_or(u64::MAX, |p| micros(p.period.0)),
             accel_mps2: None,
             accel: Freshness::default(),
             switch: mapping.brake_switch.map(|(_, timeout)| BrakeSwitch {
@@ -309,6 +342,8 @@ impl Pipeline {
                 fresh: Freshness::default(),
             }),
             brake_hold_us: micros(config.estimator.brake_hold),
+            brake_was_known: false,
+            brake_unknown_until_us: 0,
             fusion: config.estimator.fusion,
             // `Config` checked these settings when it was loaded.
             speed_fusion: SpeedFusion::new(config.fusion_settings()),
@@ -379,18 +414,19 @@ impl Pipeline {
                     self.speed_fusion.estimate()
                 };
                 let v = e.speed_mps;
-                (e.initialised && self.wheels.iter().any(|w| w.speed.is_fresh()) && v.is_finite()).then(|| {
-                    VehicleSpeedEstimate {
-                        speed_mps: v.max(0.0),
-                        // A σ that is not a number is not known to be small.
-                        stddev_mps: Some(if e.speed_std_mps.is_nan() {
-                            f64::INFINITY
-                        } else {
-                            e.speed_std_mps.max(0.0)
-                        }),
-                        valid: e.valid,
-                    }
-                })
+                (e.initialised && self.wheels.iter().any(|w| w.speed.is_fresh()) && v.is_finite())
+                    .then(|| {
+                        VehicleSpeedEstimate {
+                            speed_mps: v.max(0.0),
+                            // A σ that is not a number is not known to be small.
+                            stddev_mps: Some(if e.speed_std_mps.is_nan() {
+                                f64::INFINITY
+                            } else {
+                                e.speed_std_mps.max(0.0)
+                            }),
+                            valid: e.valid,
+                        }
+                    })
             }
             Fusion::Median | Fusion::Mean => {
                 self.fused(|e| e.speed_mps)
@@ -407,9 +443,31 @@ impl Pipeline {
     /// extrapolation is not free, and every frame of one input must carry the same value).
     fn refresh_vehicle_speed(&mut self) {
         self.sent_speed = self.vehicle_speed();
+        if self.clock_us < self.brake_unknown_until_us {
+            if let Some(v) = &mut self.sent_speed {
+                v.valid = false;
+            }
+        }
     }
 
     /// Propagates the Kalman filter to `now_us` with the held acceleration.
+    /// The filter stands more than `ACCEL_LAG_PERIODS` acceleration periods behind `now_us`.
+    fn fusion_lags(&self, now_us: u64) -> bool {
+        self.fusion_us.is_some_and(|t| {
+            now_us.saturating_sub(t) as f64 > ACCEL_LAG_PERIODS * self.accel_period_us as f64
+        })
+    }
+
+    /// Propagates the filter to `now_us` without an acceleration sample (the last is held).
+    fn bridge_fusion(&mut self, now_us: u64) {
+        let dt_s = match self.fusion_us {
+            Some(t) if now_us > t => (now_us - t) as f64 * 1e-6,
+            _ => 0.0,
+        };
+        self.fusion_us = Some(now_us.max(self.fusion_us.unwrap_or(0)));
+        self.speed_fusion.predict(dt_s, None);
+    }
+
     fn advance_fusion(&mut self, now_us: u64) {
         let dt_s = match self.fusion_us {
             Some(t) if now_us > t => (now_us - t) as f64 * 1e-6,
@@ -464,7 +522,7 @@ impl Pipeline {
             self.counters.error_frames += 1;
             if frame.error_class().is_some_and(|c| c.is_bus_off()) {
                 self.counters.bus_off += 1;
-                tracing::warn!("CAN controller reports bus-off");
+                tracing::warn!(log_time = %LogTime(now_us), "CAN controller reports bus-off");
             }
             self.emit_timeout_set(stale, out);
             return;
@@ -526,6 +584,7 @@ impl Pipeline {
         self.counters.time_backwards += 1;
         if let Some(suppressed) = self.time_backwards_log.allow(now_us) {
             tracing::warn!(
+                log_time = %LogTime(now_us),
                 back_us,
                 suppressed,
                 "input time went backwards by {back_us} µs; frame processed at the last good time"
@@ -548,16 +607,16 @@ impl Pipeline {
     fn check_timeouts(&mut self, now_us: u64) -> bool {
         let start = self.start_us.unwrap_or(now_us);
         let mut wheel_lost = false;
-        for (index, w) in self.wheels.iter_mut().enumerate() {
+        for w in &mut self.wheels {
             let was_valid = w.speed.is_fresh();
             if w.speed.expire(now_us, start, w.speed_timeout_us) != Expiry::Unchanged {
-                // The fusion forgets the wheel too: on resume it must settle again.
-                self.speed_fusion.forget_wheel(index);
+                // The fusion forgets the wheel only if it stays away longer than a short gap
+                // (see `apply_input`): a logger's dropped burst must not make every wheel
+                // settle again from scratch.
                 self.counters.wheel_timeouts += 1;
-                if let Some(suppressed) =
-                    self.timing_log.allow(TimingEvent::WheelTimeout, now_us)
-                {
+                if let Some(suppressed) = self.timing_log.allow(TimingEvent::WheelTimeout, now_us) {
                     tracing::warn!(
+                        log_time = %LogTime(now_us),
                         wheel = w.name.as_str(),
                         suppressed,
                         "wheel speed timed out; wheel invalid"
@@ -573,6 +632,7 @@ impl Pipeline {
                     self.timing_log.allow(TimingEvent::PressureTimeout, now_us)
                 {
                     tracing::warn!(
+                        log_time = %LogTime(now_us),
                         wheel = w.name.as_str(),
                         suppressed,
                         hold_ms = self.brake_hold_us / 1000,
@@ -585,20 +645,18 @@ impl Pipeline {
             if self.accel.expire(now_us, start, timeout_us) != Expiry::Unchanged {
                 self.accel_mps2 = None;
                 self.counters.accel_timeouts += 1;
-                if let Some(suppressed) =
-                    self.timing_log.allow(TimingEvent::AccelTimeout, now_us)
-                {
-                    tracing::warn!(suppressed, "longitudinal acceleration timed out");
+                if let Some(suppressed) = self.timing_log.allow(TimingEvent::AccelTimeout, now_us) {
+                    tracing::warn!(log_time = %LogTime(now_us), suppressed, "longitudinal acceleration timed out");
                 }
             }
         }
         if let Some(sw) = &mut self.switch {
             if sw.fresh.expire(now_us, start, sw.timeout_us) != Expiry::Unchanged {
                 self.counters.brake_switch_timeouts += 1;
-                if let Some(suppressed) =
-                    self.timing_log.allow(TimingEvent::SwitchTimeout, now_us)
+                if let Some(suppressed) = self.timing_log.allow(TimingEvent::SwitchTimeout, now_us)
                 {
                     tracing::warn!(
+                        log_time = %LogTime(now_us),
                         suppressed,
                         hold_ms = self.brake_hold_us / 1000,
                         "brake switch timed out; last value held, then brake unknown"
@@ -642,6 +700,7 @@ impl Pipeline {
             // allocates nothing, even for the line it logs.
             let detail = RejectionDetail { rejection, field };
             tracing::warn!(
+                log_time = %LogTime(now_us),
                 // Not `message`: that is the log line's own text field.
                 dbc_message = %input.name,
                 id = %format_args!("{:#05x}", input.id & 0x1FFF_FFFF),
@@ -674,6 +733,7 @@ impl Pipeline {
                                 self.timing_log.allow(TimingEvent::PressureResume, now_us)
                             {
                                 tracing::info!(
+                                    log_time = %LogTime(now_us),
                                     wheel = wheel.name.as_str(),
                                     suppressed,
                                     "brake pressure resumed"
@@ -689,7 +749,7 @@ impl Pipeline {
                             if let Some(suppressed) =
                                 self.timing_log.allow(TimingEvent::SwitchResume, now_us)
                             {
-                                tracing::info!(suppressed, "brake switch resumed");
+                                tracing::info!(log_time = %LogTime(now_us), suppressed, "brake switch resumed");
                             }
                         }
                     }
@@ -702,7 +762,7 @@ impl Pipeline {
                         if let Some(suppressed) =
                             self.timing_log.allow(TimingEvent::AccelResume, now_us)
                         {
-                            tracing::info!(suppressed, "longitudinal acceleration resumed");
+                            tracing::info!(log_time = %LogTime(now_us), suppressed, "longitudinal acceleration resumed");
                         }
                     }
                     accel_arrived = true;
@@ -722,6 +782,11 @@ impl Pipeline {
             // An acceleration sample is the mean over the interval that ends now: propagate
             // with it over that interval. Without one, the wheel frames drive the clock.
             self.advance_fusion(now_us);
+        } else if n_speeds > 0 && self.fusion_lags(now_us) {
+            // The wheels came back from a gap before the accelerometer did (a logger that
+            // drops bursts): bring the filter to the wheels' time with the last acceleration
+            // held and its error growing, rather than compare speeds a gap apart.
+            self.bridge_fusion(now_us);
         }
         self.clock_us = self.clock_us.max(now_us);
         let accel = self.accel_mps2;
@@ -729,11 +794,19 @@ impl Pipeline {
             (self.brake_hold_us, self.braked_torque_nm, self.switch);
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
+                let away_us = wheel.speed.last_us.map(|t| now_us.saturating_sub(t));
+                let short_gap_us = wheel.speed_timeout_us.saturating_add(hold_us);
+                if wheel.speed.timed_out && away_us.is_none_or(|a| a > short_gap_us) {
+                    // Away for longer than a short gap: whatever the brake did meanwhile is
+                    // unknown, so the fusion's reading of this wheel starts again.
+                    self.speed_fusion.forget_wheel(*w);
+                }
                 if step_wheel(wheel, now_us, *omega, accel, &mut self.counters) {
                     if let Some(suppressed) =
                         self.timing_log.allow(TimingEvent::WheelResume, now_us)
                     {
                         tracing::info!(
+                            log_time = %LogTime(now_us),
                             wheel = wheel.name.as_str(),
                             suppressed,
                             "wheel speed resumed; estimators re-initialised"
@@ -741,19 +814,40 @@ impl Pipeline {
                     }
                 }
                 let brake = brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm);
+                if brake != Brake::Unknown {
+                    self.brake_was_known = true;
+                } else if self.brake_was_known {
+                    // A brake input went silent past its hold: what the wheels did meanwhile
+                    // (free rolling or slipping) is not known, and neither is what was fitted
+                    // on them until they have been seen free again.
+                    self.brake_unknown_until_us = now_us.saturating_add(BRAKE_UNKNOWN_INVALID_US);
+                }
                 self.speed_fusion.update_wheel(*w, wheel.omega_radps, brake);
             }
         }
-        if self.accel.timed_out && self.wheels.iter().all(|w| !w.speed.is_fresh()) {
-            // Nothing left to carry the estimate: start over from the next wheel.
+        let silent_long = |f: &Freshness, timeout_us: u64| {
+            f.last_us
+                .is_none_or(|t| now_us.saturating_sub(t) > timeout_us.saturating_add(hold_us))
+        };
+        let accel_gone = self
+            .accel_timeout_us
+            .is_none_or(|t| self.accel.timed_out && silent_long(&self.accel, t));
+        if accel_gone
+            && self
+                .wheels
+                .iter()
+                .all(|w| !w.speed.is_fresh() && silent_long(&w.speed, w.speed_timeout_us))
+        {
+            // Nothing has carried the estimate for longer than a short gap: start over from
+            // the next wheel.
             self.speed_fusion.reset();
         }
-        self.note_sensor_faults();
+        self.note_sensor_faults(now_us);
     }
 
     /// Logs each sensor the cross-checks isolate or take back, once per change (a change is
     /// rare: isolating needs a persistent disagreement, taking back a second of agreement).
-    fn note_sensor_faults(&mut self) {
+    fn note_sensor_faults(&mut self, now_us: u64) {
         let faults = self.speed_fusion.faults();
         if faults == self.sensor_faults {
             return;
@@ -763,15 +857,19 @@ impl Pipeline {
         if before.accel != faults.accel {
             match faults.accel {
                 Some(AccelFault::Reversed) => tracing::warn!(
+                    log_time = %LogTime(now_us),
                     "accelerometer reads backwards: used with its sign turned \
                      (declare it with [accel] scale = -1.0)"
                 ),
                 Some(fault) => tracing::warn!(
+                    log_time = %LogTime(now_us),
                     fault = ?fault,
                     scale = ?self.speed_fusion.accel_scale().map(|e| e.scale),
                     "accelerometer disagrees with the wheels: left out of VehicleSpeed"
                 ),
-                None => tracing::info!("accelerometer agrees with the wheels again: used"),
+                None => {
+                    tracing::info!(log_time = %LogTime(now_us), "accelerometer agrees with the wheels again: used")
+                }
             }
         }
         for (i, wheel) in self.wheels.iter().enumerate() {
@@ -781,11 +879,13 @@ impl Pipeline {
             }
             match now.copied().flatten() {
                 Some(fault) => tracing::warn!(
+                    log_time = %LogTime(now_us),
                     wheel = wheel.name.as_str(),
                     fault = ?fault,
                     "wheel speed disagrees with the other wheels: left out of VehicleSpeed"
                 ),
                 None => tracing::info!(
+                    log_time = %LogTime(now_us),
                     wheel = wheel.name.as_str(),
                     "wheel speed agrees with the other wheels again: used"
                 ),
@@ -796,7 +896,11 @@ impl Pipeline {
     fn fused(&self, pick: impl Fn(&WheelEstimate) -> f64) -> Option<f64> {
         let mut speeds = [0.0f64; 4];
         let mut n = 0;
-        for w in self.wheels.iter().filter(|w| w.speed.is_fresh() && w.has_pressure) {
+        for w in self
+            .wheels
+            .iter()
+            .filter(|w| w.speed.is_fresh() && w.has_pressure)
+        {
             if let (Some(e), Some(slot)) = (w.estimate.as_ref(), speeds.get_mut(n)) {
                 *slot = pick(e);
                 n += 1;
@@ -925,7 +1029,10 @@ fn brake_state(
     braked_torque_nm: f64,
 ) -> Brake {
     let pressure = wheel.has_pressure.then(|| {
-        if !wheel.pressure.is_believed(now_us, wheel.pressure_timeout_us, hold_us) {
+        if !wheel
+            .pressure
+            .is_believed(now_us, wheel.pressure_timeout_us, hold_us)
+        {
             Brake::Unknown
         } else if wheel.brake_gain_nm_per_bar * wheel.pressure_bar >= braked_torque_nm {
             Brake::Applied
@@ -1061,5 +1168,4 @@ mod tests {
         assert_eq!(fuse(Fusion::Mean, &mut [100.0, 3.0, 5.0, 4.0]), Some(28.0));
         assert_eq!(fuse(Fusion::Mean, &mut [f64::NAN]), None);
     }
-
 }

@@ -128,7 +128,12 @@ pub(super) fn field_encoders(fields: &[(Signal, OutputRole)]) -> Vec<FieldEncode
 /// Encodes `value` (`None`: not available) into `data`, clamping into the signal's
 /// encodable `range`. Returns 1 when the value had to be clamped or replaced by SNA, else 0.
 #[inline]
-pub(super) fn encode_value(signal: &Signal, range: (f64, f64), value: Option<f64>, data: &mut [u8]) -> u64 {
+pub(super) fn encode_value(
+    signal: &Signal,
+    range: (f64, f64),
+    value: Option<f64>,
+    data: &mut [u8],
+) -> u64 {
     // The common case inline: a finite value that encodes once clamped. The same arithmetic
     // as `Signal::encode`, without building its errors.
     if let Some(v) = value.filter(|v| v.is_finite()) {
@@ -178,4 +183,3 @@ pub(super) fn encode_value_slow(
     }
     1
 }
-

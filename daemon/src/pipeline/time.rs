@@ -95,7 +95,6 @@ impl MonotonicClock {
     }
 }
 
-
 /// The input-timing lines: one throttle per kind, so a logger that drops frames every
 /// second gives one line a second per kind with the count held back, not one per gap.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -123,10 +122,31 @@ impl TimingLog {
     }
 }
 
+/// A frame time, µs, written in a log line as seconds (`1718031234.567890`): the time of
+/// the log being replayed, or the kernel's receive time on a live bus, so a line can be
+/// matched to the frame that caused it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct LogTime(pub(super) u64);
+
+impl std::fmt::Display for LogTime {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}.{:06}", self.0 / 1_000_000, self.0 % 1_000_000)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::pipeline::counters::RejectReason;
+
+    #[test]
+    fn log_time_is_seconds_with_microseconds() {
+        assert_eq!(
+            LogTime(1_718_031_234_567_890).to_string(),
+            "1718031234.567890"
+        );
+        assert_eq!(LogTime(5).to_string(), "0.000005");
+    }
 
     #[test]
     fn rate_limiter_counts_what_it_holds_back() {

@@ -3,6 +3,7 @@
 
 mod bad_input;
 mod binary;
+mod car_dbc;
 mod common;
 mod data_safety;
 mod pipeline;

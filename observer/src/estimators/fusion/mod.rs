@@ -135,6 +135,10 @@ struct Ahead {
     last_inconsistent_s: Option<f64>,
 }
 
+/// A queued wheel measurement older than the trust delay by more than this many sensor
+/// periods was queued before a gap, and is not fused.
+const STALE_PERIODS: f64 = 2.0;
+
 /// The vehicle-level fusion filter for up to four wheels.
 #[derive(Debug, Clone)]
 pub struct SpeedFusion {
@@ -742,6 +746,12 @@ impl SpeedFusion {
         while let Some(m) = self.wheels.get_mut(index).and_then(|w| w.pop_due(due)) {
             // Carried to now by the accelerometer's motion since (plus that motion's noise).
             let age_s = (self.time_s - m.time_s).max(0.0);
+            if age_s > s.trust_delay_s + STALE_PERIODS * s.accel_sample_period_s {
+                // Queued before a gap in the input: carried over the gap, it would only restate
+                // the prediction (the held acceleration's integral) with the variance of a fresh
+                // measurement, and make a wrong v̂ look certain. Dropped.
+                continue;
+            }
             let z = (m.speed_mps + (self.integral_mps - m.integral_mps)).max(0.0);
             let r =
                 m.variance_mps2 + s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s;

@@ -1,0 +1,252 @@
+//! Message timing measured on a real log (`estimatord check --input LOG`): each mapped input
+//! message's period and gap distribution, and the timeout that would ride out its gaps.
+//!
+//! opendbc's DBCs declare no cycle times, and a USB logger drops frames in bursts, so the
+//! period and timeout a config needs are a measurement, not a guess. Pure code: lines in,
+//! a table out.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::time::Duration;
+
+use canbus::candump::parse_line;
+
+use crate::mapping::{Mapping, PeriodSource};
+
+/// Gaps this many times the median period or longer count as frames lost.
+const LOSS_FACTOR: f64 = 1.5;
+/// A suggested timeout covers this quantile of the gaps seen...
+const COVERED_QUANTILE: f64 = 0.99;
+/// ...with this margin, and is never below `SUGGESTED_MIN_PERIODS` periods.
+const SUGGESTED_MARGIN: f64 = 1.2;
+const SUGGESTED_MIN_PERIODS: f64 = 5.0;
+/// Suggestions are rounded up to this many milliseconds.
+const SUGGESTED_STEP_MS: f64 = 10.0;
+
+/// The timing of one message on the log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MessageTiming {
+    /// DBC message name.
+    pub name: String,
+    /// Frames seen.
+    pub frames: usize,
+    /// Median gap between two frames: the period, s.
+    pub period_s: Option<f64>,
+    /// 99th percentile gap, s.
+    pub p99_gap_s: Option<f64>,
+    /// Longest gap, s.
+    pub max_gap_s: Option<f64>,
+    /// Gaps of 1.5 periods or more (frames lost).
+    pub lossy_gaps: usize,
+    /// Gaps longer than the timeout configured now.
+    pub over_timeout: usize,
+    /// The timeout configured now, and where its period came from.
+    pub timeout: Duration,
+    /// Where the configured period comes from.
+    pub period_source: PeriodSource,
+    /// The timeout the measurement suggests, ms.
+    pub suggested_timeout_ms: Option<f64>,
+}
+
+/// Why a log could not be measured.
+#[derive(Debug, thiserror::Error)]
+pub enum TimingError {
+    /// A line that is not candump -L.
+    #[error("line {line}: {source}")]
+    Malformed {
+        /// 1-based line number.
+        line: usize,
+        /// Why.
+        source: canbus::CandumpError,
+    },
+}
+
+/// Measures every input message of `mapping` on `log` (candump -L text), reading only
+/// lines of `interfaces` (empty: all).
+pub fn measure(
+    mapping: &Mapping,
+    log: &str,
+    interfaces: &[String],
+) -> Result<Vec<MessageTiming>, TimingError> {
+    let mut stamps: BTreeMap<u32, Vec<u64>> = mapping
+        .inputs
+        .iter()
+        .map(|p| (p.message.id(), Vec::new()))
+        .collect();
+    for (i, line) in log.lines().enumerate() {
+        let record = match parse_line(line.as_bytes()) {
+            Ok(r) => r,
+            Err(canbus::CandumpError::Empty) => continue,
+            Err(source) => {
+                return Err(TimingError::Malformed {
+                    line: i + 1,
+                    source,
+                });
+            }
+        };
+        if !interfaces.is_empty() && !interfaces.iter().any(|n| n == record.interface) {
+            continue;
+        }
+        let frame = &record.frame;
+        let id = if frame.is_extended() {
+            frame.id() | 0x8000_0000
+        } else {
+            frame.id()
+        };
+        if let Some(list) = stamps.get_mut(&id) {
+            list.push(record.timestamp.as_micros());
+        }
+    }
+    Ok(mapping
+        .inputs
+        .iter()
+        .map(|p| {
+            let mut list = stamps.remove(&p.message.id()).unwrap_or_default();
+            list.sort_unstable();
+            let mut gaps: Vec<f64> = list
+                .windows(2)
+                .filter_map(|w| match w {
+                    [a, b] => Some((b - a) as f64 * 1e-6),
+                    _ => None,
+                })
+                .collect();
+            gaps.sort_unstable_by(f64::total_cmp);
+            let quantile = |q: f64| {
+                (!gaps.is_empty()).then(|| {
+                    let k = ((gaps.len() - 1) as f64 * q).round() as usize;
+                    gaps.get(k).copied().unwrap_or_default()
+                })
+            };
+            let period_s = quantile(0.5);
+            let p99_gap_s = quantile(COVERED_QUANTILE);
+            let timeout_s = p.timeout.as_secs_f64();
+            MessageTiming {
+                name: p.message.name().to_owned(),
+                frames: list.len(),
+                period_s,
+                p99_gap_s,
+                max_gap_s: gaps.last().copied(),
+                lossy_gaps: period_s.map_or(0, |t| {
+                    gaps.iter().filter(|g| **g >= LOSS_FACTOR * t).count()
+                }),
+                over_timeout: gaps.iter().filter(|g| **g > timeout_s).count(),
+                timeout: p.timeout,
+                period_source: p.period.1,
+                suggested_timeout_ms: period_s.zip(p99_gap_s).map(|(t, p99)| {
+                    let ms = (SUGGESTED_MIN_PERIODS * t).max(SUGGESTED_MARGIN * p99) * 1e3;
+                    (ms / SUGGESTED_STEP_MS).ceil() * SUGGESTED_STEP_MS
+                }),
+            }
+        })
+        .collect())
+}
+
+/// The table `check --input` prints, with the config lines it suggests.
+pub fn report(timings: &[MessageTiming]) -> String {
+    let ms = |s: Option<f64>| s.map_or_else(|| "-".to_owned(), |s| format!("{:.1}", s * 1e3));
+    let mut out = String::from(
+        "timing on the log (ms): message, frames, period (median gap), p99 gap, max gap, \
+         gaps >= 1.5 periods, gaps over the timeout now, timeout now -> suggested\n",
+    );
+    for t in timings {
+        let _ = writeln!(
+            out,
+            "  {}: {} frames, period {}, p99 {}, max {}, {} lossy, {} over timeout, timeout {} ms \
+             ({}) -> {}",
+            t.name,
+            t.frames,
+            ms(t.period_s),
+            ms(t.p99_gap_s),
+            ms(t.max_gap_s),
+            t.lossy_gaps,
+            t.over_timeout,
+            t.timeout.as_millis(),
+            match t.period_source {
+                PeriodSource::Config => "cycle_ms",
+                PeriodSource::Dbc => "GenMsgCycleTime",
+                PeriodSource::Default => "no cycle time: assumed",
+            },
+            t.suggested_timeout_ms.map_or_else(
+                || "no suggestion (under 2 frames)".to_owned(),
+                |s| format!("{s:.0} ms")
+            ),
+        );
+    }
+    out.push_str("suggested config (periods as measured; timeouts default to 5 periods):\n");
+    for t in timings {
+        if let Some(p) = t.period_s {
+            let _ = writeln!(
+                out,
+                "  [message.{}]\n  cycle_ms = {:.0}",
+                t.name,
+                (p * 1e3).max(1.0)
+            );
+        }
+    }
+    let worst = timings
+        .iter()
+        .filter_map(|t| t.suggested_timeout_ms)
+        .fold(None::<f64>, |a, b| Some(a.map_or(b, |a| a.max(b))));
+    if let Some(w) = worst {
+        let _ = writeln!(
+            out,
+            "  # to ride out the log's gaps (p99 x {SUGGESTED_MARGIN}) instead: [estimator] \
+             wheel_timeout_ms = {w:.0}, input_timeout_ms = {w:.0}"
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Setup;
+
+    fn setup() -> Setup {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../systemd");
+        Setup::load(&dir.join("estimatord.toml")).expect("the shipped config loads")
+    }
+
+    #[test]
+    fn a_lossy_log_gives_its_period_gaps_and_a_timeout_that_covers_them() {
+        let setup = setup();
+        let id = setup.mapping.inputs[0].message.arbitration_id();
+        let name = setup.mapping.inputs[0].message.name().to_owned();
+        let mut log = String::new();
+        let mut t = 0u64;
+        for k in 0..1000u64 {
+            // 10 ms period; every 100th gap is 300 ms (a logger's burst loss).
+            t += if k % 100 == 99 { 300_000 } else { 10_000 };
+            log.push_str(&format!(
+                "({}.{:06}) can0 {id:03X}#0000000000000000\n(1.000000) can1 7FF#00\n",
+                t / 1_000_000,
+                t % 1_000_000
+            ));
+        }
+        let timings = measure(&setup.mapping, &log, &["can0".into()]).unwrap();
+        let m = timings.iter().find(|m| m.name == name).unwrap();
+        assert_eq!(m.frames, 1000);
+        assert!((m.period_s.unwrap() - 0.010).abs() < 1e-9);
+        assert!((m.max_gap_s.unwrap() - 0.300).abs() < 1e-9);
+        assert_eq!(m.lossy_gaps, 10);
+        assert_eq!(
+            m.over_timeout, 10,
+            "the 50 ms default timeout misses every burst"
+        );
+        // The p99 gap of 999 gaps with 10 long ones is a 10 ms one: the suggestion is the
+        // 5-period floor; the config text names the period.
+        assert_eq!(m.suggested_timeout_ms, Some(50.0));
+        let text = report(&timings);
+        assert!(
+            text.contains(&format!("[message.{name}]\n  cycle_ms = 10")),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn a_malformed_line_is_an_error_naming_it() {
+        let setup = setup();
+        let e = measure(&setup.mapping, "(1.000000) can0 1A0#00\nnot a line\n", &[]).unwrap_err();
+        assert!(e.to_string().starts_with("line 2:"), "{e}");
+    }
+}

@@ -1,0 +1,930 @@
+//! Every E2E profile against frames with known-good checksums, and a property test that a
+//! single flipped bit in a protected frame is always caught.
+//!
+//! Sources (frames are copied byte for byte; nothing here was produced by our own code):
+//!
+//! - **toyota**: a real 2017 Toyota RAV4, `tests/data/comma2k19/rav4-2017-segment40.log`
+//!   (commaai/comma2k19 at commit 4c7f1a6, `Example_1/b0c9d2329ad1606b|2018-08-02--08-34-47/40`,
+//!   see that directory's README), message `SPEED` (0x0B4) of its opendbc DBC
+//!   `toyota_new_mc_pt_generated.dbc` (commaai/opendbc at 7343a66d46213d5f73528afc6c6db713ebd88a9d).
+//!   Algorithm: commaai/opendbc, `opendbc/car/toyota/toyotacan.py`, `toyota_checksum`, same commit.
+//! - **vw-mqb** and **autosar-p2** (Volkswagen MQB is AUTOSAR profile 2 with a per-message
+//!   data-ID list): real MQB frames from commaai/opendbc, `opendbc/can/tests/test_checksums.py`
+//!   (`test_volkswagen_mqb_crc_esp_21`, `_esp_05`, `_esp_02`, `_lwi_01`), commit
+//!   7343a66d46213d5f73528afc6c6db713ebd88a9d; the data-ID lists are that commit's
+//!   `VOLKSWAGEN_MQB_MEB_CONSTANTS` in `opendbc/car/volkswagen/mqbcan.py`. Profile 2 also
+//!   against zariiii9003/autosar-e2e, `test/test_p02.py`, commit
+//!   750dbd894daa178bdf29dae8683e6db4a60e5673.
+//! - **autosar-p1**: zariiii9003/autosar-e2e, `test/test_p01.py` (data ID 0x123; modes
+//!   both, alternating, low), commit 750dbd894daa178bdf29dae8683e6db4a60e5673. No real car
+//!   frames with a known data ID were found; these are the library's reference vectors.
+//! - **autosar-p5**: the AUTOSAR PRS E2E protocol's profile 5 examples (data ID 0x1234,
+//!   header at byte 0 and at byte 8) as reproduced in zariiii9003/autosar-e2e,
+//!   `test/test_p05.py`, commit 750dbd894daa178bdf29dae8683e6db4a60e5673.
+//! - **honda**: a real 2019 Honda Civic Type R, ElDominio/CANBUSlogs,
+//!   `civic 19 type r/turnonanddrive.log`, commit d09aa4d0ff39c1f3028dc36b6439ff8a4d1d0a76
+//!   (GPL-3.0; a few frames quoted, line numbers given): `WHEEL_SPEEDS` (0x1D0),
+//!   `POWERTRAIN_DATA` (0x17C, brake switch) and `VSA_STATUS` (0x1A4, brake), laid out as in
+//!   commaai/opendbc `opendbc/dbc/generator/honda/_honda_common.dbc` (CHECKSUM 59|4@0+,
+//!   COUNTER 61|2@0+). Every one of that log's 803 / 1694 / 811 frames of these ids passes
+//!   opendbc's `honda_checksum` (`opendbc/car/honda/hondacan.py`, commit
+//!   7343a66d46213d5f73528afc6c6db713ebd88a9d). Extended ids: opendbc's
+//!   `opendbc/can/tests/test_checksums.py` `test_honda_checksum` (same commit), whose
+//!   "known correct" checksums 11, 10, 9, 8 (`LKAS_HUD`, 0x33D) and 4, 3, 2, 1
+//!   (`LKAS_HUD_A`, 0x33DA) for counters 0..3 are packed here by
+//!   `opendbc/dbc/generator/honda/_lkas_hud_5byte.dbc`'s layout (checksums from opendbc,
+//!   frames rebuilt from its signal values, not recorded).
+//! - **hyundai-canfd**: real Kia CAN-FD frames (id 0x3A0, 16 bytes) posted in
+//!   commaai/opendbc pull request #334 (2020-12-27); algorithm
+//!   `opendbc/car/hyundai/hyundaicanfd.py`, `hkg_can_fd_checksum`, commit
+//!   7343a66d46213d5f73528afc6c6db713ebd88a9d.
+//! - **hyundai** (classic CAN nibble sum): real `EMS16` (0x260) frames of a 2018 Hyundai
+//!   Kona (ElDominio/CANBUSlogs `kona/turnonlog.log`, 914 of 914 pass) and a Genesis sedan
+//!   (`genesis/sedan/brakeAndPRND.log`, 1793 of 1793), commit
+//!   d09aa4d0ff39c1f3028dc36b6439ff8a4d1d0a76, layout from opendbc
+//!   `opendbc/dbc/generator/hyundai/hyundai_can.dbc` (Checksum 56|4@1+, AliveCounter
+//!   60|2@1+). TCS13's variant (last byte left out) is checked only against opendbc's
+//!   reference code (`opendbc/safety/tests/test_hyundai.py` `checksum`,
+//!   `opendbc/safety/modes/hyundai.h` `hyundai_compute_checksum`, commit
+//!   7343a66d46213d5f73528afc6c6db713ebd88a9d): no real TCS13 frames were found.
+//! - **subaru** (global platform): no real frames were found (the Subaru logs at hand are
+//!   older platforms with other checksums). Checked against a transcription of opendbc's
+//!   `opendbc/car/subaru/subarucan.py` `subaru_checksum` (commit
+//!   7343a66d46213d5f73528afc6c6db713ebd88a9d) only.
+
+mod common;
+
+use std::path::PathBuf;
+
+use common::cansend;
+use dbc::{
+    CounterStatus, Database, E2e, E2eConfigError, E2eError, Message, P1DataIdMode, Profile,
+    ProfileKind, ProfileParams, vw_mqb_data_ids,
+};
+use proptest::prelude::*;
+
+/// Bytes from hex, spaces allowed.
+fn hex(s: &str) -> Vec<u8> {
+    let s: String = s.chars().filter(|c| !c.is_whitespace()).collect();
+    (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
+        .collect()
+}
+
+/// A one-message database: `id` (bit 31 for extended), `size` bytes, signals as DBC lines.
+fn message(id: u32, size: usize, signals: &str) -> Message {
+    let text = format!(
+        "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: ECU\n\nBO_ {id} MSG: {size} ECU\n{signals}\n"
+    );
+    let db = Database::parse(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+    db.messages()[0].clone()
+}
+
+fn e2e(msg: &Message, profile: Profile, counter: Option<&str>, checksum: &str) -> E2e {
+    msg.e2e_profile(profile, counter, checksum)
+        .unwrap_or_else(|e| panic!("{}: {e}", msg.name()))
+}
+
+/// Frames with the counter each should check to.
+type Frames = Vec<(Vec<u8>, u8)>;
+
+/// Every frame passes `check` with the expected counter, and `protect` of the frame with its
+/// checksum zeroed writes the same bytes back.
+fn verify(e: &E2e, id: u32, frames: &[(Vec<u8>, u8)]) {
+    assert!(frames.len() >= 3, "at least three frames per profile");
+    for (data, counter) in frames {
+        assert_eq!(e.check(id, data), Ok(*counter), "{id:#x} {data:02X?}");
+        let mut rebuilt = data.clone();
+        e.checksum_layout().insert(0, &mut rebuilt).unwrap();
+        e.protect(id, &mut rebuilt, *counter).unwrap();
+        assert_eq!(&rebuilt, data, "{id:#x}: protect rebuilds the frame");
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Toyota
+
+fn comma2k19() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data/comma2k19")
+}
+
+/// The RAV4's frames of one id, from the candump log.
+fn rav4_frames(id: u32) -> Vec<Vec<u8>> {
+    let log = std::fs::read_to_string(comma2k19().join("rav4-2017-segment40.log")).unwrap();
+    log.lines()
+        .filter_map(|l| l.split_whitespace().nth(2))
+        .map(cansend)
+        .filter(|(i, _)| *i == id)
+        .map(|(_, d)| d)
+        .collect()
+}
+
+#[test]
+fn toyota_matches_a_real_rav4() {
+    let db = Database::from_path(&comma2k19().join("toyota_new_mc_pt_generated.dbc")).unwrap();
+    let speed = db.message_by_name("SPEED").unwrap();
+    let e = e2e(speed, Profile::Toyota, None, "CHECKSUM");
+    assert!(!e.has_counter());
+    // Three frames quoted from the log, then every SPEED frame of the minute.
+    let quoted = [
+        "000000001D0B7A5E", // line 1:     (46408.584954) can0 0B4#000000001D0B7A5E
+        "000000005D1C0035", // line 2995:  (46420.626822) can0 0B4#000000005D1C0035
+        "00000000F9198856", // line 11995: (46456.812034) can0 0B4#00000000F9198856
+    ];
+    let frames: Vec<_> = quoted.iter().map(|h| (hex(h), 0)).collect();
+    for (d, _) in &frames {
+        assert!(
+            rav4_frames(0xB4).contains(d),
+            "{d:02X?} is in the recording"
+        );
+    }
+    verify(&e, speed.id(), &frames);
+    let all = rav4_frames(0xB4);
+    assert!(all.len() > 2000);
+    for d in &all {
+        assert_eq!(e.check(speed.id(), d), Ok(0), "{d:02X?}");
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Volkswagen MQB and AUTOSAR profile 2
+
+/// The MQB layout opendbc uses: CHECKSUM in byte 0, COUNTER in the low nibble of byte 1.
+fn vw_message(id: u32) -> Message {
+    message(
+        id,
+        8,
+        " SG_ CHECKSUM : 0|8@1+ (1,0) [0|255] \"\" ECU\n SG_ COUNTER : 8|4@1+ (1,0) [0|15] \"\" ECU",
+    )
+}
+
+/// ESP_21 (0xFD, vehicle speed), ESP_05 (0x106, brake pressure), ESP_02 (0x101), LWI_01 (0x86).
+fn vw_frames() -> Vec<(u32, Frames)> {
+    let esp_21 = [
+        "66d01f8045050000",
+        "87d11f8052050000",
+        "cdd21f8050060000",
+        "fdd31f8035020000",
+        "fad41f8022050000",
+        "fdd51f8084040000",
+        "2ed61f80f0030000",
+        "9fd71f8000000000",
+        "1ed81f80b3030000",
+        "61d91f806d050000",
+        "44da1f8047020000",
+        "86db1f803a020000",
+        "39dc1f80cb010000",
+        "19dd1f8000000000",
+        "8cde1f80ba040000",
+        "fbdf1f8046000000",
+    ];
+    let esp_05 = [
+        "908064000000e710",
+        "f48164000000e710",
+        "908263000000e810",
+        "a08363000000e610",
+        "e78463000000e810",
+        "2e8578040000ea30",
+        "7b8663000000e610",
+        "718779040000d030",
+        "508879040000ea30",
+        "818964000000e110",
+        "6a8a68000004d010",
+        "178b6a040000e610",
+        "c78c63000000d110",
+        "538d64040000e210",
+        "248e63000000e710",
+        "3f8f82040000e630",
+    ];
+    let esp_02 = [
+        "f2007effa12a4000",
+        "d3017d00a20c0200",
+        "03027a06a2494200",
+        "fd0370fba1de0000",
+    ];
+    let lwi_01 = [
+        "6b00bd0000000000",
+        "ee010a0000000000",
+        "d802a90000000000",
+        "0303bea212000000",
+    ];
+    [
+        (0xFD, &esp_21[..]),
+        (0x106, &esp_05[..]),
+        (0x101, &esp_02[..]),
+        (0x86, &lwi_01[..]),
+    ]
+    .into_iter()
+    .map(|(id, rows)| {
+        let frames = rows
+            .iter()
+            .map(|r| {
+                let d = hex(r);
+                let c = d[1] & 0x0F;
+                (d, c)
+            })
+            .collect();
+        (id, frames)
+    })
+    .collect()
+}
+
+#[test]
+fn vw_mqb_matches_real_frames() {
+    for (id, frames) in vw_frames() {
+        let profile = ProfileKind::VwMqb
+            .profile(id, &ProfileParams::default())
+            .unwrap()
+            .unwrap();
+        let msg = vw_message(id);
+        let e = e2e(&msg, profile, Some("COUNTER"), "CHECKSUM");
+        verify(&e, id, &frames);
+    }
+}
+
+#[test]
+fn autosar_p2_matches_real_vw_frames_and_the_reference_vectors() {
+    for (id, frames) in vw_frames() {
+        let data_ids = vw_mqb_data_ids(id).unwrap();
+        let msg = vw_message(id);
+        let e = e2e(
+            &msg,
+            Profile::AutosarP2 { data_ids },
+            Some("COUNTER"),
+            "CHECKSUM",
+        );
+        verify(&e, id, &frames);
+    }
+    // autosar-e2e test_p02.py: all-zero list; list 0..16.
+    let msg = vw_message(0x123);
+    let zeros = e2e(
+        &msg,
+        Profile::AutosarP2 { data_ids: [0; 16] },
+        Some("COUNTER"),
+        "CHECKSUM",
+    );
+    assert_eq!(zeros.check(0x123, &hex("4501000000000000")), Ok(1));
+    let mut ramp = [0u8; 16];
+    for (i, b) in ramp.iter_mut().enumerate() {
+        *b = i as u8;
+    }
+    let ramp = e2e(
+        &msg,
+        Profile::AutosarP2 { data_ids: ramp },
+        Some("COUNTER"),
+        "CHECKSUM",
+    );
+    verify(
+        &ramp,
+        0x123,
+        &[
+            (hex("bc02020304050607"), 2),
+            (hex("6101020304050607"), 1),
+            (hex("bc02020304050607"), 2),
+        ],
+    );
+    assert!(matches!(
+        ramp.check(0x123, &hex("bc01020304050607")),
+        Err(E2eError::BadChecksum { .. })
+    ));
+}
+
+// ---------------------------------------------------------------------------------------
+// AUTOSAR profiles 1 and 5
+
+fn p1_message() -> Message {
+    message(
+        0x123,
+        8,
+        " SG_ CRC : 0|8@1+ (1,0) [0|255] \"\" ECU\n SG_ CNT : 8|4@1+ (1,0) [0|15] \"\" ECU",
+    )
+}
+
+#[test]
+fn autosar_p1_matches_the_reference_vectors() {
+    let msg = p1_message();
+    let cases = [
+        (P1DataIdMode::Both, ["cc00000000000000", "9101000000000000"]),
+        (
+            P1DataIdMode::Alternating,
+            ["ce00000000000000", "0201000000000000"],
+        ),
+        (P1DataIdMode::Low, ["ce00000000000000", "9301000000000000"]),
+    ];
+    let mut all = 0;
+    for (mode, [c0, c1]) in cases {
+        let e = e2e(
+            &msg,
+            Profile::AutosarP1 {
+                data_id: 0x123,
+                mode,
+            },
+            Some("CNT"),
+            "CRC",
+        );
+        for (h, counter) in [(c0, 0), (c1, 1)] {
+            assert_eq!(e.check(0x123, &hex(h)), Ok(counter), "{mode:?} {h}");
+            let mut d = [0u8; 8];
+            e.protect(0x123, &mut d, counter).unwrap();
+            assert_eq!(d.to_vec(), hex(h), "{mode:?}");
+            all += 1;
+        }
+    }
+    assert_eq!(all, 6);
+}
+
+#[test]
+fn autosar_p5_matches_the_prs_examples() {
+    let short = message(
+        0x1234,
+        8,
+        " SG_ CRC : 0|16@1+ (1,0) [0|65535] \"\" ECU\n SG_ CNT : 16|8@1+ (1,0) [0|255] \"\" ECU",
+    );
+    let e = e2e(
+        &short,
+        Profile::AutosarP5 { data_id: 0x1234 },
+        Some("CNT"),
+        "CRC",
+    );
+    // Any CAN id: profile 5 mixes in its data ID, not the id.
+    verify(
+        &e,
+        0x7FF,
+        &[
+            (hex("1cca000000000000"), 0),
+            (hex("cf8d010000000000"), 1),
+            (hex("1cca000000000000"), 0),
+        ],
+    );
+    assert!(e.check(0x7FF, &hex("1cca010000000000")).is_err());
+    let long = message(
+        0x1234,
+        16,
+        " SG_ CRC : 64|16@1+ (1,0) [0|65535] \"\" ECU\n SG_ CNT : 80|8@1+ (1,0) [0|255] \"\" ECU",
+    );
+    let e = e2e(
+        &long,
+        Profile::AutosarP5 { data_id: 0x1234 },
+        Some("CNT"),
+        "CRC",
+    );
+    verify(
+        &e,
+        0x7FF,
+        &[
+            (hex("0000000000000000 2891 00 0000000000"), 0),
+            (hex("0000000000000000 fbd6 01 0000000000"), 1),
+            (hex("0000000000000000 2891 00 0000000000"), 0),
+        ],
+    );
+}
+
+// ---------------------------------------------------------------------------------------
+// Honda
+
+fn honda_hud(id: u32) -> Message {
+    // _lkas_hud_5byte.dbc: CHECKSUM 35|4@0+, COUNTER 37|2@0+ (plus the test's signals).
+    message(
+        id,
+        5,
+        " SG_ CHECKSUM : 35|4@0+ (1,0) [0|15] \"\" ECU\n SG_ COUNTER : 37|2@0+ (1,0) [0|3] \"\" ECU",
+    )
+}
+
+/// Honda's usual layout: CHECKSUM 59|4@0+, COUNTER 61|2@0+ (low nibble / bits 4-5 of byte 7).
+fn honda_message(id: u32) -> Message {
+    message(
+        id,
+        8,
+        " SG_ CHECKSUM : 59|4@0+ (1,0) [0|15] \"\" ECU\n SG_ COUNTER : 61|2@0+ (1,0) [0|3] \"\" ECU",
+    )
+}
+
+#[test]
+fn honda_matches_a_real_civic_type_r() {
+    let cases = [
+        (
+            0x1D0, // WHEEL_SPEEDS
+            [
+                "01C403F807080F7A", // line 15027: (1674148796.041184) can0 1D0#01C403F807080F7A
+                "01E0043407781063", // line 15064
+                "01F804340778106A", // line 15095
+            ],
+        ),
+        (
+            0x17C, // POWERTRAIN_DATA
+            [
+                "0A1704B4B0000013", // line 15006
+                "0A1604B4B0000023", // line 15014
+                "0A1404BBB000003D", // line 15036
+            ],
+        ),
+        (
+            0x1A4, // VSA_STATUS
+            [
+                "0068042410800134", // line 15022
+                "0068042410800107", // line 15059
+                "0068042410800116", // line 15091
+            ],
+        ),
+    ];
+    for (id, rows) in cases {
+        let msg = honda_message(id);
+        let e = e2e(&msg, Profile::Honda, Some("COUNTER"), "CHECKSUM");
+        let frames: Vec<_> = rows
+            .iter()
+            .map(|r| {
+                let d = hex(r);
+                let c = (d[7] >> 4) & 0x3;
+                (d, c)
+            })
+            .collect();
+        verify(&e, id, &frames);
+    }
+}
+
+#[test]
+fn honda_matches_opendbcs_known_checksums() {
+    // LKAS_READY (bit 0) = 1, LKAS_STATE_CHANGE (bit 6) = 1 -> byte 0 = 0x41;
+    // STEERING_REQUIRED (bit 8) = 1, SOLID_LANES (bit 10) = 1 -> byte 1 = 0x05; BEEP = 0.
+    for (id, sums) in [
+        (829u32, [11u8, 10, 9, 8]),
+        (13274 | 0x8000_0000, [4, 3, 2, 1]),
+    ] {
+        let msg = honda_hud(id);
+        let e = e2e(&msg, Profile::Honda, Some("COUNTER"), "CHECKSUM");
+        let frames: Vec<_> = (0..4u8)
+            .map(|c| (vec![0x41, 0x05, 0, 0, (c << 4) | sums[usize::from(c)]], c))
+            .collect();
+        verify(&e, id, &frames);
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Hyundai / Kia
+
+#[test]
+fn hyundai_canfd_matches_real_kia_frames() {
+    let msg = message(
+        0x3A0,
+        16,
+        " SG_ CHECKSUM : 0|16@1+ (1,0) [0|65535] \"\" ECU\n SG_ COUNTER : 16|8@1+ (1,0) [0|255] \"\" ECU",
+    );
+    let e = e2e(&msg, Profile::HyundaiCanFd, Some("COUNTER"), "CHECKSUM");
+    let rows = [
+        "F47B2D00FFFFFFFF0000000000000000",
+        "B9932E00FFFFFFFF0000000000000000",
+        "9D3B2F00FFFFFFFF0000000000000000",
+        "8D613000FFFFFFFF0000000000000000",
+        "A9C93100FFFFFFFF0000000000000000",
+        "E4213200FFFFFFFF0000000000000000",
+    ];
+    let frames: Vec<_> = rows
+        .iter()
+        .map(|r| {
+            let d = hex(r);
+            let c = d[2];
+            (d, c)
+        })
+        .collect();
+    verify(&e, 0x3A0, &frames);
+}
+
+/// EMS16 (0x260): Checksum 56|4@1+, AliveCounter 60|2@1+.
+fn ems16() -> Message {
+    message(
+        0x260,
+        8,
+        " SG_ Checksum : 56|4@1+ (1,0) [0|15] \"\" ECU\n SG_ AliveCounter : 60|2@1+ (1,0) [0|3] \"\" ECU",
+    )
+}
+
+#[test]
+fn hyundai_matches_a_real_kona_and_genesis() {
+    let rows = [
+        "000006001A085F30", // kona/turnonlog.log line 4: (1733187989.937342) can0 260#000006001A085F30
+        "000006001A085F03", // kona line 25
+        "004E06101A7E6B24", // kona line 5626
+        "004D06101A7E6B34", // kona line 5643
+        "0720003000DF730E", // genesis/sedan/brakeAndPRND.log line 19
+        "072A003000D86B31", // genesis line 15479
+        "071F003000DE5D36", // genesis line 29239
+    ];
+    let e = e2e(
+        &ems16(),
+        hyundai_profile(0x260),
+        Some("AliveCounter"),
+        "Checksum",
+    );
+    let frames: Vec<_> = rows
+        .iter()
+        .map(|r| {
+            let d = hex(r);
+            let c = (d[7] >> 4) & 0x3;
+            (d, c)
+        })
+        .collect();
+    verify(&e, 0x260, &frames);
+}
+
+/// opendbc's classic Hyundai nibble checksum (`test_hyundai.py` `checksum`, non-0x386 branch).
+fn hyundai_reference(addr: u32, dat: &[u8]) -> u8 {
+    let mut s: u32 = 0;
+    for (i, &b) in dat.iter().enumerate() {
+        let b = if (addr == 0x260 || addr == 0x421) && i == 7 {
+            b & if addr == 0x421 { 0x0F } else { 0xF0 }
+        } else if addr == 0x394 && i == 6 {
+            b & 0xF0
+        } else if addr == 0x394 && i == 7 {
+            continue;
+        } else {
+            b
+        };
+        s += u32::from(b / 16) + u32::from(b % 16);
+    }
+    ((16 - s % 16) % 16) as u8
+}
+
+/// TCS13 (0x394): CheckSum_TCS3 48|4@1+ (low nibble of byte 6), AliveCounterTCS 13|3@1+
+/// (opendbc's `hyundai_can.dbc`).
+fn tcs13() -> Message {
+    message(
+        0x394,
+        8,
+        " SG_ CheckSum_TCS3 : 48|4@1+ (1,0) [0|15] \"\" ECU\n SG_ AliveCounterTCS : 13|3@1+ (1,0) [0|7] \"\" ECU",
+    )
+}
+
+fn hyundai_profile(id: u32) -> Profile {
+    ProfileKind::Hyundai
+        .profile(id, &ProfileParams::default())
+        .unwrap()
+        .unwrap()
+}
+
+proptest! {
+    #[test]
+    fn hyundai_matches_opendbcs_reference(payload in any::<[u8; 8]>(), counter in 0u8..8) {
+        let msg = tcs13();
+        let e = e2e(&msg, hyundai_profile(0x394), Some("AliveCounterTCS"), "CheckSum_TCS3");
+        let mut d = payload;
+        e.protect(0x394, &mut d, counter).unwrap();
+        prop_assert_eq!(d[6] & 0x0F, hyundai_reference(0x394, &d));
+        prop_assert_eq!(e.check(0x394, &d), Ok(counter));
+    }
+
+    #[test]
+    fn subaru_matches_opendbcs_reference(payload in any::<[u8; 8]>(), counter in 0u8..16) {
+        let msg = subaru_message();
+        let e = e2e(&msg, Profile::Subaru, Some("COUNTER"), "CHECKSUM");
+        let mut d = payload;
+        e.protect(0x13A, &mut d, counter).unwrap();
+        // subaru_checksum: sum of the address bytes and data[1..], & 0xFF.
+        let s = 0x3Au32 + 0x01 + d[1..].iter().map(|&b| u32::from(b)).sum::<u32>();
+        prop_assert_eq!(u32::from(d[0]), s & 0xFF);
+        prop_assert_eq!(e.check(0x13A, &d), Ok(counter));
+    }
+}
+
+/// Subaru global `Wheel_Speeds` (0x13A): CHECKSUM byte 0, COUNTER low nibble of byte 1.
+fn subaru_message() -> Message {
+    message(
+        0x13A,
+        8,
+        " SG_ CHECKSUM : 0|8@1+ (1,0) [0|255] \"\" ECU\n SG_ COUNTER : 8|4@1+ (1,0) [0|15] \"\" ECU",
+    )
+}
+
+#[test]
+fn tcs13_leaves_its_last_byte_out_as_opendbc_does() {
+    let e = e2e(
+        &tcs13(),
+        hyundai_profile(0x394),
+        Some("AliveCounterTCS"),
+        "CheckSum_TCS3",
+    );
+    let mut d = [0x12, 0x34, 0x56, 0x78, 0x9A, 0xBC, 0x00, 0x00];
+    e.protect(0x394, &mut d, 3).unwrap();
+    let good = d;
+    d[7] ^= 0xFF;
+    assert_eq!(e.check(0x394, &d), Ok(3), "byte 7 is not covered");
+    assert_eq!(e.check(0x394, &good), Ok(3));
+}
+
+// ---------------------------------------------------------------------------------------
+// Configuration errors
+
+#[test]
+fn profiles_reject_unfit_signals() {
+    let vw = vw_message(0xFD);
+    let p2 = Profile::AutosarP2 { data_ids: [0; 16] };
+    assert_eq!(
+        vw.e2e_profile(p2, None, "CHECKSUM"),
+        Err(E2eConfigError::CounterRequired {
+            profile: "autosar-p2"
+        })
+    );
+    assert!(matches!(
+        vw.e2e_profile(
+            Profile::AutosarP5 { data_id: 1 },
+            Some("COUNTER"),
+            "CHECKSUM"
+        ),
+        Err(E2eConfigError::ChecksumPlacement { .. })
+    ));
+    assert!(matches!(
+        vw.e2e_profile(Profile::Honda, Some("COUNTER"), "CHECKSUM"),
+        Err(E2eConfigError::ChecksumPlacement { .. })
+    ));
+    let p1 = message(
+        1,
+        8,
+        " SG_ CRC : 0|8@1+ (1,0) [0|255] \"\" ECU\n SG_ CNT : 8|3@1+ (1,0) [0|7] \"\" ECU",
+    );
+    assert!(matches!(
+        p1.e2e_profile(
+            Profile::AutosarP1 {
+                data_id: 1,
+                mode: P1DataIdMode::Both
+            },
+            Some("CNT"),
+            "CRC"
+        ),
+        Err(E2eConfigError::ProfileCounterWidth {
+            bits: 3,
+            expected: 4,
+            ..
+        })
+    ));
+    // Honda's counter and checksum share a byte but no bit: fine; a real overlap is not.
+    let clash = message(
+        1,
+        5,
+        " SG_ CHECKSUM : 35|4@0+ (1,0) [0|15] \"\" ECU\n SG_ COUNTER : 34|2@0+ (1,0) [0|3] \"\" ECU",
+    );
+    assert!(matches!(
+        clash.e2e_profile(Profile::Honda, Some("COUNTER"), "CHECKSUM"),
+        Err(E2eConfigError::Overlap { .. })
+    ));
+    assert!(matches!(
+        ProfileKind::AutosarP5.profile(1, &ProfileParams::default()),
+        Err(dbc::MissingParameter {
+            parameter: "data_id",
+            ..
+        })
+    ));
+    assert_eq!(
+        ProfileKind::None.profile(1, &ProfileParams::default()),
+        Ok(None)
+    );
+    for k in ProfileKind::ALL {
+        assert_eq!(k.as_str().parse::<ProfileKind>(), Ok(k));
+    }
+    assert!("toyata".parse::<ProfileKind>().is_err());
+}
+
+// ---------------------------------------------------------------------------------------
+// Every single-bit flip is caught
+
+/// Each protected profile with a message laid out for it and the bytes its checksum covers.
+fn protected_cases() -> Vec<(&'static str, Message, E2e, usize)> {
+    let vw = vw_message(0xFD);
+    let p1 = p1_message();
+    let p5 = message(
+        0x1234,
+        8,
+        " SG_ CRC : 0|16@1+ (1,0) [0|65535] \"\" ECU\n SG_ CNT : 16|8@1+ (1,0) [0|255] \"\" ECU",
+    );
+    let canfd = message(
+        0x3A0,
+        16,
+        " SG_ CHECKSUM : 0|16@1+ (1,0) [0|65535] \"\" ECU\n SG_ COUNTER : 16|8@1+ (1,0) [0|255] \"\" ECU",
+    );
+    let toyota = message(0xB4, 8, " SG_ CHECKSUM : 63|8@0+ (1,0) [0|255] \"\" ECU");
+    let crc8 = message(
+        0x1A0,
+        8,
+        " SG_ X_Checksum : 56|8@1+ (1,0) [0|255] \"\" ECU\n SG_ X_AliveCounter : 52|4@1+ (1,0) [0|15] \"\" ECU",
+    );
+    let honda = honda_hud(829);
+    let honda_ext = honda_hud(13274 | 0x8000_0000);
+    let subaru = subaru_message();
+    let tcs = tcs13();
+    let hyundai_all = ems16();
+    let mut ramp = [0u8; 16];
+    for (i, b) in ramp.iter_mut().enumerate() {
+        *b = (i as u8).wrapping_mul(37);
+    }
+    let mk = |m: &Message, p: Profile, c: Option<&str>, s: &str| e2e(m, p, c, s);
+    vec![
+        (
+            "crc8-j1850",
+            crc8.clone(),
+            mk(
+                &crc8,
+                Profile::Crc8J1850,
+                Some("X_AliveCounter"),
+                "X_Checksum",
+            ),
+            8,
+        ),
+        (
+            "autosar-p1 both",
+            p1.clone(),
+            mk(
+                &p1,
+                Profile::AutosarP1 {
+                    data_id: 0x123,
+                    mode: P1DataIdMode::Both,
+                },
+                Some("CNT"),
+                "CRC",
+            ),
+            8,
+        ),
+        (
+            "autosar-p1 alternating",
+            p1.clone(),
+            mk(
+                &p1,
+                Profile::AutosarP1 {
+                    data_id: 0x123,
+                    mode: P1DataIdMode::Alternating,
+                },
+                Some("CNT"),
+                "CRC",
+            ),
+            8,
+        ),
+        (
+            "autosar-p1 low",
+            p1.clone(),
+            mk(
+                &p1,
+                Profile::AutosarP1 {
+                    data_id: 0x123,
+                    mode: P1DataIdMode::Low,
+                },
+                Some("CNT"),
+                "CRC",
+            ),
+            8,
+        ),
+        (
+            "autosar-p2",
+            vw.clone(),
+            mk(
+                &vw,
+                Profile::AutosarP2 { data_ids: ramp },
+                Some("COUNTER"),
+                "CHECKSUM",
+            ),
+            8,
+        ),
+        (
+            "autosar-p5",
+            p5.clone(),
+            mk(
+                &p5,
+                Profile::AutosarP5 { data_id: 0x1234 },
+                Some("CNT"),
+                "CRC",
+            ),
+            8,
+        ),
+        (
+            "toyota",
+            toyota.clone(),
+            mk(&toyota, Profile::Toyota, None, "CHECKSUM"),
+            8,
+        ),
+        (
+            "honda",
+            honda.clone(),
+            mk(&honda, Profile::Honda, Some("COUNTER"), "CHECKSUM"),
+            5,
+        ),
+        (
+            "honda extended",
+            honda_ext.clone(),
+            mk(&honda_ext, Profile::Honda, Some("COUNTER"), "CHECKSUM"),
+            5,
+        ),
+        (
+            "vw-mqb",
+            vw.clone(),
+            mk(
+                &vw,
+                ProfileKind::VwMqb
+                    .profile(0xFD, &ProfileParams::default())
+                    .unwrap()
+                    .unwrap(),
+                Some("COUNTER"),
+                "CHECKSUM",
+            ),
+            8,
+        ),
+        (
+            "hyundai",
+            hyundai_all.clone(),
+            mk(
+                &hyundai_all,
+                hyundai_profile(0x260),
+                Some("AliveCounter"),
+                "Checksum",
+            ),
+            8,
+        ),
+        // TCS13's byte 7 is outside its checksum (opendbc): only bytes 0..7 are covered.
+        (
+            "hyundai tcs13",
+            tcs.clone(),
+            mk(
+                &tcs,
+                hyundai_profile(0x394),
+                Some("AliveCounterTCS"),
+                "CheckSum_TCS3",
+            ),
+            7,
+        ),
+        (
+            "hyundai-canfd",
+            canfd.clone(),
+            mk(&canfd, Profile::HyundaiCanFd, Some("COUNTER"), "CHECKSUM"),
+            16,
+        ),
+        (
+            "subaru",
+            subaru.clone(),
+            mk(&subaru, Profile::Subaru, Some("COUNTER"), "CHECKSUM"),
+            8,
+        ),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn every_single_bit_flip_is_caught(payload in prop::collection::vec(any::<u8>(), 16), counter in any::<u8>()) {
+        for (name, msg, e, covered) in protected_cases() {
+            let mut data = payload[..msg.size()].to_vec();
+            let counter = counter & (e.counter_modulus() - 1) as u8;
+            e.protect(msg.id(), &mut data, counter).unwrap();
+            prop_assert_eq!(e.check(msg.id(), &data), Ok(counter), "{}", name);
+            for bit in 0..covered * 8 {
+                let mut bad = data.clone();
+                bad[bit / 8] ^= 1 << (bit % 8);
+                prop_assert!(
+                    matches!(e.check(msg.id(), &bad), Err(E2eError::BadChecksum { .. })),
+                    "{}: flip of bit {} in {:02X?} not caught", name, bit, data
+                );
+            }
+        }
+    }
+
+    /// A frame moved onto another id fails for the profiles that mix the id in.
+    #[test]
+    fn a_frame_on_another_id_fails(payload in any::<[u8; 8]>()) {
+        let toyota = message(0xB4, 8, " SG_ CHECKSUM : 63|8@0+ (1,0) [0|255] \"\" ECU");
+        let e = e2e(&toyota, Profile::Toyota, None, "CHECKSUM");
+        let mut d = payload;
+        e.protect(0xB4, &mut d, 0).unwrap();
+        prop_assert!(e.check(0xB5, &d).is_err());
+    }
+}
+
+/// Without a counter every good frame is the next one: the real RAV4's minute of `SPEED`
+/// frames passes the tracker the pipeline builds, with any `max_counter_delta`.
+#[test]
+fn a_counterless_profile_accepts_every_good_frame() {
+    let db = Database::from_path(&comma2k19().join("toyota_new_mc_pt_generated.dbc")).unwrap();
+    let speed = db.message_by_name("SPEED").unwrap();
+    let e = e2e(speed, Profile::Toyota, None, "CHECKSUM");
+    assert_eq!(e.counter_modulus(), 1);
+    assert_eq!(e.next_counter(0), 0);
+    let mut tracker = e.counter_tracker().with_max_delta(2);
+    for (i, d) in rav4_frames(0xB4).iter().enumerate() {
+        let status = tracker.observe(e.check(speed.id(), d).unwrap());
+        let expected = if i == 0 {
+            CounterStatus::Resync
+        } else {
+            CounterStatus::Ok
+        };
+        assert_eq!(status, expected);
+    }
+    // protect ignores the counter it is given.
+    let mut d = [0u8; 8];
+    e.protect(speed.id(), &mut d, 9).unwrap();
+    assert_eq!(e.check(speed.id(), &d), Ok(0));
+}
+
+/// The default scheme is unchanged: vehicle.dbc's convention pairs still use it.
+#[test]
+fn the_convention_still_means_crc8_j1850() {
+    let db = Database::builtin().unwrap();
+    let e = db.message(0x1A0).unwrap().e2e().unwrap();
+    assert_eq!(e.profile(), &Profile::Crc8J1850);
+    assert_eq!(e.counter_modulus(), 16);
+}
