@@ -371,7 +371,15 @@ impl Setup {
         }
         match &c.accel {
             Some(a) => {
-                let _ = writeln!(s, "accel:     {} [{}]", a.signal, a.unit.as_str());
+                let mounting = if a.scale == 1.0 && a.offset_mps2 == 0.0 {
+                    String::new()
+                } else {
+                    format!(
+                        ", read as (reading - {}) / {} (offset_mps2, scale)",
+                        a.offset_mps2, a.scale
+                    )
+                };
+                let _ = writeln!(s, "accel:     {} [{}]{mounting}", a.signal, a.unit.as_str());
             }
             None => {
                 let _ = writeln!(s, "accel:     none (estimators run without LongAccel)");

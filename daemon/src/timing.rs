@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use canbus::candump::parse_line;
 
-use crate::mapping::{Mapping, PeriodSource};
+use crate::mapping::{InputRole, Mapping, PeriodSource};
 
 /// Gaps this many times the median period or longer count as frames lost.
 const LOSS_FACTOR: f64 = 1.5;
@@ -46,6 +46,8 @@ pub struct MessageTiming {
     pub period_source: PeriodSource,
     /// The timeout the measurement suggests, ms.
     pub suggested_timeout_ms: Option<f64>,
+    /// It carries a brake pressure or the brake switch.
+    pub carries_brake: bool,
 }
 
 /// Why a log could not be measured.
@@ -132,6 +134,9 @@ pub fn measure(
                 over_timeout: gaps.iter().filter(|g| **g > timeout_s).count(),
                 timeout: p.timeout,
                 period_source: p.period.1,
+                carries_brake: p.fields.iter().any(|f| {
+                    matches!(f.role, InputRole::BrakePressure(_) | InputRole::BrakeSwitch)
+                }),
                 suggested_timeout_ms: period_s.zip(p99_gap_s).map(|(t, p99)| {
                     let ms = (SUGGESTED_MIN_PERIODS * t).max(SUGGESTED_MARGIN * p99) * 1e3;
                     (ms / SUGGESTED_STEP_MS).ceil() * SUGGESTED_STEP_MS
@@ -192,6 +197,22 @@ pub fn report(timings: &[MessageTiming]) -> String {
             out,
             "  # to ride out the log's gaps (p99 x {SUGGESTED_MARGIN}) instead: [estimator] \
              wheel_timeout_ms = {w:.0}, input_timeout_ms = {w:.0}"
+        );
+    }
+    // The hold that would bridge every gap of the brake inputs on this log.
+    let brake_gap = timings
+        .iter()
+        .filter(|t| t.carries_brake)
+        .filter_map(|t| t.max_gap_s.map(|g| g - t.timeout.as_secs_f64()))
+        .fold(None::<f64>, |a, b| Some(a.map_or(b, |a| a.max(b))));
+    if let Some(g) = brake_gap.filter(|g| *g > 0.0) {
+        let _ = writeln!(
+            out,
+            "  # the brake inputs' longest gap outlasts their timeout by {:.0} ms: [estimator] \
+             pressure_hold_ms = {:.0} would bridge it (a longer hold believes a brake state \
+             longer; beyond it VehicleSpeedValid is 0 for 0.5 s)",
+            g * 1e3,
+            (g * 1e3 / 50.0).ceil() * 50.0
         );
     }
     out

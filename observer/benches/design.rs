@@ -2,7 +2,7 @@
 //! default dry-asphalt set-up: model set-up is outside the timed loop, the solve and the
 //! nalgebra certificate are inside.
 //!
-//! Run it with `OPENBLAS_NUM_THREADS=1`: clarabel's cones are 10×10, and OpenBLAS worker
+//! The design pins OpenBLAS to one thread (openblas-link): clarabel's cones are 10×10, and worker
 //! threads only add synchronisation (measured on 2 shared cores under load: 33 ms with one
 //! thread against 95–140 ms with the default thread pool).
 

@@ -76,6 +76,33 @@ pub struct Certificate {
     pub eps2: f64,
 }
 
+impl Certificate {
+    /// Relative tolerance of [`Certificate::agrees_with`]: far above the rounding of a
+    /// recomputation elsewhere, far below any edit that matters.
+    pub const TOLERANCE: f64 = 1e-6;
+
+    /// True if both certificates have the same shape and every number agrees to
+    /// [`Certificate::TOLERANCE`] relative (ε1 and ε2 are inputs of the recomputation and
+    /// must be equal).
+    pub fn agrees_with(&self, other: &Certificate) -> bool {
+        let close = |a: f64, b: f64| (a - b).abs() <= Self::TOLERANCE * a.abs().max(b.abs());
+        self.eps1 == other.eps1
+            && self.eps2 == other.eps2
+            && close(self.x_min_eigenvalue, other.x_min_eigenvalue)
+            && self
+                .lmi_max_eigenvalues
+                .iter()
+                .zip(&other.lmi_max_eigenvalues)
+                .all(|(a, b)| close(*a, *b))
+            && self.pole_region_max_eigenvalues.len() == other.pole_region_max_eigenvalues.len()
+            && self
+                .pole_region_max_eigenvalues
+                .iter()
+                .zip(&other.pole_region_max_eigenvalues)
+                .all(|(a, b)| close(*a, *b))
+    }
+}
+
 /// A designed observer: γ, the Lyapunov matrix and the four gains.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -140,7 +167,9 @@ impl Gains {
         TsModel::from_bounds(self.vehicle, self.envelope, self.bounds)
     }
 
-    /// Checks that every number is finite and the certificate says what a valid design says.
+    /// Checks that every number is finite, the vehicle, envelope and tyre are valid, and the
+    /// certificate holds: it is recomputed from the file's own numbers ([`crate::design::certify`])
+    /// and must hold and agree with the stored one.
     pub fn validate(&self, origin: &str) -> Result<(), GainsError> {
         let invalid = |reason: String| GainsError::Invalid {
             path: origin.to_owned(),
@@ -159,18 +188,15 @@ impl Gains {
             .validate()
             .map_err(|e| invalid(e.to_string()))?;
         self.tyre.validate().map_err(|e| invalid(e.to_string()))?;
-        if self.certificate.x_min_eigenvalue <= 0.0 {
-            return Err(invalid("certificate: X is not positive definite".into()));
-        }
-        if self
-            .certificate
-            .lmi_max_eigenvalues
-            .iter()
-            .any(|e| *e >= 0.0)
-        {
-            return Err(invalid(
-                "certificate: an LMI is not negative definite".into(),
-            ));
+        // Recompute the certificate from the file's own X, L_i, ε1, ε2, γ and settings: a
+        // hand-edited L (or γ, X, bounds) whose LMIs no longer hold is refused here.
+        let recomputed = crate::design::certify(self).map_err(|e| invalid(e.to_string()))?;
+        if !self.certificate.agrees_with(&recomputed) {
+            return Err(invalid(format!(
+                "certificate: the stored eigenvalues {:?} are not what the file's numbers give \
+                 ({recomputed:?})",
+                self.certificate
+            )));
         }
         Ok(())
     }

@@ -1,5 +1,5 @@
 //! The estimators on the paper's two scenarios, and their behaviour on arbitrary input.
-#![cfg(feature = "design")]
+#![cfg(all(feature = "design", feature = "sim"))]
 
 use std::sync::OnceLock;
 

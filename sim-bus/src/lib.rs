@@ -5,13 +5,16 @@
 //! samples the wheel speeds, brake pressures and body acceleration through the core's sensor
 //! models (window mean + gain + bias + noise, 100 Hz), and encodes them through the same
 //! `vehicle.dbc` codec and E2E protection the daemon decodes with, with faults injected as the
-//! scenario says. It never depends on the daemon.
+//! scenario says; or, with [`vehicle_config`] (`sim-bus run --vehicle-config`), through a
+//! car's own DBC, signal names, units, periods and E2E profiles as an estimatord config maps
+//! them. It never depends on the daemon.
 //!
 //! The library is the pure part: [`Scenario`] (TOML, validated, see [`scenario`] for every
 //! key) and [`Simulation`], which yields one [`Cycle`] of frames and truth per sensor period
 //! with no clock and no I/O. [`drive`] is the thin async shell around it: it paces cycles (or
 //! not) into any `canbus` sink and writes the truth CSV ([`truth`]); the `sim-bus` binary only
-//! parses flags, opens the sink and calls it.
+//! parses flags ([`cli`], here so that its man page and completions are generated from it), opens
+//! the sink and calls it.
 //!
 //! ```
 //! let scenario = sim_bus::Scenario::builtin("dry-asphalt").ok_or("missing")??;
@@ -27,13 +30,16 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)
 )]
 
+pub mod cli;
 pub mod drive;
 pub mod scenario;
 pub mod sim;
 pub mod truth;
+pub mod vehicle_config;
 
 pub use scenario::{
     BUILTIN, ControllerKind, DriveSpec, Fault, FaultKind, MessageName, MotionSpec, Road,
     RoadChange, Scenario, ScenarioError, WheelPos,
 };
 pub use sim::{Cycle, DEFAULT_EPOCH_US, EndReason, SimError, Simulation, TruthRow, WheelTruth};
+pub use vehicle_config::{VehicleConfig, VehicleConfigError};

@@ -12,68 +12,16 @@
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use canbus::transport::{SinkOptions, open_sink};
 use canbus::{BusSpec, FileId, Timestamp};
-use clap::{Parser, Subcommand};
+use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
+use sim_bus::cli::{Cli, Command, RunArgs};
 use sim_bus::drive::{DriveError, Pacing, drive};
-use sim_bus::{BUILTIN, DEFAULT_EPOCH_US, EndReason, Scenario, Simulation};
-
-#[derive(Debug, Parser)]
-#[command(
-    name = "sim-bus",
-    version,
-    about = "Braking quarter-vehicle simulator on CAN (SocketCAN or candump -L log)",
-    after_help = "Exit status: 0 on success, and also when stdout's reader goes away (`| head`): \
-                  output then stops quietly. 1 for any error, including an output (--bus log:, \
-                  --truth) that is the scenario file."
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// Run a scenario and send its frames to a bus.
-    Run(RunArgs),
-    /// List the built-in scenarios.
-    List,
-    /// Print a built-in scenario's TOML (a starting point for your own).
-    Show {
-        /// Built-in scenario name.
-        name: String,
-    },
-}
-
-#[derive(Debug, clap::Args)]
-struct RunArgs {
-    /// A built-in scenario name (see `sim-bus list`) or a scenario TOML file.
-    #[arg(long, value_name = "NAME|FILE")]
-    scenario: String,
-    /// Where the frames go: can:IFACE, log:PATH or log:- (stdout).
-    #[arg(long, value_name = "SPEC")]
-    bus: BusSpec,
-    /// Also write the true state as CSV, one row per frame cycle.
-    #[arg(long, value_name = "FILE.csv")]
-    truth: Option<PathBuf>,
-    /// Pace cycles in real time (default on can:IFACE). Log timestamps are then wall-clock.
-    #[arg(long, conflicts_with = "fast")]
-    realtime: bool,
-    /// Run as fast as the sink allows (default on log:...), timestamps from a fixed epoch.
-    #[arg(long)]
-    fast: bool,
-    /// Override the scenario's seed.
-    #[arg(long, value_name = "N")]
-    seed: Option<u64>,
-    /// Interface name written on each log line.
-    #[arg(long, value_name = "NAME", default_value = "vcan0")]
-    log_interface: String,
-}
+use sim_bus::{BUILTIN, DEFAULT_EPOCH_US, EndReason, Scenario, Simulation, VehicleConfig};
 
 fn main() -> ExitCode {
     match run_cli(Cli::parse()) {
@@ -189,7 +137,13 @@ async fn run(args: RunArgs) -> Result<()> {
     } else {
         DEFAULT_EPOCH_US
     };
-    let mut sim = Simulation::with_epoch(&scenario, epoch_us)?;
+    let mut sim = match &args.vehicle_config {
+        None => Simulation::with_epoch(&scenario, epoch_us)?,
+        Some(path) => {
+            let car = VehicleConfig::load(path, scenario.vehicle.wheel_radius_m)?;
+            Simulation::with_vehicle_config(&scenario, epoch_us, &car)?
+        }
+    };
     let mut truth_out = match &args.truth {
         Some(path) => {
             let file = File::create(path)

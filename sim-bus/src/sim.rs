@@ -15,20 +15,23 @@
 //!    sends its last sample from before the stuck time instead.
 //! 3. The messages are encoded through `vehicle.dbc` (a missing wheel's signal is SNA), given
 //!    their alive counter and checksum with the DBC's E2E, and the scenario's faults are applied.
+//!    With a vehicle config ([`Simulation::with_vehicle_config`]) they are the car's messages
+//!    instead, each sent when its period is due, in the config's units and E2E profiles.
 //! 4. The truth row is the true state at the end of the window, i.e. at the frames' timestamp.
 
 use std::sync::OnceLock;
 
 use canbus::{Frame, Timestamp};
-use dbc::{Database, Message};
+use dbc::{Database, E2e, Message};
 use observer::TyreModel;
 use observer::plant::{BangBangAbs, Plant};
 use observer::sensors::{Sensor, SensorError};
 
 use crate::scenario::{
-    ChangeTrigger, ControllerKind, FaultKind, GapState, MessageName, RoadChange, Scenario,
+    ChangeTrigger, ControllerKind, Fault, FaultKind, GapState, MessageName, RoadChange, Scenario,
     WheelPos, seconds_to_us,
 };
+use crate::vehicle_config::{CarSlot, VehicleConfig};
 
 /// Timestamp of t = 0 in fast mode: 2023-11-14T22:13:20Z, in µs since the Unix epoch.
 pub const DEFAULT_EPOCH_US: u64 = 1_700_000_000_000_000;
@@ -70,6 +73,14 @@ pub enum SimError {
     /// The frame could not be built.
     #[error(transparent)]
     Frame(#[from] canbus::FrameError),
+    /// The scenario and the `--vehicle-config` do not fit together.
+    #[error("vehicle config {path}: {reason}")]
+    VehicleConfig {
+        /// The vehicle config.
+        path: String,
+        /// Why.
+        reason: String,
+    },
 }
 
 /// Why the run ended.
@@ -129,20 +140,64 @@ pub struct Cycle {
     pub truth: TruthRow,
 }
 
-#[derive(Debug, Clone, Copy)]
+/// What a signal carries, with the factors from the simulator's units to the signal's.
+#[derive(Debug, Clone)]
 enum Slot {
-    WheelSpeed(WheelPos),
-    Pressure(WheelPos),
-    Accel,
+    /// The wheel's sampled ω times the factor.
+    WheelSpeed(WheelPos, f64),
+    /// The mean over the wheels present of their sampled pressure (bar, at the scenario's
+    /// gain) times each one's factor: one wheel at factor 1 for `vehicle.dbc`, several for a
+    /// car's shared master-cylinder pressure.
+    Pressure(Vec<(WheelPos, f64)>),
+    /// The acceleration as a sensor mounted with `scale`, `offset` reads it, per unit.
+    Accel {
+        scale: f64,
+        offset_mps2: f64,
+        mps2_per_unit: f64,
+    },
+    /// 1 while the brake is on.
+    BrakeSwitch,
+}
+
+/// Which scenario faults a message takes.
+#[derive(Debug, Clone)]
+enum Target {
+    /// A `vehicle.dbc` message, by name.
+    Builtin(MessageName),
+    /// A car's message (`--vehicle-config`): by the wheels whose speed and pressure it carries.
+    Car {
+        speed: Vec<WheelPos>,
+        pressure: Vec<WheelPos>,
+    },
+}
+
+impl Target {
+    fn takes(&self, f: &Fault) -> bool {
+        match self {
+            Target::Builtin(name) => f.targets(*name),
+            Target::Car { speed, pressure } => match (f.kind, f.wheel) {
+                (FaultKind::Sna, Some(w)) => speed.contains(&w) || pressure.contains(&w),
+                (_, Some(w)) => speed.contains(&w),
+                // Refused when the simulation is set up.
+                (_, None) => f.message.is_none(),
+            },
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
 struct TxMessage {
-    name: MessageName,
+    target: Target,
     message: Message,
+    /// Its protection: required for `vehicle.dbc`, as the car's DBC and config say otherwise.
+    e2e: Option<E2e>,
     /// (signal index, what it carries)
     slots: Vec<(usize, Slot)>,
     counter: u8,
+    /// Its period, µs; `None`: every cycle.
+    period_us: Option<u64>,
+    /// The next time it is due, µs since t = 0.
+    next_due_us: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -207,6 +262,8 @@ pub struct Simulation {
     /// Per scenario fault: its random gaps (`None` unless `"random-gaps"`).
     gaps: Vec<Option<GapState>>,
     drive_nm: Vec<f64>,
+    /// Whether the brake was on over the last plant step (the brake switch).
+    brake_on: bool,
 }
 
 /// Noise stream ids: one per sensor, so adding a wheel does not change the others' noise.
@@ -227,6 +284,26 @@ impl Simulation {
     /// Sets up a scenario whose t = 0 is `epoch_us` µs after the Unix epoch (real-time runs use
     /// the wall clock at start).
     pub fn with_epoch(scenario: &Scenario, epoch_us: u64) -> Result<Self, SimError> {
+        Self::build(scenario, epoch_us, None)
+    }
+
+    /// [`Self::with_epoch`], sending through a car's DBC, signal names, units, periods and E2E
+    /// as `vehicle` (an estimatord config, `--vehicle-config`) maps them, instead of the
+    /// built-in `vehicle.dbc` messages. Every wheel the config maps must be in the scenario,
+    /// and faults may target a wheel or every message, not a `vehicle.dbc` message by name.
+    pub fn with_vehicle_config(
+        scenario: &Scenario,
+        epoch_us: u64,
+        vehicle: &VehicleConfig,
+    ) -> Result<Self, SimError> {
+        Self::build(scenario, epoch_us, Some(vehicle))
+    }
+
+    fn build(
+        scenario: &Scenario,
+        epoch_us: u64,
+        car: Option<&VehicleConfig>,
+    ) -> Result<Self, SimError> {
         let vehicle = scenario.vehicle.quarter_vehicle();
         vehicle.validate()?;
         let positions = scenario.wheel_positions();
@@ -301,7 +378,10 @@ impl Simulation {
             scenario.seed,
             ACCEL_STREAM,
         );
-        let messages = build_messages(builtin_database()?, &positions, s.send_accel)?;
+        let messages = match car {
+            None => build_messages(builtin_database()?, &positions, s.send_accel)?,
+            Some(car) => car_messages(car, scenario, &wheels)?,
+        };
         Ok(Self {
             plant,
             abs: BangBangAbs {
@@ -310,6 +390,7 @@ impl Simulation {
             },
             commands_nm: vec![0.0; wheels.len()],
             drive_nm: vec![0.0; wheels.len()],
+            brake_on: false,
             gaps,
             wheels,
             accel_sensor,
@@ -397,6 +478,7 @@ impl Simulation {
                 &speeds,
                 &pressures,
                 accel,
+                self.brake_on,
                 &mut frames,
             )?;
         }
@@ -452,6 +534,7 @@ impl Simulation {
         // Validated not to overlap; the brake stays off while driving in any case.
         let driving = self.scenario.drive.filter(|d| d.active_at(t_s));
         let braking = t_s >= c.brake_start_s && driving.is_none();
+        self.brake_on = braking && c.kind != ControllerKind::None;
         for (drive, w) in self.drive_nm.iter_mut().zip(&self.wheels) {
             *drive = match driving {
                 Some(d) if w.driven => d.torque_nm,
@@ -523,28 +606,30 @@ fn build_messages(
 ) -> Result<Vec<TxMessage>, SimError> {
     let mut out = Vec::new();
     for name in MessageName::ALL {
+        let speed = |w| Slot::WheelSpeed(w, 1.0);
+        let pressure = |w| Slot::Pressure(vec![(w, 1.0)]);
         let carried: Vec<Slot> = match name {
-            MessageName::WheelSpeedsFront => vec![
-                Slot::WheelSpeed(WheelPos::FL),
-                Slot::WheelSpeed(WheelPos::FR),
-            ],
-            MessageName::WheelSpeedsRear => vec![
-                Slot::WheelSpeed(WheelPos::RL),
-                Slot::WheelSpeed(WheelPos::RR),
-            ],
+            MessageName::WheelSpeedsFront => vec![speed(WheelPos::FL), speed(WheelPos::FR)],
+            MessageName::WheelSpeedsRear => vec![speed(WheelPos::RL), speed(WheelPos::RR)],
             MessageName::BrakePressuresFront => {
-                vec![Slot::Pressure(WheelPos::FL), Slot::Pressure(WheelPos::FR)]
+                vec![pressure(WheelPos::FL), pressure(WheelPos::FR)]
             }
             MessageName::BrakePressuresRear => {
-                vec![Slot::Pressure(WheelPos::RL), Slot::Pressure(WheelPos::RR)]
+                vec![pressure(WheelPos::RL), pressure(WheelPos::RR)]
             }
-            MessageName::VehicleAccel => vec![Slot::Accel],
+            MessageName::VehicleAccel => vec![Slot::Accel {
+                scale: 1.0,
+                offset_mps2: 0.0,
+                mps2_per_unit: 1.0,
+            }],
         };
         // A message is sent if it carries at least one wheel that exists (or is the enabled
         // accelerometer); its other wheel's signal then reads SNA.
         let enabled = carried.iter().any(|slot| match slot {
-            Slot::WheelSpeed(w) | Slot::Pressure(w) => positions.contains(w),
-            Slot::Accel => send_accel,
+            Slot::WheelSpeed(w, _) => positions.contains(w),
+            Slot::Pressure(ws) => ws.iter().any(|(w, _)| positions.contains(w)),
+            Slot::Accel { .. } => send_accel,
+            Slot::BrakeSwitch => true,
         });
         if !enabled {
             continue;
@@ -553,15 +638,18 @@ fn build_messages(
             .message_by_name(name.name())
             .ok_or(SimError::MissingMessage(name.name()))?
             .clone();
-        if message.e2e().is_none() {
+        let Some(e2e) = message.e2e().copied() else {
             return Err(SimError::NotProtected(name.name()));
-        }
+        };
         let mut slots = Vec::with_capacity(carried.len());
         for slot in carried {
-            let signal = match slot {
-                Slot::WheelSpeed(w) => format!("WheelSpeed_{w}"),
-                Slot::Pressure(w) => format!("BrakePressure_{w}"),
-                Slot::Accel => "LongAccel".to_owned(),
+            let signal = match &slot {
+                Slot::WheelSpeed(w, _) => format!("WheelSpeed_{w}"),
+                Slot::Pressure(ws) => {
+                    format!("BrakePressure_{}", ws.first().map_or(WheelPos::FL, |w| w.0))
+                }
+                Slot::Accel { .. } => "LongAccel".to_owned(),
+                Slot::BrakeSwitch => continue,
             };
             let index = message
                 .signal_index(&signal)
@@ -572,10 +660,103 @@ fn build_messages(
             slots.push((index, slot));
         }
         out.push(TxMessage {
-            name,
+            target: Target::Builtin(name),
             message,
+            e2e: Some(e2e),
             slots,
             counter: 0,
+            // Every cycle, as before (vehicle.dbc's periods are the sensor period).
+            period_us: None,
+            next_due_us: 0,
+        });
+    }
+    Ok(out)
+}
+
+/// The messages of a `--vehicle-config`, with the scenario's wheels and gains.
+fn car_messages(
+    car: &VehicleConfig,
+    scenario: &Scenario,
+    wheels: &[WheelSim],
+) -> Result<Vec<TxMessage>, SimError> {
+    let fail = |reason: String| SimError::VehicleConfig {
+        path: car.path.display().to_string(),
+        reason,
+    };
+    if let Some(f) = scenario.faults.iter().find(|f| f.message.is_some()) {
+        return Err(fail(format!(
+            "scenario {}: a {:?} fault targets message {}, a vehicle.dbc message; with a \
+             vehicle config, faults target a `wheel` or every message",
+            scenario.name,
+            f.kind,
+            f.message.map_or("?", MessageName::name)
+        )));
+    }
+    let gain_of = |w: WheelPos| {
+        wheels
+            .iter()
+            .find(|s| s.pos == w)
+            .map(|s| s.brake_gain_nm_per_bar)
+    };
+    let missing = |w: WheelPos| {
+        fail(format!(
+            "it maps wheel {w}, which scenario {} does not have (see `sim-bus list`: \
+             four-wheel, split-mu, dropout have all four)",
+            scenario.name
+        ))
+    };
+    let mut out = Vec::with_capacity(car.messages.len());
+    for m in &car.messages {
+        let mut slots = Vec::with_capacity(m.slots.len());
+        for (index, slot) in &m.slots {
+            let slot = match slot {
+                CarSlot::WheelSpeed { wheel, per_radps } => {
+                    gain_of(*wheel).ok_or_else(|| missing(*wheel))?;
+                    Slot::WheelSpeed(*wheel, *per_radps)
+                }
+                CarSlot::Pressure { wheels } => Slot::Pressure(
+                    wheels
+                        .iter()
+                        .map(|(w, nm_per_unit)| {
+                            // bar at the scenario's gain -> N·m -> the config's unit.
+                            gain_of(*w)
+                                .map(|k| (*w, k / nm_per_unit))
+                                .ok_or_else(|| missing(*w))
+                        })
+                        .collect::<Result<_, _>>()?,
+                ),
+                CarSlot::Accel {
+                    scale,
+                    offset_mps2,
+                    mps2_per_unit,
+                } => {
+                    if !scenario.sensors.send_accel {
+                        continue;
+                    }
+                    Slot::Accel {
+                        scale: *scale,
+                        offset_mps2: *offset_mps2,
+                        mps2_per_unit: *mps2_per_unit,
+                    }
+                }
+                CarSlot::BrakeSwitch => Slot::BrakeSwitch,
+            };
+            slots.push((*index, slot));
+        }
+        if slots.is_empty() {
+            continue;
+        }
+        out.push(TxMessage {
+            target: Target::Car {
+                speed: m.speed_wheels().collect(),
+                pressure: m.pressure_wheels().collect(),
+            },
+            message: m.message.clone(),
+            e2e: m.e2e,
+            slots,
+            counter: 0,
+            period_us: m.period_us,
+            next_due_us: 0,
         });
     }
     Ok(out)
@@ -591,6 +772,7 @@ fn encode_message(
     speeds: &[Option<f64>; 4],
     pressures: &[Option<f64>; 4],
     accel: f64,
+    brake_on: bool,
     frames: &mut Vec<Frame>,
 ) -> Result<(), SimError> {
     let mut active = Vec::new();
@@ -600,8 +782,18 @@ fn encode_message(
             (FaultKind::RandomGaps, Some(gaps)) => gaps.in_gap(t_us),
             _ => f.active_at(t_us, period_us),
         };
-        if on && f.targets(tx.name) {
+        if on && tx.target.takes(f) {
             active.push(f);
+        }
+    }
+    // A message with its own period goes out on the first cycle at or after each due time
+    // (so at most once a cycle).
+    if let Some(period) = tx.period_us.filter(|p| *p > 0) {
+        if t_us < tx.next_due_us {
+            return Ok(());
+        }
+        while tx.next_due_us <= t_us {
+            tx.next_due_us += period;
         }
     }
     let sna_wheels: Vec<WheelPos> = active
@@ -617,14 +809,23 @@ fn encode_message(
             continue;
         };
         let value = match slot {
-            Slot::WheelSpeed(w) => speeds.get(w.index()).copied().flatten(),
-            Slot::Pressure(w) => pressures.get(w.index()).copied().flatten(),
-            Slot::Accel => Some(accel),
+            _ if slot_is_sna(slot, &sna_wheels) => None,
+            Slot::WheelSpeed(w, k) => speeds.get(w.index()).copied().flatten().map(|v| v * k),
+            Slot::Pressure(ws) => {
+                let present: Vec<f64> = ws
+                    .iter()
+                    .filter_map(|(w, k)| Some(pressures.get(w.index()).copied().flatten()? * k))
+                    .collect();
+                (!present.is_empty()).then(|| present.iter().sum::<f64>() / present.len() as f64)
+            }
+            Slot::Accel {
+                scale,
+                offset_mps2,
+                mps2_per_unit,
+            } => Some((accel * scale + offset_mps2) / mps2_per_unit),
+            Slot::BrakeSwitch => Some(if brake_on { 1.0 } else { 0.0 }),
         };
-        let value = match slot {
-            Slot::WheelSpeed(w) | Slot::Pressure(w) if sna_wheels.contains(w) => None,
-            _ => value.filter(|v| v.is_finite()),
-        };
+        let value = value.filter(|v| v.is_finite());
         let result = match value {
             Some(v) => {
                 // A sensor saturates at its range: clamp instead of failing the frame.
@@ -639,22 +840,22 @@ fn encode_message(
         })?;
     }
 
-    let e2e = tx
-        .message
-        .e2e()
-        .ok_or(SimError::NotProtected(tx.name.name()))?;
-    for f in active.iter().filter(|f| f.kind == FaultKind::CounterJump) {
-        for _ in 0..f.jump {
-            tx.counter = e2e.next_counter(tx.counter);
+    // A car's message may carry no protection: counter faults and bad checksums then have
+    // nothing to act on.
+    if let Some(e2e) = &tx.e2e {
+        for f in active.iter().filter(|f| f.kind == FaultKind::CounterJump) {
+            for _ in 0..f.jump {
+                tx.counter = e2e.next_counter(tx.counter);
+            }
         }
-    }
-    tx.message.protect(data, tx.counter)?;
-    tx.counter = e2e.next_counter(tx.counter);
-    if active.iter().any(|f| f.kind == FaultKind::BadChecksum) {
-        let layout = e2e.checksum_layout();
-        let good = layout.extract(data).unwrap_or(0);
-        // Any non-zero xor makes it wrong.
-        layout.insert(good ^ 0xA5, data);
+        e2e.protect(tx.message.id(), data, tx.counter)?;
+        tx.counter = e2e.next_counter(tx.counter);
+        if active.iter().any(|f| f.kind == FaultKind::BadChecksum) {
+            let layout = e2e.checksum_layout();
+            let good = layout.extract(data).unwrap_or(0);
+            // Any non-zero xor (within the field) makes it wrong.
+            layout.insert((good ^ 0xA5) & layout.mask(), data);
+        }
     }
     // Lost frames: the sender's counter has already moved on.
     if active
@@ -663,13 +864,17 @@ fn encode_message(
     {
         return Ok(());
     }
-    let id = u16::try_from(tx.message.arbitration_id()).map_err(|_| {
-        SimError::Frame(canbus::FrameError::IdOutOfRange {
-            id: tx.message.arbitration_id(),
-            extended: false,
-        })
-    })?;
-    let frame = Frame::standard(id, data)?;
+    let frame = if tx.message.is_extended() {
+        Frame::extended(tx.message.arbitration_id(), data)?
+    } else {
+        let id = u16::try_from(tx.message.arbitration_id()).map_err(|_| {
+            SimError::Frame(canbus::FrameError::IdOutOfRange {
+                id: tx.message.arbitration_id(),
+                extended: false,
+            })
+        })?;
+        Frame::standard(id, data)?
+    };
     let copies = active
         .iter()
         .filter(|f| f.kind == FaultKind::Burst)
@@ -680,6 +885,16 @@ fn encode_message(
         frames.push(frame);
     }
     Ok(())
+}
+
+/// A speed or pressure slot of a wheel an `"sna"` fault blanks (a shared pressure, if any of
+/// its wheels is).
+fn slot_is_sna(slot: &Slot, sna_wheels: &[WheelPos]) -> bool {
+    match slot {
+        Slot::WheelSpeed(w, _) => sna_wheels.contains(w),
+        Slot::Pressure(ws) => ws.iter().any(|(w, _)| sna_wheels.contains(w)),
+        Slot::Accel { .. } | Slot::BrakeSwitch => false,
+    }
 }
 
 #[cfg(test)]

@@ -209,3 +209,69 @@ fn unknown_scenario_and_bad_bus_are_errors_not_panics() {
         "{err}"
     );
 }
+
+#[test]
+fn vehicle_config_sends_the_cars_messages_and_errors_name_the_file() {
+    let config = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/vw-golf-mk7-mqb/estimatord.toml"
+    );
+    let args = [
+        "run",
+        "--scenario",
+        "four-wheel",
+        "--vehicle-config",
+        config,
+        "--bus",
+        "log:-",
+    ];
+    let a = ok(&args).stdout;
+    assert_eq!(a, ok(&args).stdout, "deterministic");
+    let text = String::from_utf8(a).unwrap();
+    let ids: std::collections::BTreeSet<&str> = text
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(2)?.split('#').next())
+        .collect();
+    // ESP_19, ESP_02, ESP_05: the car's messages only, none of vehicle.dbc's.
+    assert_eq!(ids.into_iter().collect::<Vec<_>>(), ["0B2", "101", "106"]);
+
+    let bad = temp("bad-vehicle.toml");
+    std::fs::write(&bad, "[[wheel]]\nname = \"FL\"\nspeed_unit = \"mph\"\n").unwrap();
+    let bad = bad.to_str().unwrap();
+    for (args, needle) in [
+        (
+            vec![
+                "run",
+                "--scenario",
+                "four-wheel",
+                "--vehicle-config",
+                bad,
+                "--bus",
+                "log:-",
+            ],
+            "wheel[FL].speed_unit",
+        ),
+        // The example maps four wheels; dry-asphalt has FL only.
+        (
+            vec![
+                "run",
+                "--scenario",
+                "dry-asphalt",
+                "--vehicle-config",
+                config,
+                "--bus",
+                "log:-",
+            ],
+            "wheel FR",
+        ),
+    ] {
+        let out = sim_bus(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert!(
+            stderr.contains(needle) && stderr.lines().count() == 1,
+            "{stderr}"
+        );
+        assert!(out.stdout.is_empty());
+    }
+}

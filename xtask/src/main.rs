@@ -2,11 +2,12 @@
 //! cargo does. `demo` and `test` are the two commands a new user needs; both
 //! first install missing system packages (`deps`). `vcan-run` gives any command
 //! a real SocketCAN `vcan0`: on the host when its kernel has vcan, otherwise in
-//! a small qemu VM that shares the host's root.
+//! a small qemu VM that shares the host's root. `package` builds the .debs.
 
 mod demo;
 mod deps;
 mod fuzz;
+mod package;
 mod stages;
 mod systemd;
 mod util;
@@ -45,6 +46,14 @@ enum Task {
     /// Each cargo-fuzz target in fuzz/ for ~20 s from its committed corpus (installs cargo-fuzz
     /// if missing); fails on any crash.
     FuzzSmoke,
+    /// The Debian packages in target/debian/: estimatord (gateway: no `design`, with sim-bus,
+    /// units, config, man pages, completions) and estimatord-design (installs cargo-deb if
+    /// missing).
+    Package {
+        /// Rust target triple to cross-build for (its std and a cross linker must be installed).
+        #[arg(long, value_name = "TRIPLE")]
+        target: Option<String>,
+    },
     /// `systemd-analyze verify` and the `security` exposure bound on systemd/*.service.
     SystemdCheck,
     /// Run a command where a real SocketCAN vcan0 is up (host, or a qemu VM).
@@ -131,7 +140,7 @@ fn run(task: Task) -> Result<u8> {
     match task {
         Task::Deps => deps::ensure().map(|()| 0),
         Task::Demo => {
-            deps::ensure()?;
+            deps::ensure_for(deps::DEMO)?;
             demo::run().map(|()| 0)
         }
         Task::Test { only, list } => {
@@ -139,22 +148,31 @@ fn run(task: Task) -> Result<u8> {
                 println!("{}", stages::stage_names());
                 return Ok(0);
             }
-            deps::ensure()?;
+            let selected: Vec<&str> = if only.is_empty() {
+                stages::TEST_STAGES.iter().map(|s| s.name).collect()
+            } else {
+                only.iter().map(String::as_str).collect()
+            };
+            deps::ensure_for(&deps::stage_needs(selected))?;
             stages::run(&only).map(|()| 0)
         }
         Task::FuzzSmoke => fuzz::smoke().map(|()| 0),
+        Task::Package { target } => {
+            deps::ensure_for(deps::PACKAGE)?;
+            package::package(target.as_deref()).map(|_| 0)
+        }
         Task::SystemdCheck => {
-            deps::ensure()?;
+            deps::ensure_for(deps::SYSTEMD_CHECK)?;
             systemd::check().map(|()| 0)
         }
         Task::VcanRun { vm, cmd } => {
-            deps::ensure()?;
+            deps::ensure_for(deps::VCAN)?;
             let code = vcan::run(&cmd, &vm.options())?;
             // Exit codes above 255 cannot happen from a shell; clamp just in case.
             Ok(u8::try_from(code).unwrap_or(u8::MAX))
         }
         Task::VcanTest { vm, scripts } => {
-            deps::ensure()?;
+            deps::ensure_for(deps::VCAN)?;
             vcan::test(&scripts, &vm.options())?;
             Ok(0)
         }

@@ -73,6 +73,7 @@ pub const TEST_STAGES: &[Stage] = &[
     Stage::cargo("test", &["test", "--workspace"]),
     Stage::task("fuzz-smoke", crate::fuzz::smoke),
     Stage::task("systemd-check", crate::systemd::check),
+    Stage::task("package", crate::package::stage),
     Stage::task("vcan-test", crate::vcan::test_all),
 ];
 

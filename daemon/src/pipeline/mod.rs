@@ -345,8 +345,7 @@ impl Pipeline {
             brake_was_known: false,
             brake_unknown_until_us: 0,
             fusion: config.estimator.fusion,
-            // `Config` checked these settings when it was loaded.
-            speed_fusion: SpeedFusion::new(config.fusion_settings()),
+            speed_fusion: SpeedFusion::new(fusion_settings(mapping, config)),
             fusion_us: None,
             sent_speed: None,
             clock_us: 0,
@@ -1012,6 +1011,46 @@ impl Pipeline {
             self.counters.clamped_outputs += clamped;
             out(frame);
         }
+    }
+}
+
+/// The filter's settings: the config's, with the sensor period of the bus (the
+/// accelerometer's message, else the fastest wheel speed message) in place of the core's
+/// 10 ms default. Assumed 10 ms for a 20 ms accelerometer, every other sample would count as
+/// a missed one and widen σ.
+fn fusion_settings(mapping: &Mapping, config: &Config) -> observer::estimators::FusionSettings {
+    // `Config` checked these settings when it was loaded.
+    let settings = config.fusion_settings();
+    let period_of = |id: u32| {
+        mapping
+            .inputs
+            .iter()
+            .find(|p| p.message.id() == id)
+            .map(|p| p.period.0.as_secs_f64())
+    };
+    let sensor_period_s = match mapping.accel {
+        Some((id, _)) => period_of(id),
+        None => mapping
+            .wheels
+            .iter()
+            .filter_map(|w| period_of(w.speed_message))
+            .reduce(f64::min),
+    };
+    match sensor_period_s {
+        Some(period) => {
+            let with_period = observer::estimators::FusionSettings {
+                accel_sample_period_s: period,
+                ..settings
+            };
+            // A period the core refuses (a trust delay longer than it can queue) keeps the
+            // default rather than fail at run time.
+            if with_period.validate().is_ok() {
+                with_period
+            } else {
+                settings
+            }
+        }
+        None => settings,
     }
 }
 

@@ -1,262 +1,22 @@
-//! The H∞ observer design of Section III (LMIs (24), optimisation (25)) on clarabel's PSD cone.
-//!
-//! # The problem
-//!
-//! For the error `e = x − x̂` of the fuzzy observer (16), find `X = Xᵀ > 0`, `Y_i` (2×1),
-//! `ε1, ε2 > 0` and `ρ = γ²` minimising ρ subject to, for each rule i = 1..4,
-//!
-//! ```text
-//! [ Θ_i  X B1  −Y_i   X     X B2   X      X H  ]   e    (2)
-//! [  *   Λ      0     0     0      0      0    ]   w    (1)  friction uncertainty Δμ
-//! [  *   *     −ρ     0     0      0      0    ]   n    (1)  wheel-speed noise
-//! [  *   *      *    −ρI    0      0      0    ] < 0   w̄ (2)  ΔA_i x, through the identity
-//! [  *   *      *     *    −ρ      0      0    ]   ñ    (1)  brake-torque noise
-//! [  *   *      *     *     *     −ε1 I   0    ]   Young (premise mismatch d)
-//! [  *   *      *     *     *      *     −ε2   ]   Young (ΔB1 = H F E)
-//!
-//! Θ_i = A_iᵀX + X A_i − Cᵀ Y_iᵀ − Y_i C + ε1 U + C_zᵀ C_z,   Λ = −ρ + ε2 EᵀE,
-//! ```
-//!
-//! a 10×10 symmetric matrix in the scalar sizes of this model (e 2, w 1, n 1, w̄ 2, ñ 1, then
-//! 2 + 1 for the two Schur blocks). The gains are `L_i = X⁻¹ Y_i`.
-//!
-//! **The paper's `L_i = Y_i X⁻¹` is a typo.** It defines `Y_i = X L_i`, so `L_i = X⁻¹ Y_i`
-//! (`Y_i X⁻¹` is not even defined: Y_i is 2×1 and X is 2×2).
-//!
-//! # Check (a): the ε terms
-//!
-//! The two Young inequalities behind (20) are
-//! `eᵀX d + dᵀX e ≤ ε1⁻¹ eᵀXXe + ε1 dᵀd ≤ eᵀ(ε1⁻¹ XX + ε1 U)e` (using `dᵀd ≤ eᵀUe`) and
-//! `2 eᵀX H F E w ≤ ε2⁻¹ eᵀXHHᵀXe + ε2 wᵀEᵀEw` (using `FᵀF ≤ I`). Both are instances of
-//! `2aᵀb ≤ ε⁻¹aᵀa + ε bᵀb` for ε > 0, so Φ_i of (23) is right. Taking the Schur complement of
-//! the two ε⁻¹ terms, `ε1⁻¹XX = X(ε1 I)⁻¹X` becomes the column `X` against `−ε1 I` and
-//! `ε2⁻¹XHHᵀX` the column `XH` against `−ε2`, while `ε1 U` stays in Θ_i and `ε2 EᵀE` in Λ. Every
-//! entry of (24) is then affine in (X, Y_i, ε1, ε2, ρ): with `Y_i = X L_i`,
-//! `Ā_iᵀX + XĀ_i = A_iᵀX + XA_i − CᵀY_iᵀ − Y_iC`. So the printed LMI is consistent with the
-//! inequalities it came from and is a genuine LMI. Test `schur_complement_matches_eq_23`
-//! checks the equivalence numerically against Ψ_i of (23).
-//!
-//! # Defaults and what they neglect
-//!
-//! * `C_z = I`: the performance output is the whole error (v and ω).
-//! * `ΔB1 = H F E` with `H = h_scale · B1` (0.1) and `E = e` (1): the friction-input gain is
-//!   known to ±10 %.
-//! * `U = u I` with **u = 0 by default. That neglects the premise-mismatch term
-//!   `d = Σ (μ_i(ξ) − μ_i(ξ̂)) A_i x` completely.** The certificate then covers the error
-//!   dynamics with the premises taken as known, not the observer that runs on estimated
-//!   premises. An honest U (see [`honest_u`]) makes the LMI infeasible for this model: a pure
-//!   v error is invisible to `C = [0 1]`, so the gains cannot touch the (1,1) entry of Θ_i
-//!   (C zeroes the Y_i terms there). After the Schur complement of the ε1 block a necessary
-//!   condition is `2 A_i[0,0] x11 + 1 + ε1 u + x11²/ε1 < 0`; the best ε1 turns it into
-//!   `−2 g f_v,min x11 + 2 √u x11 + 1 < 0`, so feasibility needs the Lipschitz constant √u below
-//!   `g f_v,min` (0.135 1/s on dry asphalt, against a sampled √u of 656 1/s). Test
-//!   `u_feasibility_limit_is_g_fv_min` shows the limit is sharp.
-//! * With u = 0, ε1 only ever helps (the `−ε1 I` block costs nothing), so the infimum is at
-//!   ε1 → ∞ and is not attained. ε1 is therefore capped at [`DesignOptions::eps1_max`]; at the
-//!   cap the neglected remainder `XX/ε1` is tiny against `C_zᵀC_z = I`.
-//!
-//! # Pole region (D-stability)
-//!
-//! Minimising γ alone leaves the gains free: equally optimal L_i range from moderate to
-//! thousands of 1/s, too fast for a 100 Hz–1 kHz loop. So every rule also satisfies the disk
-//! LMI with the same X (centre `c = −q`, radius r):
-//!
-//! ```text
-//! [ −r X            q X + X A_i − Y_i C ]
-//! [ q X + A_iᵀX − CᵀY_iᵀ       −r X     ]  < 0.
-//! ```
-//!
-//! Derivation: the eigenvalues of `Ā = A_i − L_i C` lie in the open disk iff those of
-//! `M = (Ā + qI)/r` lie in the open unit disk iff there is `X > 0` with `MᵀXM − X < 0` (the
-//! discrete Lyapunov inequality for `V = eᵀXe`). Its Schur complement is
-//! `[[−X, MᵀX], [XM, −X]] < 0`; multiplying by r and swapping the two block rows and columns
-//! (a congruence) gives the matrix above, with `XĀ = X A_i − Y_i C` affine in the variables.
-//!
-//! The default disk has centre −50 1/s and radius 50 1/s: every error pole has
-//! `|λ| < 100 1/s` and real part < 0. Under forward Euler at 100 Hz that disk maps to the disk
-//! of centre 0.5 and radius 0.5 in the z-plane, well inside the unit circle (at 1 kHz it is a
-//! small disk near z = 1), so the gains can run at any rate in that band. The disk cannot make
-//! the v error faster: `A_i − L_i C` is upper triangular with the fixed eigenvalue
-//! `A_i[0,0] = −g f_v` (v is only detectable, not observable, through C = [0 1]).
-//!
-//! The disk bounds the gains but does not make them unique: only one rule's LMI (24) is
-//! active at the optimum, and the others keep slack, so the optimal face still holds a range of
-//! L_i. The interior-point method returns a deterministic point of it (same inputs, same
-//! gains), but that point depends on solver internals: on dry asphalt with the default disk
-//! l2 is 70–100 1/s, with a 5000 1/s disk it is about 400 1/s at the same γ (20.14).
-//!
-//! # Numerics
-//!
-//! Strict inequalities become `≤ −δ I` (and `X ≥ δ I`) with δ = [`DesignOptions::margin`];
-//! δ is measured against `C_zᵀC_z = I`, which fixes the scale of X. clarabel equilibrates the
-//! rows itself, which copes with the O(10–50) entries of A_i and B1. For u > 1 the ε1 pair is
-//! rescaled (see `Problem::build`); chordal decomposition is off, since the cones are small
-//! and dense and the decomposed problem failed to certify the zero-slip infeasibility. Only
-//! [`SolverStatus::Solved`] is accepted. The certificate of every returned design is recomputed
-//! here with nalgebra from the stored X, L_i (so `Y_i = X L_i`), ε1, ε2 and `ρ = γ²`, not read
-//! from the solver.
+//! (b) The SDP: LMIs (24) and the pole-region disks assembled into clarabel's conic form,
+//! solved, and the solution turned into certified [`Gains`] (feature `design`).
 
-// Links the system OpenBLAS/LAPACK that clarabel's SDP cone calls.
-use openblas_src as _;
-
-use std::fmt;
 use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use nalgebra::{DMatrix, Matrix2, SymmetricEigen, Vector2};
+use nalgebra::{DMatrix, Matrix2, Vector2};
 
+use super::certificate::{
+    CertifyError, Check, DesignOptions, EPS1, certify_parts, lmi_matrices, min_eigenvalue_2,
+    pole_region_matrices, validate_model,
+};
 use crate::ModelError;
-use crate::fuzzy::{TsModel, premise_at};
-use crate::gains::{Certificate, DesignSettings, Gains};
+use crate::fuzzy::TsModel;
+use crate::gains::{Certificate, Gains};
 use crate::tyre::Tyre;
-
-/// How the design problem is posed. Validated by [`DesignOptions::validate`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DesignOptions {
-    /// `U = u I`, the bound `dᵀd ≤ eᵀUe` on the premise-mismatch term d. The default 0
-    /// neglects d (see the module docs); [`honest_u`] gives the value the model really needs.
-    pub u: f64,
-    /// `H = h_scale · B1` in `ΔB1 = H F E`.
-    pub h_scale: f64,
-    /// `E` in `ΔB1 = H F E`.
-    pub e: f64,
-    /// Radius r of the pole-region disk, 1/s.
-    pub pole_radius: f64,
-    /// Centre of the pole-region disk on the real axis, 1/s (negative).
-    pub pole_center: f64,
-    /// Margin δ that turns the strict inequalities into `≤ −δ I` and `X ≥ δ I`.
-    pub margin: f64,
-    /// Upper bound on ε1, imposed for u ≤ 1 (with u = 0 the optimum is at ε1 → ∞; for
-    /// u > 1 the ε1 u term bounds ε1 by itself).
-    pub eps1_max: f64,
-    /// Interior-point iteration limit.
-    pub max_iter: u32,
-    /// Let clarabel print its iteration log to stdout (for diagnosis only).
-    pub verbose: bool,
-}
-
-impl Default for DesignOptions {
-    fn default() -> Self {
-        Self {
-            u: 0.0,
-            h_scale: 0.1,
-            e: 1.0,
-            pole_radius: 50.0,
-            pole_center: -50.0,
-            margin: 1e-3,
-            eps1_max: 1e6,
-            max_iter: 200,
-            verbose: false,
-        }
-    }
-}
-
-impl DesignOptions {
-    /// Checks that every number is finite, `u, h_scale, e ≥ 0`, `margin, pole_radius > 0`,
-    /// `eps1_max > margin`, and that the disk lies in the closed left half-plane
-    /// (`pole_center ≤ −pole_radius`).
-    pub fn validate(&self) -> Result<(), DesignError> {
-        let bad = |name: &'static str, value: f64, reason: &'static str| {
-            Err(DesignError::InvalidOptions {
-                name,
-                value,
-                reason,
-            })
-        };
-        for (name, value) in [
-            ("u", self.u),
-            ("h_scale", self.h_scale),
-            ("e", self.e),
-            ("pole_radius", self.pole_radius),
-            ("pole_center", self.pole_center),
-            ("margin", self.margin),
-            ("eps1_max", self.eps1_max),
-        ] {
-            if !value.is_finite() {
-                return bad(name, value, "must be finite");
-            }
-        }
-        for (name, value) in [("u", self.u), ("h_scale", self.h_scale), ("e", self.e)] {
-            if value < 0.0 {
-                return bad(name, value, "must be >= 0");
-            }
-        }
-        if self.margin <= 0.0 {
-            return bad("margin", self.margin, "must be > 0");
-        }
-        if self.pole_radius <= 0.0 {
-            return bad("pole_radius", self.pole_radius, "must be > 0");
-        }
-        if self.pole_center > -self.pole_radius {
-            return bad(
-                "pole_center",
-                self.pole_center,
-                "must be <= -pole_radius (disk in the left half-plane)",
-            );
-        }
-        if self.eps1_max <= self.margin {
-            return bad("eps1_max", self.eps1_max, "must be > margin");
-        }
-        if self.max_iter == 0 {
-            return bad("max_iter", 0.0, "must be > 0");
-        }
-        Ok(())
-    }
-
-    /// The options a gains file was designed with (margin, cap and iteration limit at their
-    /// defaults: they do not enter the matrices of the certificate).
-    pub fn from_settings(settings: &DesignSettings) -> Self {
-        Self {
-            u: settings.u,
-            h_scale: settings.h_scale,
-            e: settings.e,
-            pole_radius: settings.pole_radius,
-            pole_center: settings.pole_center,
-            ..Self::default()
-        }
-    }
-
-    /// The part of the options recorded in a gains file.
-    pub fn settings(&self) -> DesignSettings {
-        DesignSettings {
-            u: self.u,
-            h_scale: self.h_scale,
-            e: self.e,
-            pole_radius: self.pole_radius,
-            pole_center: self.pole_center,
-        }
-    }
-}
-
-/// Which matrix of the certificate failed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Check {
-    /// X > 0.
-    LyapunovPositive,
-    /// LMI (24) of a rule (0-based index).
-    Hinf {
-        /// Rule index, 0..4.
-        rule: usize,
-    },
-    /// The pole-region LMI of a rule (0-based index).
-    PoleRegion {
-        /// Rule index, 0..4.
-        rule: usize,
-    },
-}
-
-impl fmt::Display for Check {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Check::LyapunovPositive => write!(f, "X > 0"),
-            Check::Hinf { rule } => write!(f, "LMI (24) of rule {}", rule + 1),
-            Check::PoleRegion { rule } => write!(f, "pole-region LMI of rule {}", rule + 1),
-        }
-    }
-}
 
 /// Why a design produced no gains.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -307,6 +67,26 @@ pub enum DesignError {
     },
 }
 
+impl From<CertifyError> for DesignError {
+    fn from(e: CertifyError) -> Self {
+        match e {
+            CertifyError::InvalidOptions {
+                name,
+                value,
+                reason,
+            } => Self::InvalidOptions {
+                name,
+                value,
+                reason,
+            },
+            CertifyError::Model(e) => Self::Model(e),
+            CertifyError::CertificateFailed { which, eigenvalue } => {
+                Self::CertificateFailed { which, eigenvalue }
+            }
+        }
+    }
+}
+
 /// A design with the solver-side details that the gains file does not need.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Design {
@@ -338,6 +118,9 @@ pub fn design_detailed(
     options.validate()?;
     validate_model(model)?;
     tyre.validate()?;
+    // The same BLAS arithmetic whatever OPENBLAS_NUM_THREADS says, so the same inputs give
+    // the same gains to the last bit on a given machine (see openblas-link).
+    openblas_link::pin_single_thread();
     let started = Instant::now();
 
     let problem = Problem::build(model, options);
@@ -411,269 +194,6 @@ pub fn design_detailed(
         iterations,
         solve_time_s: started.elapsed().as_secs_f64(),
     })
-}
-
-/// Recomputes the certificate of a gains file from its own numbers (X, L_i, ε1, ε2, γ and
-/// settings): X > 0, each LMI (24) < 0 and each pole-region LMI < 0, with nalgebra.
-pub fn certify(gains: &Gains) -> Result<Certificate, DesignError> {
-    let options = DesignOptions::from_settings(&gains.settings);
-    options.validate()?;
-    let model = gains.model();
-    validate_model(&model)?;
-    certify_parts(&model, gains, &options)
-}
-
-fn certify_parts(
-    model: &TsModel,
-    gains: &Gains,
-    options: &DesignOptions,
-) -> Result<Certificate, DesignError> {
-    let x = Matrix2::new(gains.x[0][0], gains.x[0][1], gains.x[1][0], gains.x[1][1]);
-    let y = gains.l.map(|l| x * Vector2::new(l[0], l[1]));
-    let rho = gains.gamma * gains.gamma;
-    let eps1 = gains.certificate.eps1;
-    let eps2 = gains.certificate.eps2;
-
-    let x_min = min_eigenvalue_2(&x);
-    if x_min.is_nan() || x_min <= 0.0 || x[(0, 1)] != x[(1, 0)] {
-        return Err(DesignError::CertificateFailed {
-            which: Check::LyapunovPositive,
-            eigenvalue: x_min,
-        });
-    }
-    let mut lmi_max = [0.0; 4];
-    for (rule, m) in lmi_matrices(model, &x, &y, eps1, eps2, rho, options)
-        .iter()
-        .enumerate()
-    {
-        let max = max_eigenvalue(m);
-        if max.is_nan() || max >= 0.0 {
-            return Err(DesignError::CertificateFailed {
-                which: Check::Hinf { rule },
-                eigenvalue: max,
-            });
-        }
-        lmi_max[rule] = max;
-    }
-    let mut pole_max = Vec::with_capacity(4);
-    for (rule, m) in pole_region_matrices(model, &x, &y, options)
-        .iter()
-        .enumerate()
-    {
-        let max = max_eigenvalue(m);
-        if max.is_nan() || max >= 0.0 {
-            return Err(DesignError::CertificateFailed {
-                which: Check::PoleRegion { rule },
-                eigenvalue: max,
-            });
-        }
-        pole_max.push(max);
-    }
-    Ok(Certificate {
-        x_min_eigenvalue: x_min,
-        lmi_max_eigenvalues: lmi_max,
-        pole_region_max_eigenvalues: pole_max,
-        eps1,
-        eps2,
-    })
-}
-
-/// The four 10×10 matrices of LMI (24) at given values of the decision variables (`rho` = γ²).
-///
-/// Row/column order: e (2), w (1), n (1), w̄ (2), ñ (1), the ε1 block (2), the ε2 block (1).
-/// A design is certified when every one of them is negative definite.
-pub fn lmi_matrices(
-    model: &TsModel,
-    x: &Matrix2<f64>,
-    y: &[Vector2<f64>; 4],
-    eps1: f64,
-    eps2: f64,
-    rho: f64,
-    options: &DesignOptions,
-) -> [DMatrix<f64>; 4] {
-    std::array::from_fn(|i| lmi_matrix(model, i, x, &y[i], eps1, eps2, rho, options))
-}
-
-/// Index of each block's first row in the matrix of (24).
-const E: usize = 0;
-const W: usize = 2;
-const N: usize = 3;
-const WBAR: usize = 4;
-const NTILDE: usize = 6;
-const EPS1: usize = 7;
-const EPS2: usize = 9;
-/// Size of the matrix of (24).
-pub const LMI_SIZE: usize = 10;
-
-#[allow(clippy::too_many_arguments)]
-fn lmi_matrix(
-    model: &TsModel,
-    rule: usize,
-    x: &Matrix2<f64>,
-    y: &Vector2<f64>,
-    eps1: f64,
-    eps2: f64,
-    rho: f64,
-    options: &DesignOptions,
-) -> DMatrix<f64> {
-    let a = model.a[rule];
-    let c = model.c;
-    let cz_t_cz = Matrix2::identity();
-    let h = model.b1 * options.h_scale;
-    let theta = a.transpose() * x + x * a - c.transpose() * y.transpose() - y * c
-        + Matrix2::identity() * (eps1 * options.u)
-        + cz_t_cz;
-
-    let mut m = DMatrix::zeros(LMI_SIZE, LMI_SIZE);
-    let mut put = |row: usize, col: usize, value: f64| {
-        m[(row, col)] = value;
-        m[(col, row)] = value;
-    };
-    let xb1 = x * model.b1;
-    let xb2 = x * model.b2;
-    let xh = x * h;
-    for r in 0..2 {
-        for c in 0..2 {
-            put(E + r, E + c, theta[(r, c)]);
-            put(E + r, WBAR + c, x[(r, c)]);
-            put(E + r, EPS1 + c, x[(r, c)]);
-        }
-        put(E + r, W, xb1[r]);
-        put(E + r, N, -y[r]);
-        put(E + r, NTILDE, xb2[r]);
-        put(E + r, EPS2, xh[r]);
-    }
-    put(W, W, -rho + eps2 * options.e * options.e);
-    put(N, N, -rho);
-    put(WBAR, WBAR, -rho);
-    put(WBAR + 1, WBAR + 1, -rho);
-    put(NTILDE, NTILDE, -rho);
-    put(EPS1, EPS1, -eps1);
-    put(EPS1 + 1, EPS1 + 1, -eps1);
-    put(EPS2, EPS2, -eps2);
-    m
-}
-
-/// The four 4×4 pole-region LMIs `[[−rX, qX + XA_i − Y_iC], [*, −rX]]` (centre −q, radius r).
-pub fn pole_region_matrices(
-    model: &TsModel,
-    x: &Matrix2<f64>,
-    y: &[Vector2<f64>; 4],
-    options: &DesignOptions,
-) -> [DMatrix<f64>; 4] {
-    let r = options.pole_radius;
-    let q = -options.pole_center;
-    std::array::from_fn(|i| {
-        let off = x * q + x * model.a[i] - y[i] * model.c;
-        let mut m = DMatrix::zeros(4, 4);
-        for row in 0..2 {
-            for col in 0..2 {
-                m[(row, col)] = -r * x[(row, col)];
-                m[(2 + row, 2 + col)] = -r * x[(row, col)];
-                m[(row, 2 + col)] = off[(row, col)];
-                m[(2 + col, row)] = off[(row, col)];
-            }
-        }
-        m
-    })
-}
-
-/// Samples the smallest u with `dᵀd ≤ u eᵀe` for the premise-mismatch term
-/// `d = Σ (μ_i(ξ) − μ_i(ξ̂)) A_i x` over the envelope: the square of a Lipschitz constant.
-///
-/// Both the true state x and the estimate x̂ range over a grid of the envelope (slip × speed,
-/// ω = v(1 − λ)/R); the premises of x̂ are clamped into the envelope as the observer does. All
-/// ordered grid pairs are tried, and at every grid point small steps in 16 directions catch
-/// the local (Jacobian) limit. A sample gives a lower bound on the true supremum, which is
-/// enough to show the LMI infeasible.
-pub fn honest_u(model: &TsModel, tyre: &Tyre) -> f64 {
-    const N_SLIP: usize = 24;
-    const N_SPEED: usize = 24;
-    const DIRECTIONS: usize = 16;
-    let env = &model.envelope;
-    let veh = &model.vehicle;
-    let radius = veh.wheel_radius_m;
-    let blended_at = |v: f64, omega: f64| {
-        let slip = if v > 0.0 {
-            1.0 - omega * radius / v
-        } else {
-            0.0
-        };
-        let premise = premise_at(tyre, veh, env, slip, v);
-        model.blended(&model.memberships(premise))
-    };
-    let mut states = Vec::with_capacity(N_SLIP * N_SPEED);
-    for i in 0..N_SLIP {
-        let slip = env.slip_min + (env.slip_max - env.slip_min) * i as f64 / (N_SLIP - 1) as f64;
-        for j in 0..N_SPEED {
-            let v = env.speed_min_mps
-                + (env.speed_max_mps - env.speed_min_mps) * j as f64 / (N_SPEED - 1) as f64;
-            let x = Vector2::new(v, v * (1.0 - slip) / radius);
-            states.push((x, blended_at(x[0], x[1])));
-        }
-    }
-    let ratio = |x: &Vector2<f64>, a: &Matrix2<f64>, x_hat: &Vector2<f64>, a_hat: &Matrix2<f64>| {
-        let e2 = (x - x_hat).norm_squared();
-        if e2 > 0.0 {
-            ((a - a_hat) * x).norm_squared() / e2
-        } else {
-            0.0
-        }
-    };
-    let mut u: f64 = 0.0;
-    for (x, a) in &states {
-        for (x_hat, a_hat) in &states {
-            u = u.max(ratio(x, a, x_hat, a_hat));
-        }
-        // Local limit: x̂ = x + h·(cos θ, sin θ), a step well above rounding, well below the grid.
-        let h = 1e-5 * x.norm();
-        for k in 0..DIRECTIONS {
-            let theta = std::f64::consts::TAU * k as f64 / DIRECTIONS as f64;
-            let x_hat = x + Vector2::new(theta.cos(), theta.sin()) * h;
-            let a_hat = blended_at(x_hat[0], x_hat[1]);
-            u = u.max(ratio(x, a, &x_hat, &a_hat));
-        }
-    }
-    u
-}
-
-/// Checks that the model's numbers are usable: vehicle, envelope, finite bounds with width.
-fn validate_model(model: &TsModel) -> Result<(), ModelError> {
-    model.vehicle.validate()?;
-    model.envelope.validate()?;
-    let b = model.bounds;
-    let finite = [b.fv_min, b.fv_max, b.fw_min, b.fw_max]
-        .iter()
-        .all(|v| v.is_finite());
-    if !finite || b.fv_max < b.fv_min || b.fw_max < b.fw_min {
-        return Err(ModelError::DegenerateBounds(b));
-    }
-    let all_finite = model.a.iter().all(|a| a.iter().all(|v| v.is_finite()))
-        && model
-            .b1
-            .iter()
-            .chain(model.b2.iter())
-            .all(|v| v.is_finite());
-    if !all_finite {
-        return Err(ModelError::DegenerateBounds(b));
-    }
-    Ok(())
-}
-
-fn max_eigenvalue(m: &DMatrix<f64>) -> f64 {
-    SymmetricEigen::new(m.clone())
-        .eigenvalues
-        .iter()
-        .copied()
-        .fold(f64::NEG_INFINITY, f64::max)
-}
-
-fn min_eigenvalue_2(x: &Matrix2<f64>) -> f64 {
-    SymmetricEigen::new(*x)
-        .eigenvalues
-        .iter()
-        .copied()
-        .fold(f64::INFINITY, f64::min)
 }
 
 /// Number of decision variables: X (3), Y_1..Y_4 (8), ε1, ε2, ρ.
@@ -849,10 +369,12 @@ fn svec(m: &DMatrix<f64>) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::design::certificate::max_eigenvalue;
+    use crate::design::{certify, honest_u};
     use crate::fuzzy::Envelope;
     use crate::tyre::Surface;
     use crate::vehicle::{GRAVITY_MPS2, QuarterVehicle};
-    use nalgebra::{Complex, SMatrix};
+    use nalgebra::{Complex, SMatrix, SymmetricEigen};
 
     fn setup(surface: Surface) -> (Tyre, TsModel) {
         let tyre = Tyre::from(surface);
@@ -1156,25 +678,6 @@ mod tests {
     }
 
     #[test]
-    fn honest_u_sees_the_local_slope_of_the_premises() {
-        // A pure v error at low speed and small slip moves λ and hence μ/v steeply; u must be at
-        // least the squared finite-difference slope of d there.
-        let (tyre, model) = setup(Surface::DryAsphalt);
-        let veh = model.vehicle;
-        let v: f64 = 5.0;
-        let x = Vector2::new(v, v * 0.9 / veh.wheel_radius_m);
-        let a_of = |s: &Vector2<f64>| {
-            let slip = 1.0 - s[1] * veh.wheel_radius_m / s[0];
-            model.blended(&model.memberships(premise_at(&tyre, &veh, &model.envelope, slip, s[0])))
-        };
-        let x_hat = x + Vector2::new(0.01, 0.0);
-        let d = (a_of(&x) - a_of(&x_hat)) * x;
-        let local = d.norm_squared() / 0.01f64.powi(2);
-        assert!(local > 0.0);
-        assert!(honest_u(&model, &tyre) >= 0.9 * local);
-    }
-
-    #[test]
     fn gains_round_trip_through_toml() {
         let (tyre, model) = setup(Surface::WetCobblestone);
         let g = design(&model, &tyre, &DesignOptions::default()).unwrap();
@@ -1193,7 +696,7 @@ mod tests {
         smaller_gamma.gamma *= 0.5;
         assert!(matches!(
             certify(&smaller_gamma),
-            Err(DesignError::CertificateFailed {
+            Err(CertifyError::CertificateFailed {
                 which: Check::Hinf { .. },
                 ..
             })
@@ -1203,14 +706,14 @@ mod tests {
         fast.l[0] = [fast.l[0][0] * 10.0, fast.l[0][1] * 10.0];
         assert!(matches!(
             certify(&fast),
-            Err(DesignError::CertificateFailed { .. })
+            Err(CertifyError::CertificateFailed { .. })
         ));
 
         let mut not_pd = g.clone();
         not_pd.x[0][0] = -1.0;
         assert!(matches!(
             certify(&not_pd),
-            Err(DesignError::CertificateFailed {
+            Err(CertifyError::CertificateFailed {
                 which: Check::LyapunovPositive,
                 ..
             })
@@ -1351,6 +854,51 @@ mod tests {
                 ) => {}
                 Err(e) => proptest::prop_assert!(false, "unexpected error {e}"),
             }
+        }
+    }
+
+    /// The shipped systemd/gains.toml is what the design gives for the inputs it records,
+    /// byte for byte after its two comment lines (what `estimatord design --config
+    /// systemd/estimatord.toml` writes), whatever OPENBLAS_NUM_THREADS is: the design pins
+    /// OpenBLAS to one thread. Regenerate the file when this fails after an intended change.
+    #[test]
+    fn design_reproduces_the_shipped_gains_byte_for_byte() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../systemd/gains.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let shipped = Gains::from_toml_str(&text, path).unwrap();
+        let body: String = text
+            .split_inclusive('\n')
+            .skip_while(|line| line.starts_with('#'))
+            .collect();
+
+        let model = TsModel::new(&shipped.tyre, shipped.vehicle, shipped.envelope).unwrap();
+        let options = DesignOptions::from_settings(&shipped.settings);
+        let g = design(&model, &shipped.tyre, &options).unwrap();
+        assert!(
+            (g.gamma - 20.1386).abs() < 1e-4,
+            "gamma {} (paper set-up, dry asphalt)",
+            g.gamma
+        );
+        assert_eq!(g, shipped);
+        assert_eq!(g.to_toml_string().unwrap(), body);
+        // Twice in one process gives the same bits too.
+        assert_eq!(design(&model, &shipped.tyre, &options).unwrap(), g);
+    }
+
+    /// γ of the two paper scenarios with the default options.
+    #[test]
+    fn paper_scenarios_gamma() {
+        for (surface, gamma) in [
+            (Surface::DryAsphalt, 20.1386),
+            (Surface::WetCobblestone, 24.0492),
+        ] {
+            let (tyre, model) = setup(surface);
+            let g = design(&model, &tyre, &DesignOptions::default()).unwrap();
+            assert!(
+                (g.gamma - gamma).abs() < 1e-4,
+                "{surface:?}: gamma {}",
+                g.gamma
+            );
         }
     }
 }

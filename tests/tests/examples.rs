@@ -1,0 +1,478 @@
+//! The worked examples in `examples/` (issue 13): an estimatord config for each of three real
+//! cars, reading the car's own opendbc DBC.
+//!
+//! For each example:
+//! - `estimatord check --config` accepts it and prints `ok`, and its README names the DBC's
+//!   source and carries opendbc's licence;
+//! - `sim-bus run --scenario four-wheel --vehicle-config` writes a log through the car's DBC
+//!   (its signal names, units, periods and E2E profile), `estimatord replay` reads it with the
+//!   same config, accepts every frame, and its `VehicleSpeed` (decoded with the built-in
+//!   `vehicle.dbc`) tracks the simulator's truth while `VehicleSpeedValid` = 1. The Honda and
+//!   Volkswagen checksums are also checked with opendbc's own algorithms, rewritten here, so a
+//!   profile the simulator and the daemon got wrong the same way would not pass.
+//!
+//! For the 2017 RAV4, the real comma2k19 drive (`tests/data/comma2k19/`) is replayed through
+//! the daemon too and scored against the median of its four wheels and against its `SPEED`.
+//!
+//! Run with `--nocapture` for the figures; the bounds are the measured figures with margin
+//! (see each `Bounds`), tight enough that a regression of the daemon, the simulator's
+//! encoding or an example fails them.
+
+use std::path::{Path, PathBuf};
+use std::process::{Output, Stdio};
+
+use dbc::Database;
+use e2e_tests::bins::workspace_root;
+use e2e_tests::pipe::{command, scratch_dir, tail};
+use e2e_tests::{Codec, Record, Truth, parse_log};
+
+/// The examples, by folder under `examples/`.
+const EXAMPLES: &[&str] = &["toyota-rav4-2017", "honda-civic-2016", "vw-golf-mk7-mqb"];
+
+fn config(example: &str) -> PathBuf {
+    workspace_root()
+        .join("examples")
+        .join(example)
+        .join("estimatord.toml")
+}
+
+fn run(mut cmd: std::process::Command, what: &str) -> Output {
+    let out = cmd
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("{what}: could not start: {e}"));
+    assert!(
+        out.status.success(),
+        "{what} failed ({}):\nstdout: {}\nstderr: {}",
+        out.status,
+        tail(&String::from_utf8_lossy(&out.stdout), 20),
+        tail(&String::from_utf8_lossy(&out.stderr), 20)
+    );
+    out
+}
+
+/// The `dbc = "..."` of a config, resolved against its folder.
+fn dbc_of(config: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(config).unwrap();
+    let value: toml::Table = toml::from_str(&text).unwrap();
+    let dbc = value["dbc"].as_str().expect("every example names its DBC");
+    config.parent().unwrap().join(dbc)
+}
+
+#[test]
+fn every_example_folder_is_tested() {
+    let mut found: Vec<String> = std::fs::read_dir(workspace_root().join("examples"))
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| e.path().is_dir())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    found.sort();
+    let mut listed: Vec<String> = EXAMPLES.iter().map(|s| (*s).to_owned()).collect();
+    listed.sort();
+    assert_eq!(found, listed, "examples/ and EXAMPLES differ");
+}
+
+#[test]
+fn every_example_checks_ok_and_names_its_dbc_source() {
+    let licence =
+        std::fs::read_to_string(workspace_root().join("tests/data/comma2k19/LICENSE-opendbc"))
+            .unwrap();
+    let licence_line = licence
+        .lines()
+        .find(|l| l.starts_with("Permission is hereby granted"))
+        .unwrap();
+    for example in EXAMPLES {
+        let config = config(example);
+        let mut cmd = command("estimatord").unwrap();
+        cmd.args(["check", "--config"]).arg(&config);
+        let out = run(
+            cmd,
+            &format!("estimatord check --config {}", config.display()),
+        );
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(
+            stdout.lines().last(),
+            Some("ok"),
+            "{example}: check must end in a plain ok (no warnings):\n{stdout}"
+        );
+        // Every mapped message has its period from the config (opendbc declares none).
+        assert!(
+            !stdout.contains("assumed: no cycle time declared"),
+            "{example}:\n{stdout}"
+        );
+        let dbc = dbc_of(&config);
+        Database::from_path(&dbc).unwrap_or_else(|e| panic!("{}: {e}", dbc.display()));
+        let readme = std::fs::read_to_string(config.parent().unwrap().join("README.md")).unwrap();
+        let name = dbc.file_name().unwrap().to_string_lossy().into_owned();
+        assert!(readme.contains(&name), "{example}: README names {name}");
+        assert!(
+            readme.contains("github.com/commaai/opendbc") && readme.contains("7343a66"),
+            "{example}: README gives the DBC's repository and commit"
+        );
+        // The vendored DBCs carry opendbc's licence with them (the RAV4's is next to the
+        // committed comma2k19 copy).
+        if dbc.starts_with(config.parent().unwrap()) {
+            assert!(
+                readme.contains(licence_line),
+                "{example}: README carries opendbc's MIT licence"
+            );
+        }
+    }
+}
+
+/// Measured figures of one simulated run.
+#[derive(Debug)]
+struct Score {
+    estimates: usize,
+    valid: usize,
+    rmse_mps: f64,
+    max_abs_mps: f64,
+    accel_fault: bool,
+}
+
+/// What a simulated run must reach.
+struct Bounds {
+    rmse_mps: f64,
+    max_abs_mps: f64,
+    valid_share: f64,
+    /// The accelerometer is isolated at some point (a saturating sensor).
+    accel_fault: bool,
+}
+
+/// `sim-bus run --scenario four-wheel --vehicle-config C --bus log:in.log --truth truth.csv`,
+/// then `estimatord replay --config C --input in.log --output out.log`.
+fn simulate(example: &str) -> Score {
+    let config = config(example);
+    let dir = scratch_dir(&format!("examples-{example}")).unwrap();
+    let input = dir.join("in.log");
+    let output = dir.join("out.log");
+    let truth = dir.join("truth.csv");
+    let mut sim = command("sim-bus").unwrap();
+    sim.args(["run", "--scenario", "four-wheel", "--vehicle-config"])
+        .arg(&config)
+        .arg("--bus")
+        .arg(format!("log:{}", input.display()))
+        .arg("--truth")
+        .arg(&truth);
+    run(sim, &format!("{example}: sim-bus run"));
+    let mut daemon = command("estimatord").unwrap();
+    daemon
+        .args(["replay", "--config"])
+        .arg(&config)
+        .arg("--input")
+        .arg(&input)
+        .arg("--output")
+        .arg(&output);
+    let out = run(daemon, &format!("{example}: estimatord replay"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+
+    // The car's frames as the simulator wrote them: the daemon accepts every one (checksums,
+    // counters, ranges), and they are the car's messages, not vehicle.dbc's.
+    let in_log = parse_log("input log", &std::fs::read_to_string(&input).unwrap()).unwrap();
+    let car = Database::from_path(&dbc_of(&config)).unwrap();
+    assert!(!in_log.is_empty());
+    for rec in &in_log {
+        assert!(
+            car.message(rec.frame.id()).is_some(),
+            "{example}: frame {:#x} is not in the car's DBC",
+            rec.frame.id()
+        );
+    }
+    // Independently of the dbc crate: the checksums as opendbc computes them.
+    let opendbc_checks = in_log
+        .iter()
+        .filter(|rec| match (example, rec.frame.id()) {
+            ("honda-civic-2016", id) => {
+                let d = rec.frame.data();
+                assert_eq!(
+                    opendbc_honda_checksum(id, d),
+                    d[d.len() - 1] & 0x0F,
+                    "{example}: line {} fails opendbc's honda_checksum",
+                    rec.line
+                );
+                true
+            }
+            ("vw-golf-mk7-mqb", id @ (0x101 | 0x106)) => {
+                let d = rec.frame.data();
+                assert_eq!(
+                    opendbc_vw_mqb_checksum(id, d),
+                    d[0],
+                    "{example}: line {} fails opendbc's volkswagen_mqb_meb_checksum",
+                    rec.line
+                );
+                true
+            }
+            _ => false,
+        })
+        .count();
+    if example != "toyota-rav4-2017" {
+        assert!(
+            opendbc_checks > 500,
+            "{example}: {opendbc_checks} frames checked"
+        );
+    }
+    let summary = stderr
+        .lines()
+        .rfind(|l| l.contains("frames in="))
+        .unwrap_or_else(|| panic!("{example}: no counters summary in\n{stderr}"));
+    assert!(
+        summary.contains(&format!("frames in={} ", in_log.len()))
+            && summary.contains(&format!("accepted={} ", in_log.len()))
+            && summary.contains(" rejected=0 ")
+            && summary.contains("timeouts wheel=0 pressure=0 accel=0 switch=0 "),
+        "{example}: every simulated frame is accepted, nothing times out:\n{summary}"
+    );
+
+    let codec = Codec::builtin().unwrap();
+    let truth = Truth::read(&truth).unwrap();
+    let speed_col = truth.column("vehicle_speed_mps").unwrap();
+    let out_log = parse_log("output log", &std::fs::read_to_string(&output).unwrap()).unwrap();
+    let estimates: Vec<&Record> = out_log
+        .iter()
+        .filter(|r| codec.value(&r.frame, "VehicleSpeed").is_some())
+        .collect();
+    let mut errors = Vec::new();
+    for rec in &estimates {
+        if !codec.flag(rec, "VehicleSpeedValid").unwrap() {
+            continue;
+        }
+        let v = codec.require(rec, "VehicleSpeed").unwrap();
+        let row = truth
+            .rows
+            .iter()
+            .find(|row| row.time_us == rec.time_us)
+            .unwrap_or_else(|| panic!("{example}: no truth row at {} µs", rec.time_us));
+        errors.push(v - row.values[speed_col]);
+    }
+    let accel_fault = out_log.iter().any(|r| {
+        codec
+            .value(&r.frame, "AccelFault")
+            .is_some_and(|v| v.unwrap() >= 0.5)
+    });
+    assert!(!errors.is_empty(), "{example}: no valid estimate");
+    Score {
+        estimates: estimates.len(),
+        valid: errors.len(),
+        rmse_mps: (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt(),
+        max_abs_mps: errors.iter().fold(0.0, |m, e| e.abs().max(m)),
+        accel_fault,
+    }
+}
+
+/// opendbc's `honda_checksum` (`opendbc/can/`): 8 minus the nibble sum of the id and the
+/// data without the checksum's low nibble of the last byte (+3 for extended ids), mod 16.
+fn opendbc_honda_checksum(id: u32, data: &[u8]) -> u8 {
+    let mut sum: i32 = 0;
+    let mut a = id;
+    while a != 0 {
+        sum += (a & 0xF) as i32;
+        a >>= 4;
+    }
+    for (i, &b) in data.iter().enumerate() {
+        let x = if i == data.len() - 1 { b >> 4 } else { b };
+        sum += i32::from(x & 0xF) + i32::from(x >> 4);
+    }
+    let mut s = 8 - sum;
+    if id > 0x7FF {
+        s += 3;
+    }
+    (s & 0xF) as u8
+}
+
+/// opendbc's `volkswagen_mqb_meb_checksum` (`opendbc/car/volkswagen/mqbcan.py`): CRC-8H2F
+/// over bytes 1.., then the message's constant for the counter (ESP_02 0xAA, ESP_05 0x07).
+fn opendbc_vw_mqb_checksum(id: u32, data: &[u8]) -> u8 {
+    let step = |crc: u8| {
+        (0..8).fold(crc, |c, _| {
+            if c & 0x80 != 0 {
+                (c << 1) ^ 0x2F
+            } else {
+                c << 1
+            }
+        })
+    };
+    let mut crc = 0xFFu8;
+    for &b in &data[1..] {
+        crc = step(crc ^ b);
+    }
+    let constant = match id {
+        0x101 => 0xAA,
+        0x106 => 0x07,
+        other => panic!("no MQB constant for {other:#x} here"),
+    };
+    crc = step(crc ^ constant);
+    crc ^ 0xFF
+}
+
+fn check_simulated(example: &str, bounds: &Bounds) {
+    let s = simulate(example);
+    let share = s.valid as f64 / s.estimates as f64;
+    eprintln!(
+        "{example}: four-wheel through the car's DBC: {} estimates, valid {:.1} %; \
+         VehicleSpeed vs truth while valid: RMSE {:.3} m/s, max |error| {:.3} m/s; \
+         AccelFault {}",
+        s.estimates,
+        100.0 * share,
+        s.rmse_mps,
+        s.max_abs_mps,
+        s.accel_fault
+    );
+    assert!(s.rmse_mps <= bounds.rmse_mps, "{example}: {s:?}");
+    assert!(s.max_abs_mps <= bounds.max_abs_mps, "{example}: {s:?}");
+    assert!(
+        share >= bounds.valid_share,
+        "{example}: valid share {share}: {s:?}"
+    );
+    assert_eq!(s.accel_fault, bounds.accel_fault, "{example}: {s:?}");
+}
+
+// Measured (debug build, seed of the scenario): RAV4 RMSE 0.022, max 0.072, valid 93.6 %;
+// Civic 0.008, 0.063, 58.4 %; Golf 0.046, 0.119, 76.6 %.
+
+#[test]
+fn toyota_rav4_2017_tracks_the_simulated_stop() {
+    check_simulated(
+        "toyota-rav4-2017",
+        &Bounds {
+            rmse_mps: 0.06,
+            max_abs_mps: 0.15,
+            valid_share: 0.85,
+            accel_fault: false,
+        },
+    );
+}
+
+#[test]
+fn honda_civic_2016_tracks_the_simulated_stop() {
+    // KINEMATICS.LONG_ACCEL is 9 bits of 0.02 m/s²: it saturates at ±5.12 m/s², so in the
+    // ABS stop (about -9 m/s²) the daemon finds the accelerometer out and leaves it out,
+    // and VehicleSpeedValid drops while the wheels alone cannot vouch for the speed.
+    check_simulated(
+        "honda-civic-2016",
+        &Bounds {
+            rmse_mps: 0.04,
+            max_abs_mps: 0.15,
+            valid_share: 0.45,
+            accel_fault: true,
+        },
+    );
+}
+
+#[test]
+fn vw_golf_mk7_tracks_the_simulated_stop() {
+    check_simulated(
+        "vw-golf-mk7-mqb",
+        &Bounds {
+            rmse_mps: 0.10,
+            max_abs_mps: 0.25,
+            valid_share: 0.65,
+            accel_fault: false,
+        },
+    );
+}
+
+/// The RAV4 example on the real comma2k19 drive, through the daemon.
+#[test]
+fn toyota_rav4_2017_replays_the_real_drive() {
+    let config = config("toyota-rav4-2017");
+    let data = workspace_root().join("tests/data/comma2k19");
+    let input = data.join("rav4-2017-segment40.log");
+    let dir = scratch_dir("examples-rav4-real").unwrap();
+    let output = dir.join("out.log");
+    let mut daemon = command("estimatord").unwrap();
+    daemon
+        .args(["replay", "--config"])
+        .arg(&config)
+        .arg("--input")
+        .arg(&input)
+        .arg("--output")
+        .arg(&output);
+    let out = run(daemon, "estimatord replay of the comma2k19 drive");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let summary = stderr.lines().rfind(|l| l.contains("frames in=")).unwrap();
+    assert!(
+        summary.contains(" rejected=0 ") && summary.contains("sensor_isolations=0"),
+        "{summary}"
+    );
+
+    let car = Database::from_path(&dbc_of(&config)).unwrap();
+    let value = |rec: &Record, message: &str, signal: &str| -> f64 {
+        let m = car.message_by_name(message).unwrap();
+        let s = m.signal(signal).unwrap();
+        s.raw_to_physical(s.decode_raw(rec.frame.data()).unwrap())
+    };
+    let wheels_id = car.message_by_name("WHEEL_SPEEDS").unwrap().id();
+    let speed_id = car.message_by_name("SPEED").unwrap().id();
+    let in_log = parse_log("comma2k19 log", &std::fs::read_to_string(&input).unwrap()).unwrap();
+    let codec = Codec::builtin().unwrap();
+    let out_log = parse_log("output log", &std::fs::read_to_string(&output).unwrap()).unwrap();
+
+    // Each estimate against the last wheel and SPEED frames at or before it.
+    let (mut median, mut speed) = (None, None);
+    let mut next = in_log.iter().peekable();
+    let (mut vs_median, mut vs_speed, mut median_vs_speed) = (Vec::new(), Vec::new(), Vec::new());
+    let mut estimates = 0usize;
+    for rec in out_log
+        .iter()
+        .filter(|r| codec.value(&r.frame, "VehicleSpeed").is_some())
+    {
+        while let Some(i) = next.next_if(|i| i.time_us <= rec.time_us) {
+            if i.frame.id() == wheels_id {
+                let mut w = ["FL", "FR", "RL", "RR"]
+                    .map(|c| value(i, "WHEEL_SPEEDS", &format!("WHEEL_SPEED_{c}")) / 3.6);
+                w.sort_by(f64::total_cmp);
+                median = Some(0.5 * (w[1] + w[2]));
+            } else if i.frame.id() == speed_id {
+                speed = Some(value(i, "SPEED", "SPEED") / 3.6);
+            }
+        }
+        estimates += 1;
+        if !codec.flag(rec, "VehicleSpeedValid").unwrap() {
+            continue;
+        }
+        let v = codec.require(rec, "VehicleSpeed").unwrap();
+        let (Some(m), Some(s)) = (median, speed) else {
+            panic!("an estimate before the first wheel and SPEED frames");
+        };
+        vs_median.push(v - m);
+        vs_speed.push(v - s);
+        median_vs_speed.push(m - s);
+    }
+    let rmse = |e: &[f64]| (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
+    let max_abs = |e: &[f64]| e.iter().fold(0.0f64, |m, x| x.abs().max(m));
+    let share = vs_median.len() as f64 / estimates as f64;
+    eprintln!(
+        "comma2k19 RAV4 through examples/toyota-rav4-2017: {estimates} estimates, valid {:.1} %; \
+         VehicleSpeed vs wheel median: RMSE {:.3} m/s, max |error| {:.3} m/s; vs SPEED: RMSE \
+         {:.3} m/s, max |error| {:.3} m/s (the wheel median itself vs SPEED: RMSE {:.3}, max {:.3})",
+        100.0 * share,
+        rmse(&vs_median),
+        max_abs(&vs_median),
+        rmse(&vs_speed),
+        max_abs(&vs_speed),
+        rmse(&median_vs_speed),
+        max_abs(&median_vs_speed),
+    );
+    // Measured: valid 96.8 %, vs median RMSE 0.034, max 0.194; vs SPEED RMSE 0.355, max 0.587
+    // (SPEED reads about 2 % above the wheels: the median itself is as far off it).
+    assert!(share >= 0.93, "valid share {share}");
+    assert!(
+        rmse(&vs_median) <= 0.08,
+        "RMSE vs wheel median {}",
+        rmse(&vs_median)
+    );
+    assert!(
+        max_abs(&vs_median) < 0.5,
+        "max vs wheel median {}",
+        max_abs(&vs_median)
+    );
+    assert!(rmse(&vs_speed) <= 0.45, "RMSE vs SPEED {}", rmse(&vs_speed));
+    assert!(
+        max_abs(&vs_speed) <= 0.75,
+        "max vs SPEED {}",
+        max_abs(&vs_speed)
+    );
+    // No worse against SPEED than the wheels themselves are, beyond a few cm/s.
+    assert!(rmse(&vs_speed) <= rmse(&median_vs_speed) + 0.03);
+}
