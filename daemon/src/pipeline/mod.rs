@@ -609,9 +609,7 @@ impl Pipeline {
         for w in &mut self.wheels {
             let was_valid = w.speed.is_fresh();
             if w.speed.expire(now_us, start, w.speed_timeout_us) != Expiry::Unchanged {
-                // The fusion forgets the wheel only if it stays away longer than a short gap
-                // (see `apply_input`): a logger's dropped burst must not make every wheel
-                // settle again from scratch.
+                // The fusion forgets the wheel when it comes back (see `apply_input`).
                 self.counters.wheel_timeouts += 1;
                 if let Some(suppressed) = self.timing_log.allow(TimingEvent::WheelTimeout, now_us) {
                     tracing::warn!(
@@ -793,11 +791,13 @@ impl Pipeline {
             (self.brake_hold_us, self.braked_torque_nm, self.switch);
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
-                let away_us = wheel.speed.last_us.map(|t| now_us.saturating_sub(t));
-                let short_gap_us = wheel.speed_timeout_us.saturating_add(hold_us);
-                if wheel.speed.timed_out && away_us.is_none_or(|a| a > short_gap_us) {
-                    // Away for longer than a short gap: whatever the brake did meanwhile is
-                    // unknown, so the fusion's reading of this wheel starts again.
+                let brake = brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm);
+                if wheel.speed.timed_out {
+                    // Back from a timeout: the fusion reads the wheel afresh, and trusts it only
+                    // once it has been seen free for its settling time. Reading on across even a
+                    // short gap is not safe: a brake onset inside the gap, with the held
+                    // pressure still saying released, made v̂ look certain 0.7 m/s off on a Monte
+                    // Carlo stop with logger gaps (mc-1-0173 of `--realism`).
                     self.speed_fusion.forget_wheel(*w);
                 }
                 if step_wheel(wheel, now_us, *omega, accel, &mut self.counters) {
@@ -812,7 +812,6 @@ impl Pipeline {
                         );
                     }
                 }
-                let brake = brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm);
                 if brake != Brake::Unknown {
                     self.brake_was_known = true;
                 } else if self.brake_was_known {

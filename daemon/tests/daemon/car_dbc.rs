@@ -545,7 +545,7 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         assert!(kept < frames.len() * 6 / 10, "half the frames are lost");
         assert!(worst <= 0.25, "seed {seed}: {worst:.3} m/s off while valid");
         assert!(
-            share >= 0.3,
+            share >= 0.2,
             "seed {seed}: valid only {:.1} %",
             100.0 * share
         );

@@ -746,15 +746,17 @@ impl SpeedFusion {
         while let Some(m) = self.wheels.get_mut(index).and_then(|w| w.pop_due(due)) {
             // Carried to now by the accelerometer's motion since (plus that motion's noise).
             let age_s = (self.time_s - m.time_s).max(0.0);
-            if age_s > s.trust_delay_s + STALE_PERIODS * s.accel_sample_period_s {
-                // Queued before a gap in the input: carried over the gap, it would only restate
-                // the prediction (the held acceleration's integral) with the variance of a fresh
-                // measurement, and make a wrong v̂ look certain. Dropped.
-                continue;
-            }
             let z = (m.speed_mps + (self.integral_mps - m.integral_mps)).max(0.0);
-            let r =
+            let mut r =
                 m.variance_mps2 + s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s;
+            let stale_s = age_s - s.trust_delay_s - STALE_PERIODS * s.accel_sample_period_s;
+            if stale_s > 0.0 {
+                // Queued before a gap in the input and carried over it by the held
+                // acceleration's integral: it is as uncertain as that integral, whose error grows
+                // like σ_hold·age. With a fresh measurement's variance it restated the
+                // prediction as a certainty (0.4–0.7 m/s off, flagged valid, on a lossy log).
+                r += (s.accel_hold_std_mps2 * stale_s).powi(2);
+            }
             let gate = self.filter.update(z, r, s.nis_gate, s.max_accel_bias_mps2);
             let Some(wheel) = self.wheels.get_mut(index) else {
                 return;
