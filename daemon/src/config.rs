@@ -1342,9 +1342,10 @@ fn validate_e2e(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
+    /// One wheel on vehicle.dbc: the smallest valid config (the mapping's tests use it too).
     pub(crate) const MINIMAL: &str = r#"
 gains = "gains.toml"
 [vehicle]

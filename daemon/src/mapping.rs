@@ -836,17 +836,7 @@ mod e2e_tests {
     use super::*;
     use std::path::Path;
 
-    /// One wheel on vehicle.dbc, as the config tests' minimal file.
-    const MINIMAL: &str = r#"
-gains = "gains.toml"
-[vehicle]
-mass_kg = 275.0
-wheel_inertia_kgm2 = 12.891
-wheel_radius_m = 0.25
-[[wheel]]
-name = "FL"
-brake_gain_nm_per_bar = 12.0
-"#;
+    use crate::config::tests::MINIMAL;
 
     fn mapping(e2e: &str) -> Result<Mapping, MappingError> {
         let text = format!("{MINIMAL}{e2e}");

@@ -26,18 +26,7 @@ impl Drop for KillOnDrop {
     }
 }
 
-fn replay(input: &Path, output: &Path, extra: &[&str]) -> Output {
-    estimatord()
-        .args(["replay", "--config"])
-        .arg(example_config_path())
-        .arg("--input")
-        .arg(input)
-        .arg("--output")
-        .arg(output)
-        .args(extra)
-        .output()
-        .unwrap()
-}
+use crate::common::replay;
 
 const FIXTURE: &str = "four-wheel.log";
 const GOLDEN: &str = "four-wheel.out.log";

@@ -9,8 +9,7 @@ use canbus::{Frame, Timestamp};
 use estimatord::{Config, ConfigError, Setup, SetupError};
 
 use crate::common::{
-    Ecu, config_text, db, estimatord, example_config_path, fixtures_dir, last, setup_from, stderr,
-    systemd_dir,
+    Ecu, config_text, db, estimatord, fixtures_dir, last, replay, setup_from, stderr, systemd_dir,
 };
 
 fn rav4_dir() -> PathBuf {
@@ -342,18 +341,6 @@ fn a_log_of_two_buses_is_read_one_interface_at_a_time() {
     let (two_in, one_in) = (dir.join("two.log"), dir.join("one.log"));
     std::fs::write(&two_in, &two).unwrap();
     std::fs::write(&one_in, &one).unwrap();
-    let replay = |input: &Path, output: &Path, extra: &[&str]| {
-        estimatord()
-            .args(["replay", "--config"])
-            .arg(example_config_path())
-            .arg("--input")
-            .arg(input)
-            .arg("--output")
-            .arg(output)
-            .args(extra)
-            .output()
-            .unwrap()
-    };
     let (a, b) = (dir.join("a.log"), dir.join("b.log"));
     let o = replay(&one_in, &a, &[]);
     assert!(o.status.success(), "{}", stderr(&o));

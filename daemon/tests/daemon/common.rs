@@ -200,6 +200,20 @@ pub fn estimatord() -> std::process::Command {
     c
 }
 
+/// `estimatord replay` of `input` into `output` on the shipped config, with `extra` flags.
+pub fn replay(input: &Path, output: &Path, extra: &[&str]) -> std::process::Output {
+    estimatord()
+        .args(["replay", "--config"])
+        .arg(example_config_path())
+        .arg("--input")
+        .arg(input)
+        .arg("--output")
+        .arg(output)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
 /// A finished process's standard error, as text.
 pub fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
