@@ -202,9 +202,19 @@ pub fn estimatord() -> std::process::Command {
 
 /// `estimatord replay` of `input` into `output` on the shipped config, with `extra` flags.
 pub fn replay(input: &Path, output: &Path, extra: &[&str]) -> std::process::Output {
+    replay_with(&example_config_path(), input, output, extra)
+}
+
+/// `estimatord replay` of `input` into `output` on `config`, with `extra` flags.
+pub fn replay_with(
+    config: &Path,
+    input: &Path,
+    output: &Path,
+    extra: &[&str],
+) -> std::process::Output {
     estimatord()
         .args(["replay", "--config"])
-        .arg(example_config_path())
+        .arg(config)
         .arg("--input")
         .arg(input)
         .arg("--output")

@@ -85,17 +85,7 @@ fn an_output_that_is_an_input_is_refused_before_anything_is_opened_for_writing()
     std::os::unix::fs::symlink(&log, &symlink).unwrap();
     let hard = dir.join("hard.log");
     std::fs::hard_link(&log, &hard).unwrap();
-    let replay = |input: &Path, output: &Path| {
-        estimatord()
-            .args(["replay", "--config"])
-            .arg(&config)
-            .arg("--input")
-            .arg(input)
-            .arg("--output")
-            .arg(output)
-            .output()
-            .unwrap()
-    };
+    let replay = |input: &Path, output: &Path| replay_with(&config, input, output, &[]);
     assert_refused(&replay(&log, &log), &log, &original, "replay X -> X");
     assert_refused(
         &replay(&log, &symlink),
@@ -584,15 +574,12 @@ fn json_logs_are_valid_json_with_numeric_counters() {
 #[test]
 fn text_logs_keep_the_summary_on_one_line() {
     let dir = scratch("text-summary", "");
-    let o = estimatord()
-        .args(["replay", "--config"])
-        .arg(dir.join("estimatord.toml"))
-        .arg("--input")
-        .arg(dir.join("drive.log"))
-        .arg("--output")
-        .arg(dir.join("out.log"))
-        .output()
-        .unwrap();
+    let o = replay_with(
+        &dir.join("estimatord.toml"),
+        &dir.join("drive.log"),
+        &dir.join("out.log"),
+        &[],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let err = stderr(&o);
     let summary: Vec<&str> = err.lines().filter(|l| l.contains("frames in=")).collect();
@@ -683,15 +670,12 @@ fn a_replay_of_a_spliced_log_warns_rate_limited_and_drops_nothing() {
         *line = restamped(line, t);
     }
     std::fs::write(dir.join("spliced.log"), joined(&lines)).unwrap();
-    let o = estimatord()
-        .args(["replay", "--config"])
-        .arg(dir.join("estimatord.toml"))
-        .arg("--input")
-        .arg(dir.join("spliced.log"))
-        .arg("--output")
-        .arg(dir.join("out.log"))
-        .output()
-        .unwrap();
+    let o = replay_with(
+        &dir.join("estimatord.toml"),
+        &dir.join("spliced.log"),
+        &dir.join("out.log"),
+        &[],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let err = stderr(&o);
     let summary = err.lines().find(|l| l.contains("frames in=")).unwrap();
@@ -727,15 +711,12 @@ fn an_empty_input_warns_no_frames() {
     let dir = scratch("empty", "");
     for (input, what) in [("", "empty"), ("\n\n", "blank lines")] {
         std::fs::write(dir.join("empty.log"), input).unwrap();
-        let o = estimatord()
-            .args(["replay", "--config"])
-            .arg(dir.join("estimatord.toml"))
-            .arg("--input")
-            .arg(dir.join("empty.log"))
-            .arg("--output")
-            .arg(dir.join("out.log"))
-            .output()
-            .unwrap();
+        let o = replay_with(
+            &dir.join("estimatord.toml"),
+            &dir.join("empty.log"),
+            &dir.join("out.log"),
+            &[],
+        );
         assert!(o.status.success(), "{what}: {}", stderr(&o));
         let err = stderr(&o);
         assert!(
@@ -745,15 +726,12 @@ fn an_empty_input_warns_no_frames() {
         );
     }
     // A log with frames does not say so.
-    let o = estimatord()
-        .args(["replay", "--config"])
-        .arg(dir.join("estimatord.toml"))
-        .arg("--input")
-        .arg(dir.join("drive.log"))
-        .arg("--output")
-        .arg(dir.join("out.log"))
-        .output()
-        .unwrap();
+    let o = replay_with(
+        &dir.join("estimatord.toml"),
+        &dir.join("drive.log"),
+        &dir.join("out.log"),
+        &[],
+    );
     assert!(!stderr(&o).contains("no frames"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).unwrap();
 }

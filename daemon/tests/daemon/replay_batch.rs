@@ -23,17 +23,6 @@ fn replay(args: &[&std::ffi::OsStr]) -> Output {
         .unwrap()
 }
 
-fn replay_one(input: &Path, output: &Path, extra: &[&str]) -> Output {
-    let mut args = vec![
-        "--input".as_ref(),
-        input.as_os_str(),
-        "--output".as_ref(),
-        output.as_os_str(),
-    ];
-    args.extend(extra.iter().map(std::ffi::OsStr::new));
-    replay(&args)
-}
-
 /// The same log through a pipe on stdin, so the async loop reads it.
 fn replay_piped(input: &Path, output: &Path, extra: &[&str]) -> Output {
     let mut child = estimatord()
@@ -101,7 +90,7 @@ fn a_file_replay_writes_and_counts_what_the_streaming_replay_does() {
     let golden = std::fs::read(fixtures_dir().join("four-wheel.out.log")).unwrap();
     let input = fixtures_dir().join("four-wheel.log");
     let (file_out, pipe_out) = (dir.join("file.log"), dir.join("pipe.log"));
-    let a = replay_one(&input, &file_out, &[]);
+    let a = crate::common::replay(&input, &file_out, &[]);
     let b = replay_piped(&input, &pipe_out, &[]);
     assert!(a.status.success(), "{}", stderr(&a));
     assert!(b.status.success(), "{}", stderr(&b));
@@ -117,7 +106,7 @@ fn a_file_replay_writes_and_counts_what_the_streaming_replay_does() {
 
     // A log with everything a parser has to get right, skipped where malformed.
     std::fs::write(dir.join("messy.log"), messy_log()).unwrap();
-    let a = replay_one(&dir.join("messy.log"), &file_out, &["--skip-malformed"]);
+    let a = crate::common::replay(&dir.join("messy.log"), &file_out, &["--skip-malformed"]);
     let b = replay_piped(&dir.join("messy.log"), &pipe_out, &["--skip-malformed"]);
     assert!(a.status.success(), "{}", stderr(&a));
     assert!(b.status.success(), "{}", stderr(&b));
@@ -141,7 +130,7 @@ fn a_file_replay_writes_and_counts_what_the_streaming_replay_does() {
         );
     }
     // Without --skip-malformed both stop at the same line.
-    let a = replay_one(&dir.join("messy.log"), &file_out, &[]);
+    let a = crate::common::replay(&dir.join("messy.log"), &file_out, &[]);
     let b = replay_piped(&dir.join("messy.log"), &pipe_out, &[]);
     assert_eq!(a.status.code(), Some(1));
     assert_eq!(b.status.code(), Some(1));
@@ -186,7 +175,7 @@ fn a_batch_gives_each_log_what_it_gives_alone() {
     let mut alone = Vec::new();
     for (i, input) in inputs.iter().enumerate() {
         let out = dir.join(format!("alone-{i}.log"));
-        let o = replay_one(input, &out, &[]);
+        let o = crate::common::replay(input, &out, &[]);
         assert!(o.status.success(), "{}", stderr(&o));
         alone.push(std::fs::read(&out).unwrap());
     }
