@@ -97,12 +97,6 @@ pub const COMPARISON_KINDS: [EstimatorKind; 3] = [
 /// more is a gap.
 const ACCEL_LAG_PERIODS: f64 = 1.5;
 
-/// After a wheel's brake input went silent past its hold, `VehicleSpeedValid` stays 0 for
-/// this long, µs: the fusion treats the wheel as possibly braked meanwhile, and fits a held
-/// slip on it that is only dropped once the wheel has been seen free for its settling time
-/// (0.2 s) and a margin.
-const BRAKE_UNKNOWN_INVALID_US: u64 = 500_000;
-
 /// Most mapped signals in one input message (4 speeds + 4 pressures + 1 acceleration fit).
 pub(crate) const MAX_INPUT_FIELDS: usize = 16;
 
@@ -182,11 +176,6 @@ pub struct Pipeline {
     switch: Option<BrakeSwitch>,
     /// How long a timed-out brake input is still believed (flagged), µs.
     brake_hold_us: u64,
-    /// A wheel's brake state has been known (so an unknown one now means an input went
-    /// silent, not that the daemon has just started).
-    brake_was_known: bool,
-    /// `VehicleSpeedValid` is 0 until then: a brake input went silent past its hold.
-    brake_unknown_until_us: u64,
     fusion: Fusion,
     /// The vehicle-level filter behind `VehicleSpeed` with `fusion = "kalman"`.
     speed_fusion: SpeedFusion,
@@ -342,8 +331,6 @@ impl Pipeline {
                 fresh: Freshness::default(),
             }),
             brake_hold_us: micros(config.estimator.brake_hold),
-            brake_was_known: false,
-            brake_unknown_until_us: 0,
             fusion: config.estimator.fusion,
             speed_fusion: SpeedFusion::new(fusion_settings(mapping, config)),
             fusion_us: None,
@@ -442,11 +429,6 @@ impl Pipeline {
     /// extrapolation is not free, and every frame of one input must carry the same value).
     fn refresh_vehicle_speed(&mut self) {
         self.sent_speed = self.vehicle_speed();
-        if self.clock_us < self.brake_unknown_until_us {
-            if let Some(v) = &mut self.sent_speed {
-                v.valid = false;
-            }
-        }
     }
 
     /// Propagates the Kalman filter to `now_us` with the held acceleration.
@@ -811,14 +793,6 @@ impl Pipeline {
                             "wheel speed resumed; estimators re-initialised"
                         );
                     }
-                }
-                if brake != Brake::Unknown {
-                    self.brake_was_known = true;
-                } else if self.brake_was_known {
-                    // A brake input went silent past its hold: what the wheels did meanwhile
-                    // (free rolling or slipping) is not known, and neither is what was fitted
-                    // on them until they have been seen free again.
-                    self.brake_unknown_until_us = now_us.saturating_add(BRAKE_UNKNOWN_INVALID_US);
                 }
                 self.speed_fusion.update_wheel(*w, wheel.omega_radps, brake);
             }

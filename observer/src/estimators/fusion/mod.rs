@@ -167,6 +167,9 @@ pub struct SpeedFusion {
     unanchored_s: f64,
     /// When a trusted wheel was last rejected by the gate.
     last_inconsistent_s: Option<f64>,
+    /// Some wheel's brake has been known (so an unknown one now means its brake input went
+    /// silent, not that the filter has just started). Kept through [`Self::reset`].
+    brake_was_known: bool,
     standstill_for_s: f64,
     /// The fastest current wheel, and the time step it was found at.
     fastest: Option<(f64, f64)>,
@@ -201,6 +204,7 @@ impl SpeedFusion {
             start_excess_var: 0.0,
             unanchored_s: 0.0,
             last_inconsistent_s: None,
+            brake_was_known: false,
             standstill_for_s: 0.0,
             fastest: None,
             standstill_checked_s: 0.0,
@@ -228,9 +232,10 @@ impl SpeedFusion {
     /// Forgets the speed (for example after every input went stale). What the cross-checks
     /// learnt of the sensors (faults, calibration) is kept: the sensors are the same.
     pub fn reset(&mut self) {
-        let plausibility = self.plausibility;
+        let (plausibility, brake_was_known) = (self.plausibility, self.brake_was_known);
         *self = Self::new(self.settings);
         self.plausibility = plausibility;
+        self.brake_was_known = brake_was_known;
     }
 
     /// The sensors left out now.
@@ -547,6 +552,15 @@ impl SpeedFusion {
     pub fn update_wheel(&mut self, index: usize, wheel_speed_radps: f64, brake: Brake) {
         if !wheel_speed_radps.is_finite() {
             return;
+        }
+        match brake {
+            // A brake that was known and no longer is (its input went silent past what the
+            // caller bridges): whether the wheels rolled free or slipped meanwhile is not known,
+            // and a slip fitted on them may outlive the silence (0.54 m/s off while valid on a
+            // lossy log). Not to be trusted until `inconsistency_hold_s` after it is known again.
+            Brake::Unknown if self.brake_was_known => self.last_inconsistent_s = Some(self.time_s),
+            Brake::Unknown => {}
+            Brake::Applied | Brake::Released => self.brake_was_known = true,
         }
         // No copy of the settings here: this runs four times a cycle.
         let raw_mps = (wheel_speed_radps * self.settings.wheel_radius_m).max(0.0);
