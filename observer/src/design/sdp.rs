@@ -21,19 +21,10 @@ use crate::tyre::Tyre;
 /// Why a design produced no gains.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DesignError {
-    /// An option is out of range.
-    #[error("invalid design option {name} = {value}: {reason}")]
-    InvalidOptions {
-        /// The option.
-        name: &'static str,
-        /// Its value.
-        value: f64,
-        /// The rule it breaks.
-        reason: &'static str,
-    },
-    /// The model, tyre or envelope is unusable.
-    #[error("design model: {0}")]
-    Model(#[from] ModelError),
+    /// An option out of range, an unusable model, or a certificate of the solver's result
+    /// that does not hold: what checking a gains file can find too.
+    #[error(transparent)]
+    Certify(#[from] CertifyError),
     /// The solver proved the LMIs infeasible (possibly at reduced accuracy).
     #[error("the LMIs are infeasible (solver status {status:?})")]
     Infeasible {
@@ -57,33 +48,11 @@ pub enum DesignError {
     /// clarabel rejected the problem data.
     #[error("solver setup: {0}")]
     Setup(String),
-    /// The solver reported success but the recomputed certificate does not hold.
-    #[error("certificate failed: {which} has eigenvalue {eigenvalue}")]
-    CertificateFailed {
-        /// The matrix that failed.
-        which: Check,
-        /// Its offending eigenvalue (max for the LMIs, min for X).
-        eigenvalue: f64,
-    },
 }
 
-impl From<CertifyError> for DesignError {
-    fn from(e: CertifyError) -> Self {
-        match e {
-            CertifyError::InvalidOptions {
-                name,
-                value,
-                reason,
-            } => Self::InvalidOptions {
-                name,
-                value,
-                reason,
-            },
-            CertifyError::Model(e) => Self::Model(e),
-            CertifyError::CertificateFailed { which, eigenvalue } => {
-                Self::CertificateFailed { which, eigenvalue }
-            }
-        }
+impl From<ModelError> for DesignError {
+    fn from(e: ModelError) -> Self {
+        Self::Certify(CertifyError::Model(e))
     }
 }
 
@@ -161,10 +130,13 @@ pub fn design_detailed(
     vars.eps1 *= problem.eps1_unit;
     let iterations = solver.solution.iterations;
 
-    let x_inv = vars.x.try_inverse().ok_or(DesignError::CertificateFailed {
-        which: Check::LyapunovPositive,
-        eigenvalue: min_eigenvalue_2(&vars.x),
-    })?;
+    let x_inv = vars
+        .x
+        .try_inverse()
+        .ok_or(CertifyError::CertificateFailed {
+            which: Check::LyapunovPositive,
+            eigenvalue: min_eigenvalue_2(&vars.x),
+        })?;
     let l = vars.y.map(|y| x_inv * y);
     let gamma = vars.rho.max(0.0).sqrt();
     let mut gains = Gains {
@@ -764,7 +736,7 @@ mod tests {
             assert!(
                 matches!(
                     design(&model, &tyre, &bad),
-                    Err(DesignError::InvalidOptions { .. })
+                    Err(DesignError::Certify(CertifyError::InvalidOptions { .. }))
                 ),
                 "{bad:?}"
             );
@@ -777,13 +749,13 @@ mod tests {
         model.bounds.fv_max = f64::NAN;
         assert!(matches!(
             design(&model, &tyre, &DesignOptions::default()),
-            Err(DesignError::Model(_))
+            Err(DesignError::Certify(CertifyError::Model(_)))
         ));
         let (tyre, mut model) = setup(Surface::DryAsphalt);
         model.vehicle.mass_kg = -1.0;
         assert!(matches!(
             design(&model, &tyre, &DesignOptions::default()),
-            Err(DesignError::Model(_))
+            Err(DesignError::Certify(CertifyError::Model(_)))
         ));
     }
 
@@ -850,7 +822,7 @@ mod tests {
                     DesignError::Infeasible { .. }
                     | DesignError::Inaccurate { .. }
                     | DesignError::SolverFailed { .. }
-                    | DesignError::CertificateFailed { .. },
+                    | DesignError::Certify(CertifyError::CertificateFailed { .. }),
                 ) => {}
                 Err(e) => proptest::prop_assert!(false, "unexpected error {e}"),
             }
