@@ -486,6 +486,8 @@ pub struct SensorsConfig {
     pub accel_noise_mps2: f64,
     /// Prior 1σ of the accelerometer's bias (offset plus road grade), m/s².
     pub accel_bias_prior_mps2: f64,
+    /// How fast that bias wanders (a road's grade changing), m/s² per √s.
+    pub accel_bias_walk_mps2_per_sqrt_s: f64,
     /// 1σ of the accelerometer's scale error (and the body's pitch under braking), relative.
     pub accel_scale_std: f64,
     /// 1σ of the configured rolling radius's error, relative.
@@ -499,6 +501,7 @@ impl Default for SensorsConfig {
             wheel_speed_noise_radps: f.wheel_speed_std_radps,
             accel_noise_mps2: f.accel_noise_std_mps2,
             accel_bias_prior_mps2: f.initial_bias_std_mps2,
+            accel_bias_walk_mps2_per_sqrt_s: f.bias_walk_mps2_per_sqrt_s,
             accel_scale_std: f.accel_scale_std,
             rolling_radius_std: f.rolling_radius_std,
         }
@@ -660,6 +663,7 @@ fn fusion_settings(
         wheel_speed_std_radps: sensors.wheel_speed_noise_radps,
         accel_noise_std_mps2: sensors.accel_noise_mps2,
         initial_bias_std_mps2: sensors.accel_bias_prior_mps2,
+        bias_walk_mps2_per_sqrt_s: sensors.accel_bias_walk_mps2_per_sqrt_s,
         accel_scale_std: sensors.accel_scale_std,
         rolling_radius_std: sensors.rolling_radius_std,
         valid_max_stddev_mps: estimator.valid_max_stddev_mps,
@@ -674,6 +678,7 @@ fn fusion_setting_key(field: &str) -> Option<&'static str> {
         "wheel_speed_std_radps" => "sensors.wheel_speed_noise_radps",
         "accel_noise_std_mps2" => "sensors.accel_noise_mps2",
         "initial_bias_std_mps2" => "sensors.accel_bias_prior_mps2",
+        "bias_walk_mps2_per_sqrt_s" => "sensors.accel_bias_walk_mps2_per_sqrt_s",
         "accel_scale_std" => "sensors.accel_scale_std",
         "rolling_radius_std" => "sensors.rolling_radius_std",
         "valid_max_stddev_mps" => "estimator.valid_max_stddev_mps",

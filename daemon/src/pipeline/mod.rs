@@ -158,6 +158,9 @@ struct Wheel {
     pressure_bar: f64,
     pressure: Freshness,
     estimate: Option<WheelEstimate>,
+    /// When its speed came back from a timeout, until its brake inputs have been heard
+    /// since: a brake value held over the gap cannot show a brake applied inside it.
+    resumed_us: Option<u64>,
 }
 
 /// The estimator pipeline. See the module docs.
@@ -259,6 +262,7 @@ impl Pipeline {
                 pressure_bar: 0.0,
                 pressure: Freshness::default(),
                 estimate: None,
+                resumed_us: None,
             })
             .collect();
         let inputs = mapping
@@ -773,14 +777,24 @@ impl Pipeline {
             (self.brake_hold_us, self.braked_torque_nm, self.switch);
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
-                let brake = brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm);
                 if wheel.speed.timed_out {
-                    // Back from a timeout: the fusion reads the wheel afresh, and trusts it only
-                    // once it has been seen free for its settling time. Reading on across even a
-                    // short gap is not safe: a brake onset inside the gap, with the held
-                    // pressure still saying released, made v̂ look certain 0.7 m/s off on a Monte
-                    // Carlo stop with logger gaps (mc-1-0173 of `--realism`).
-                    self.speed_fusion.forget_wheel(*w);
+                    // Back from a timeout: the fusion drops what it queued and fitted before
+                    // the gap, and trusts the wheel again once its brake is heard released
+                    // after it (if it rolled free before). Reading on across even a short
+                    // gap with the held brake is not safe: a brake onset inside the gap, with
+                    // the held pressure still saying released, made v̂ look certain 0.7 m/s
+                    // off on a Monte Carlo stop with logger gaps (mc-1-0173 of `--realism`).
+                    self.speed_fusion.resume_wheel(*w);
+                    wheel.resumed_us = Some(now_us);
+                }
+                let mut brake =
+                    brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm);
+                if let Some(resumed_us) = wheel.resumed_us {
+                    if brake_heard_since(wheel, switch.as_ref(), resumed_us) {
+                        wheel.resumed_us = None;
+                    } else if brake == Brake::Released {
+                        brake = Brake::Unknown;
+                    }
                 }
                 if step_wheel(wheel, now_us, *omega, accel, &mut self.counters) {
                     if let Some(suppressed) =
@@ -797,9 +811,18 @@ impl Pipeline {
                 self.speed_fusion.update_wheel(*w, wheel.omega_radps, brake);
             }
         }
+        // With an accelerometer the filter bridges a silence up to its hold (its σ growing
+        // meanwhile); without one, up to the brake inputs' hold.
+        let bridged_us = if self.has_accel {
+            micros(std::time::Duration::from_secs_f64(
+                self.speed_fusion.settings().accel_hold_s,
+            ))
+        } else {
+            hold_us
+        };
         let silent_long = |f: &Freshness, timeout_us: u64| {
             f.last_us
-                .is_none_or(|t| now_us.saturating_sub(t) > timeout_us.saturating_add(hold_us))
+                .is_none_or(|t| now_us.saturating_sub(t) > timeout_us.saturating_add(bridged_us))
         };
         let accel_gone = self
             .accel_timeout_us
@@ -1068,6 +1091,12 @@ fn brake_state(
         }
         _ => Brake::Unknown,
     }
+}
+
+/// Whether every brake input of `wheel` has been accepted at or after `since_us`.
+fn brake_heard_since(wheel: &Wheel, switch: Option<&BrakeSwitch>, since_us: u64) -> bool {
+    let heard = |f: &Freshness| f.last_us.is_some_and(|t| t >= since_us);
+    (!wheel.has_pressure || heard(&wheel.pressure)) && switch.is_none_or(|sw| heard(&sw.fresh))
 }
 
 /// Steps one wheel's estimators on an accepted speed sample; true if the wheel resumed

@@ -448,7 +448,8 @@ fn tracing_subscriber_capture() -> (
 
 /// The RAV4's drive through a logger that drops bursts: about four gaps a second of 50 to
 /// 700 ms (log-uniform), half the frames lost, as a USB logger was seen to do (issue 13).
-/// The estimate may be invalid for much of it, but never wrong while valid.
+/// The estimate is never wrong while valid, and valid again soon after each gap: a wheel
+/// that rolled free before a gap is trusted again once its brake is heard released after it.
 #[test]
 fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
     let log = std::fs::read_to_string(rav4_dir().join("rav4-2017-segment40.log")).unwrap();
@@ -456,7 +457,10 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         .lines()
         .map(|l| canbus::candump::parse_line_frame(l.as_bytes()).unwrap())
         .collect();
-    let setup = load(&rav4_config("")).unwrap();
+    // The worked example, as a user of the car would run it.
+    let example =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/toyota-rav4-2017/estimatord.toml");
+    let setup = Setup::load(&example).unwrap();
     let db = &setup.database;
     let wheels = db.message_by_name("WHEEL_SPEEDS").unwrap();
     // The wheels' median at each wheel frame of the full log: the reference.
@@ -532,7 +536,7 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         assert!(kept < frames.len() * 6 / 10, "half the frames are lost");
         assert!(worst <= 0.25, "seed {seed}: {worst:.3} m/s off while valid");
         assert!(
-            share >= 0.2,
+            share >= 0.7,
             "seed {seed}: valid only {:.1} %",
             100.0 * share
         );

@@ -183,6 +183,8 @@ pub struct SpeedFusion {
     accel_repeat: Option<(f64, f64)>,
     /// How far each wheel has lifted v̂ as a lower bound, in an unbroken run of lifts, m/s.
     lifted_mps: [f64; 4],
+    /// Accelerometer samples used since the start (a resumed wheel waits for a new one).
+    accel_samples: u64,
 }
 
 impl SpeedFusion {
@@ -213,6 +215,7 @@ impl SpeedFusion {
             plausibility: Plausibility::new(settings.plausibility),
             accel_repeat: None,
             lifted_mps: [0.0; 4],
+            accel_samples: 0,
         }
     }
 
@@ -226,6 +229,22 @@ impl SpeedFusion {
     pub fn forget_wheel(&mut self, index: usize) {
         if let Some(w) = self.wheels.get_mut(index) {
             *w = WheelReader::default();
+        }
+    }
+
+    /// Wheel `index` is back after a gap in its readings (its speed timed out). If it rolled
+    /// free and settled before the gap, it is trusted again as soon as its first reading
+    /// after the gap comes with a known released brake and a new accelerometer sample:
+    /// the caller must pass [`Brake::Unknown`] until its brake input has been heard after
+    /// the gap, since a held value cannot show a brake applied inside it. Otherwise it
+    /// settles afresh, as after [`Self::forget_wheel`].
+    ///
+    /// Waiting out a full settling time instead left the speed invalid three quarters of
+    /// the time on a logger that drops bursts four times a second.
+    pub fn resume_wheel(&mut self, index: usize) {
+        let (settings, samples) = (self.settings, self.accel_samples);
+        if let Some(w) = self.wheels.get_mut(index) {
+            w.resume(&settings, samples);
         }
     }
 
@@ -484,6 +503,7 @@ impl SpeedFusion {
         self.has_accel = accel.is_some();
         match accel {
             Some(a) => {
+                self.accel_samples += 1;
                 self.last_accel = Some((a, self.time_s));
                 // A sample that ends a gap (samples missed, or the bus silent) stands for the
                 // whole gap, over which the deceleration may have changed.
@@ -558,10 +578,18 @@ impl SpeedFusion {
             // caller bridges): whether the wheels rolled free or slipped meanwhile is not known,
             // and a slip fitted on them may outlive the silence (0.54 m/s off while valid on a
             // lossy log). Not to be trusted until `inconsistency_hold_s` after it is known again.
-            Brake::Unknown if self.brake_was_known => self.last_inconsistent_s = Some(self.time_s),
+            // A wheel back from a gap waits for its brake to be heard again: that its brake is
+            // not known yet is expected there, and it is not trusted meanwhile.
+            Brake::Unknown
+                if self.brake_was_known
+                    && !self.wheels.get(index).is_some_and(WheelReader::is_resuming) =>
+            {
+                self.last_inconsistent_s = Some(self.time_s);
+            }
             Brake::Unknown => {}
             Brake::Applied | Brake::Released => self.brake_was_known = true,
         }
+
         // No copy of the settings here: this runs four times a cycle.
         let raw_mps = (wheel_speed_radps * self.settings.wheel_radius_m).max(0.0);
         let verdict = self.plausibility.observe_wheel(
@@ -608,6 +636,7 @@ impl SpeedFusion {
             accel_abs_mps2: self.accel_abs_mps2,
             has_accel: self.has_accel,
             free_spread_var: spread_var,
+            accel_samples: self.accel_samples,
         };
         let bias_var = self.filter.bias_var();
         let Some(wheel) = self.wheels.get_mut(index) else {
@@ -632,6 +661,24 @@ impl SpeedFusion {
             Reading::Trusted => self.fuse_due(index),
             Reading::LowerBound(m) => {
                 let before = (self.filter.speed(), self.filter.speed_var());
+                let past_spin_up = brake == Brake::Released
+                    && self
+                        .wheels
+                        .get(index)
+                        .is_some_and(|w| w.is_past_spin_up(&self.settings));
+                if past_spin_up {
+                    // Unbraked for longer than a spin-up takes, not yet trusted (its gap to v̂
+                    // still moves), and far below v̂: v̂, carried by the accelerometer alone,
+                    // has drifted from a free wheel. Not to be trusted until a wheel anchors it
+                    // again. A wheel's own `unsettled` needs its trend's memory, which a logger
+                    // that drops bursts clears at every gap: without this, v̂ drifted 0.3 m/s
+                    // from free wheels, flagged valid, on the RAV4 drive with logger gaps.
+                    let slip = self.settings.traction_slip_per_mps2 * self.accel_abs_mps2;
+                    let var = before.1 + m.variance_mps2 + (slip * m.speed_mps).powi(2);
+                    if before.0 - m.speed_mps > BOUND_SIGMAS * var.sqrt() {
+                        self.last_inconsistent_s = Some(self.time_s);
+                    }
+                }
                 let lifted =
                     self.filter
                         .bound(m.speed_mps, m.variance_mps2, BOUND_SIGMAS, max_bias);

@@ -41,6 +41,22 @@ pub(super) struct Context {
     pub has_accel: bool,
     /// The spread of the free wheels' readings (rolling radii, cornering), as a variance.
     pub free_spread_var: f64,
+    /// Accelerometer samples used since the start.
+    pub accel_samples: u64,
+}
+
+/// A wheel back from a gap in its readings, before its first reading with a known brake.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Resume {
+    /// It was trusted (unbraked and settled) when the gap began.
+    free_before: bool,
+    /// How long it had been unbraked when the gap began, s: a settling time under way goes
+    /// on after the gap (without the gap itself), or a lossy bus would never let it end.
+    unbraked_for_s: f64,
+    /// The fusion's accelerometer samples when it resumed: it waits for a newer one, so
+    /// that the slip a traction or brake force needs is judged on the body's motion after
+    /// the gap, not before it.
+    accel_samples: u64,
 }
 
 /// One wheel's bookkeeping.
@@ -70,9 +86,39 @@ pub(super) struct WheelReader {
     /// Unbraked and past its settling time, but its gap to v̂ still moving: either the wheel
     /// spins up or v̂ drifts, and until that is known v̂ is not to be trusted.
     pub unsettled: bool,
+    /// How long the slip-rate regression has had samples since it was last cleared, s.
+    trend_age_s: f64,
+    /// Whether the last reading was trusted.
+    last_trusted: bool,
+    /// Back from a gap and waiting for a known brake (see [`WheelReader::resume`]).
+    resume: Option<Resume>,
 }
 
 impl WheelReader {
+    /// Back from a gap: everything measured before it is dropped (the queue, the trend, the
+    /// held-slip fit); whether it was free when the gap began is kept.
+    pub fn resume(&mut self, s: &FusionSettings, accel_samples: u64) {
+        let free_before = self.last_trusted && self.unbraked_for_s >= s.release_settle_s;
+        *self = Self {
+            resume: Some(Resume {
+                free_before,
+                unbraked_for_s: self.unbraked_for_s,
+                accel_samples,
+            }),
+            ..Self::default()
+        };
+    }
+
+    /// Unbraked for at least the settling time a spin-up takes (its last reading).
+    pub fn is_past_spin_up(&self, s: &FusionSettings) -> bool {
+        self.resume.is_none() && self.unbraked_for_s >= s.release_settle_s
+    }
+
+    /// Whether it is back from a gap and its brake is not yet known again.
+    pub fn is_resuming(&self) -> bool {
+        self.resume.is_some()
+    }
+
     /// Reads `speed_mps` (R·ω) with what is known of the brake.
     pub fn read(
         &mut self,
@@ -84,6 +130,33 @@ impl WheelReader {
     ) -> Reading {
         let braked = brake != Brake::Released;
         let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        if let Some(resume) = self.resume {
+            match brake {
+                // Its brake not heard since the gap, or no accelerometer sample after it yet:
+                // a lower bound only, and nothing else learnt from it.
+                Brake::Unknown => {
+                    return self.resuming_bound(ctx, speed_mps, noise_var);
+                }
+                Brake::Released
+                    if resume.free_before
+                        && ctx.has_accel
+                        && ctx.accel_samples <= resume.accel_samples =>
+                {
+                    return self.resuming_bound(ctx, speed_mps, noise_var);
+                }
+                // Free before the gap and released after it: free now, unless a stab of the
+                // brake inside the gap left it still spinning up; the slip-rate check catches
+                // that once its trend has formed.
+                Brake::Released if resume.free_before && ctx.has_accel => {
+                    self.unbraked_for_s = s.release_settle_s + s.settle_timeout_s;
+                }
+                // Still settling when the gap began: it goes on settling.
+                Brake::Released if ctx.has_accel => self.unbraked_for_s = resume.unbraked_for_s,
+                // Braked (or no accelerometer to judge the slip by): it settles afresh.
+                _ => {}
+            }
+            self.resume = None;
+        }
         let dt = self.last_time_s.map_or(0.0, |t| (ctx.time_s - t).max(0.0));
         self.last_time_s = Some(ctx.time_s);
         self.last_speed_mps = Some(speed_mps);
@@ -93,6 +166,7 @@ impl WheelReader {
         if braked {
             self.unbraked_for_s = 0.0;
             self.slip_rate.clear();
+            self.trend_age_s = 0.0;
             // The brake came on: what this wheel measured just before was already slipping.
             self.len = 0;
             self.rejected_since_s = None;
@@ -105,6 +179,7 @@ impl WheelReader {
             }
             self.slip_rate
                 .add(dt, s.slip_rate_tau_s, speed_mps - ctx.speed_mps);
+            self.trend_age_s += dt;
         }
         let settled = self
             .slip_rate
@@ -120,8 +195,10 @@ impl WheelReader {
         // the wheel, is drifting (an unlearnt grade or bias), and the gate will say so.
         let free_for_long = self.unbraked_for_s >= s.release_settle_s + s.settle_timeout_s;
         // Only once the trend has had its memory to form is a moving gap a finding, not noise.
-        self.unsettled =
-            !braked && self.unbraked_for_s >= s.release_settle_s + s.slip_rate_tau_s && !settled;
+        self.unsettled = !braked
+            && self.unbraked_for_s >= s.release_settle_s
+            && self.trend_age_s >= s.release_settle_s + s.slip_rate_tau_s
+            && !settled;
         if !braked && self.unbraked_for_s >= s.release_settle_s && (settled || free_for_long) {
             // A driven or loaded tyre needs slip to carry its force: the more the body
             // accelerates, the less a free wheel is exactly free.
@@ -130,12 +207,27 @@ impl WheelReader {
                 variance_mps2: noise_var + (slip_std * speed_mps).powi(2) + ctx.free_spread_var,
                 ..measured
             });
+            self.last_trusted = true;
             Reading::Trusted
         } else {
             // Not trusted now: a rejection streak, if any, has ended.
             self.rejected_since_s = None;
+            self.last_trusted = false;
             Reading::LowerBound(measured)
         }
+    }
+
+    /// A resuming wheel's reading: `v ≥ R·ω`, and its time and speed for the freshness
+    /// checks; its trend and queue wait for a known brake.
+    fn resuming_bound(&mut self, ctx: &Context, speed_mps: f64, noise_var: f64) -> Reading {
+        self.last_time_s = Some(ctx.time_s);
+        self.last_speed_mps = Some(speed_mps);
+        Reading::LowerBound(Measured {
+            time_s: ctx.time_s,
+            speed_mps,
+            variance_mps2: noise_var,
+            integral_mps: ctx.integral_mps,
+        })
     }
 
     fn fit(

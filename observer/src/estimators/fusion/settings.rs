@@ -9,7 +9,9 @@ pub struct FusionSettings {
     pub accel_noise_std_mps2: f64,
     /// Accelerometer sample period assumed for that noise, s.
     pub accel_sample_period_s: f64,
-    /// Bias random walk, m/s² per √s.
+    /// Bias random walk, m/s² per √s: the road's grade changes under the car. The default
+    /// suits a road of constant grade (the simulator's); a real drive (comma2k19 RAV4) moves
+    /// the accelerometer's apparent bias by 0.09 m/s² (1σ) a second.
     pub bias_walk_mps2_per_sqrt_s: f64,
     /// Prior uncertainty of the accelerometer's bias (offset, mounting tilt and grade), m/s².
     pub initial_bias_std_mps2: f64,
