@@ -522,6 +522,13 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
                 continue;
             };
             scored += 1;
+            if std::env::var("DIAG").is_ok() {
+                let sd = v.stddev_mps.unwrap_or(f64::NAN);
+                eprintln!(
+                    "DIAG {} {} {:.3} {:.3} {:.3}",
+                    at, v.valid as u8, sd, v.speed_mps, reference[k].1
+                );
+            }
             if v.valid {
                 valid += 1;
                 worst = worst.max((v.speed_mps - reference[k].1).abs());

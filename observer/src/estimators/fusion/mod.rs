@@ -659,6 +659,7 @@ impl SpeedFusion {
         }
         match reading {
             Reading::Trusted => self.fuse_due(index),
+            Reading::Resumed(m) => self.fuse_resumed(index, m),
             Reading::LowerBound(m) => {
                 let before = (self.filter.speed(), self.filter.speed_var());
                 let past_spin_up = brake == Brake::Released
@@ -797,6 +798,27 @@ impl SpeedFusion {
             self.filter
                 .update(0.0, STANDSTILL_VAR, f64::INFINITY, s.max_accel_bias_mps2);
             self.anchored(0.0);
+        }
+    }
+
+    /// Fuses a free wheel's first reading after a gap at once (see [`Reading::Resumed`]).
+    fn fuse_resumed(&mut self, index: usize, m: reading::Measured) {
+        let max_bias = self.settings.max_accel_bias_mps2;
+        match self.filter.update(
+            m.speed_mps,
+            m.variance_mps2,
+            self.settings.nis_gate,
+            max_bias,
+        ) {
+            Gate::Applied => self.anchored(m.speed_mps),
+            // v̂ was bridged over the gap with σ growing; a free wheel far outside it says the
+            // bridge was wrong: not to be trusted until the wheels settle it again.
+            Gate::Rejected => {
+                self.last_inconsistent_s = Some(self.time_s);
+                if let Some(w) = self.wheels.get_mut(index) {
+                    w.rejected_since_s.get_or_insert(m.time_s);
+                }
+            }
         }
     }
 

@@ -25,6 +25,10 @@ pub(super) enum Reading {
     Trusted,
     /// `v ≥ speed` only.
     LowerBound(Measured),
+    /// A free wheel's first reading after a gap, its brake heard released since: fused at
+    /// once (nothing else anchors v̂ then), its variance widened by the slip a brake onset
+    /// within the trust delay could have built.
+    Resumed(Measured),
 }
 
 /// What the fusion knows at the time of a reading.
@@ -51,8 +55,10 @@ pub(super) struct Resume {
     /// It was trusted (unbraked and settled) when the gap began.
     free_before: bool,
     /// How long it had been unbraked when the gap began, s: a settling time under way goes
-    /// on after the gap (without the gap itself), or a lossy bus would never let it end.
+    /// on after the gap, or a lossy bus would never let it end.
     unbraked_for_s: f64,
+    /// Its last reading before the gap.
+    last_time_s: Option<f64>,
     /// The fusion's accelerometer samples when it resumed: it waits for a newer one, so
     /// that the slip a traction or brake force needs is judged on the body's motion after
     /// the gap, not before it.
@@ -103,6 +109,7 @@ impl WheelReader {
             resume: Some(Resume {
                 free_before,
                 unbraked_for_s: self.unbraked_for_s,
+                last_time_s: self.last_time_s,
                 accel_samples,
             }),
             ..Self::default()
@@ -130,6 +137,7 @@ impl WheelReader {
     ) -> Reading {
         let braked = brake != Brake::Released;
         let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        let mut resumed_free = false;
         if let Some(resume) = self.resume {
             match brake {
                 // Its brake not heard since the gap, or no accelerometer sample after it yet:
@@ -149,9 +157,16 @@ impl WheelReader {
                 // that once its trend has formed.
                 Brake::Released if resume.free_before && ctx.has_accel => {
                     self.unbraked_for_s = s.release_settle_s + s.settle_timeout_s;
+                    resumed_free = true;
                 }
-                // Still settling when the gap began: it goes on settling.
-                Brake::Released if ctx.has_accel => self.unbraked_for_s = resume.unbraked_for_s,
+                // Still settling when the gap began: it goes on settling, the gap counted as
+                // unbraked (as for a free wheel above: released before it and after it).
+                Brake::Released if ctx.has_accel => {
+                    let gap_s = resume
+                        .last_time_s
+                        .map_or(0.0, |t| (ctx.time_s - t).max(0.0));
+                    self.unbraked_for_s = resume.unbraked_for_s + gap_s;
+                }
                 // Braked (or no accelerometer to judge the slip by): it settles afresh.
                 _ => {}
             }
@@ -203,12 +218,21 @@ impl WheelReader {
             // A driven or loaded tyre needs slip to carry its force: the more the body
             // accelerates, the less a free wheel is exactly free.
             let slip_std = s.free_rolling_slip_std + s.traction_slip_per_mps2 * ctx.accel_abs_mps2;
-            self.push(Measured {
+            let trusted = Measured {
                 variance_mps2: noise_var + (slip_std * speed_mps).powi(2) + ctx.free_spread_var,
                 ..measured
-            });
+            };
             self.last_trusted = true;
-            Reading::Trusted
+            if resumed_free {
+                let onset_var = (s.onset_slip_std * speed_mps).powi(2);
+                Reading::Resumed(Measured {
+                    variance_mps2: trusted.variance_mps2 + onset_var,
+                    ..trusted
+                })
+            } else {
+                self.push(trusted);
+                Reading::Trusted
+            }
         } else {
             // Not trusted now: a rejection streak, if any, has ended.
             self.rejected_since_s = None;
