@@ -53,3 +53,148 @@ fn a_measurement_from_before_a_gap_does_not_make_the_speed_after_it_look_certain
         assert!((e.speed_mps - v).abs() < 0.1, "gap {gap_s} s: {e:?} vs {v}");
     }
 }
+
+/// A live accelerometer's least noise: a value repeated exactly while the wheels move is
+/// what a stuck sensor looks like, and the cross-checks would isolate it.
+fn live(a: f64) -> f64 {
+    thread_local! {
+        // Per test (each runs on its own thread): deterministic.
+        static FLIP: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    }
+    let up = FLIP.with(|f| f.replace(!f.get()));
+    a + if up { 0.01 } else { -0.01 }
+}
+
+fn live_cruise(f: &mut SpeedFusion, v: &mut f64, accel: f64, steps: usize) {
+    for _ in 0..steps {
+        *v += accel * DT;
+        f.predict(DT, Some(live(accel)));
+        for i in 0..4 {
+            f.update_wheel(i, *v / R, Brake::Released);
+        }
+    }
+}
+
+/// The gap itself: the logger drops everything, the filter holds the acceleration, and
+/// every wheel comes back through [`SpeedFusion::resume_wheel`].
+fn gap(f: &mut SpeedFusion, gap_s: f64) {
+    f.predict(gap_s, None);
+    for i in 0..4 {
+        f.resume_wheel(i);
+    }
+}
+
+/// A free wheel back from a gap is trusted again on its first reading with its brake heard
+/// released after the gap (and an accelerometer sample after it), not after a settling time:
+/// with a gap four times a second, settling afresh left the speed invalid three quarters of
+/// the time. Until the brake is heard, it is not trusted.
+#[test]
+fn a_free_wheel_back_from_a_gap_is_trusted_once_its_brake_is_heard_released() {
+    let mut f = SpeedFusion::new(FusionSettings {
+        wheel_radius_m: R,
+        ..FusionSettings::default()
+    });
+    let mut v = 20.0;
+    live_cruise(&mut f, &mut v, 0.3, 300);
+    assert!(f.estimate().valid);
+    gap(&mut f, 0.4);
+    v += 0.3 * 0.4;
+    // The first frames after the gap: the brake not heard yet.
+    v += 0.3 * DT;
+    f.predict(DT, Some(live(0.3)));
+    for i in 0..4 {
+        f.update_wheel(i, v / R, Brake::Unknown);
+    }
+    let e = f.estimate();
+    assert!(!e.valid, "a held brake is not enough: {e:?}");
+    // The brake frame says released: the next readings are trusted at once.
+    v += 0.3 * DT;
+    f.predict(DT, Some(live(0.3)));
+    for i in 0..4 {
+        f.update_wheel(i, v / R, Brake::Released);
+    }
+    let e = f.estimate();
+    assert!(e.valid, "trusted once the brake is heard released: {e:?}");
+    assert!((e.speed_mps - v).abs() < 0.1, "{e:?} vs {v}");
+}
+
+/// A brake applied inside the gap, the wheels slipping 8 % after it: read as braked (or with
+/// the brake not heard yet), they bound v̂ from below only, and the speed is never claimed
+/// closer than it is.
+#[test]
+fn a_brake_applied_inside_a_gap_is_not_taken_for_free_rolling() {
+    for brake in [Brake::Applied, Brake::Unknown] {
+        let mut f = SpeedFusion::new(FusionSettings {
+            wheel_radius_m: R,
+            ..FusionSettings::default()
+        });
+        let mut v = 20.0;
+        live_cruise(&mut f, &mut v, 0.0, 300);
+        gap(&mut f, 0.5);
+        // Braking began half-way through the gap.
+        v -= 6.0 * 0.25;
+        for _ in 0..30 {
+            v -= 6.0 * DT;
+            f.predict(DT, Some(live(-6.0)));
+            for i in 0..4 {
+                f.update_wheel(i, 0.92 * v / R, brake);
+            }
+            let e = f.estimate();
+            let error = (e.speed_mps - v).abs();
+            assert!(
+                !e.valid || error <= 0.5,
+                "{brake:?}: {error:.2} m/s off while valid ({e:?})"
+            );
+            assert!(
+                error <= 3.0 * e.speed_std_mps + 0.05,
+                "{brake:?}: σ {:.3} does not cover {error:.2}",
+                e.speed_std_mps
+            );
+        }
+    }
+}
+
+/// A wheel released just before a gap goes on settling after it, the gap counted: on a bus
+/// that drops bursts more often than the settling time, it would never be trusted otherwise.
+#[test]
+fn a_wheel_settling_when_a_gap_began_goes_on_settling_after_it() {
+    let settings = FusionSettings {
+        wheel_radius_m: R,
+        ..FusionSettings::default()
+    };
+    let mut f = SpeedFusion::new(settings);
+    let mut v = 20.0;
+    live_cruise(&mut f, &mut v, 0.0, 300);
+    // A short stop's braking, then released for less than the settling time.
+    for _ in 0..50 {
+        v -= 4.0 * DT;
+        f.predict(DT, Some(live(-4.0)));
+        for i in 0..4 {
+            f.update_wheel(i, 0.95 * v / R, Brake::Applied);
+        }
+    }
+    let mut trusted_after_s = None;
+    let mut t = 0.0;
+    for cycle in 0..400 {
+        // 100 ms of frames, then 150 ms dropped: never a settling time in one piece.
+        if cycle % 10 == 0 && cycle > 0 {
+            gap(&mut f, 0.15);
+            t += 0.15;
+        }
+        t += DT;
+        f.predict(DT, Some(live(0.0)));
+        for i in 0..4 {
+            f.update_wheel(i, v / R, Brake::Released);
+        }
+        let e = f.estimate();
+        if e.valid && (e.speed_mps - v).abs() < 0.1 {
+            trusted_after_s.get_or_insert(t);
+        }
+    }
+    let after = trusted_after_s.expect("the wheels are trusted again");
+    let s = FusionSettings::default();
+    assert!(
+        after <= 2.0 * (s.release_settle_s + s.settle_timeout_s),
+        "trusted only after {after:.2} s"
+    );
+}
