@@ -503,6 +503,7 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         }
         let mut p = setup.pipeline();
         let (mut valid, mut scored, mut worst, mut kept) = (0u32, 0u32, 0.0f64, 0usize);
+        let mut squares = 0.0f64;
         let mut g = 0;
         for (ts, f) in &frames {
             let at = ts.as_micros();
@@ -529,14 +530,18 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
                     at, v.valid as u8, sd, v.speed_mps, reference[k].1
                 );
             }
+            let error = v.speed_mps - reference[k].1;
+            squares += error * error;
             if v.valid {
                 valid += 1;
-                worst = worst.max((v.speed_mps - reference[k].1).abs());
+                worst = worst.max(error.abs());
             }
         }
         let share = f64::from(valid) / f64::from(scored);
+        let rmse = (squares / f64::from(scored)).sqrt();
         println!(
-            "seed {seed}: {kept} of {} frames kept, valid {:.1} %, max |error| while valid {worst:.3} m/s",
+            "seed {seed}: {kept} of {} frames kept, valid {:.1} %, RMSE {rmse:.3} m/s, max |error| \
+             while valid {worst:.3} m/s (against the wheels' median of the full log)",
             frames.len(),
             100.0 * share
         );
