@@ -12,6 +12,9 @@ use crate::common::{
     Ecu, config_text, db, estimatord, fixtures_dir, last, replay, setup_from, stderr, systemd_dir,
 };
 
+/// The RAV4's BRAKE_MODULE (BRAKE_PRESSED), every 24 ms.
+const BRAKE_MODULE_ID: u32 = 0x224;
+
 fn rav4_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data/comma2k19")
 }
@@ -505,16 +508,23 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         let (mut valid, mut scored, mut worst, mut kept) = (0u32, 0u32, 0.0f64, 0usize);
         let mut squares = 0.0f64;
         let mut g = 0;
+        // Wheel frames after a gap before the first brake frame after it: the estimator cannot
+        // know then whether a brake came on inside the gap (an information limit).
+        let (mut brake_heard, mut before_brake) = (true, 0u32);
         for (ts, f) in &frames {
             let at = ts.as_micros();
             while g < gaps.len() && gaps[g].1 < at {
                 g += 1;
+                brake_heard = false;
             }
             if g < gaps.len() && (gaps[g].0..=gaps[g].1).contains(&at) {
                 continue;
             }
             kept += 1;
             p.on_frame(*ts, f, &mut |_| {});
+            if f.id() == BRAKE_MODULE_ID {
+                brake_heard = true;
+            }
             if f.id() != 0xAA {
                 continue;
             }
@@ -523,13 +533,7 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
                 continue;
             };
             scored += 1;
-            if std::env::var("DIAG").is_ok() {
-                let sd = v.stddev_mps.unwrap_or(f64::NAN);
-                eprintln!(
-                    "DIAG {} {} {:.3} {:.3} {:.3}",
-                    at, v.valid as u8, sd, v.speed_mps, reference[k].1
-                );
-            }
+            before_brake += u32::from(!brake_heard);
             let error = v.speed_mps - reference[k].1;
             squares += error * error;
             if v.valid {
@@ -539,11 +543,16 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         }
         let share = f64::from(valid) / f64::from(scored);
         let rmse = (squares / f64::from(scored)).sqrt();
+        let limit = 1.0 - f64::from(before_brake) / f64::from(scored);
         println!(
             "seed {seed}: {kept} of {} frames kept, valid {:.1} %, RMSE {rmse:.3} m/s, max |error| \
-             while valid {worst:.3} m/s (against the wheels' median of the full log)",
+             while valid {worst:.3} m/s (against the wheels' median of the full log); {:.1} % of \
+             the wheel frames come after a gap before its first brake frame, so at most {:.1} % \
+             can be valid without believing a brake state held over a gap",
             frames.len(),
-            100.0 * share
+            100.0 * share,
+            100.0 * (1.0 - limit),
+            100.0 * limit
         );
         assert!(kept < frames.len() * 6 / 10, "half the frames are lost");
         assert!(worst <= 0.25, "seed {seed}: {worst:.3} m/s off while valid");
