@@ -154,10 +154,12 @@ fn a_brake_applied_inside_a_gap_is_not_taken_for_free_rolling() {
     }
 }
 
-/// A wheel released just before a gap goes on settling after it, the gap counted: on a bus
-/// that drops bursts more often than the settling time, it would never be trusted otherwise.
+/// A wheel released just before a gap settles afresh after it: the pressure an ABS holds
+/// between its pulses reads as low as a released brake's, so a release seen once before a gap
+/// says nothing of the brake through it. Counting the gap as unbraked took an ABS-braked
+/// wheel for a free one, 0.9 m/s off while valid (mc-1-0149 of `report montecarlo --realism`).
 #[test]
-fn a_wheel_settling_when_a_gap_began_goes_on_settling_after_it() {
+fn a_wheel_released_just_before_a_gap_settles_afresh_after_it() {
     let settings = FusionSettings {
         wheel_radius_m: R,
         ..FusionSettings::default()
@@ -165,7 +167,7 @@ fn a_wheel_settling_when_a_gap_began_goes_on_settling_after_it() {
     let mut f = SpeedFusion::new(settings);
     let mut v = 20.0;
     live_cruise(&mut f, &mut v, 0.0, 300);
-    // A short stop's braking, then released for less than the settling time.
+    // A stop's braking, then released for less than the settling time, then a gap.
     for _ in 0..50 {
         v -= 4.0 * DT;
         f.predict(DT, Some(live(-4.0)));
@@ -173,14 +175,16 @@ fn a_wheel_settling_when_a_gap_began_goes_on_settling_after_it() {
             f.update_wheel(i, 0.95 * v / R, Brake::Applied);
         }
     }
-    let mut trusted_after_s = None;
-    let mut t = 0.0;
-    for cycle in 0..400 {
-        // 100 ms of frames, then 150 ms dropped: never a settling time in one piece.
-        if cycle % 10 == 0 && cycle > 0 {
-            gap(&mut f, 0.15);
-            t += 0.15;
+    for _ in 0..5 {
+        f.predict(DT, Some(live(0.0)));
+        for i in 0..4 {
+            f.update_wheel(i, v / R, Brake::Released);
         }
+    }
+    gap(&mut f, 0.3);
+    let mut t = 0.0;
+    let mut trusted_after_s = None;
+    while t < 2.0 {
         t += DT;
         f.predict(DT, Some(live(0.0)));
         for i in 0..4 {
@@ -192,9 +196,8 @@ fn a_wheel_settling_when_a_gap_began_goes_on_settling_after_it() {
         }
     }
     let after = trusted_after_s.expect("the wheels are trusted again");
-    let s = FusionSettings::default();
     assert!(
-        after <= 2.0 * (s.release_settle_s + s.settle_timeout_s),
-        "trusted only after {after:.2} s"
+        after >= settings.release_settle_s,
+        "trusted {after:.2} s after the gap, before a settling time"
     );
 }

@@ -158,8 +158,9 @@ struct Wheel {
     pressure_bar: f64,
     pressure: Freshness,
     estimate: Option<WheelEstimate>,
-    /// When its speed came back from a timeout, until its brake inputs have been heard
-    /// since: a brake value held over the gap cannot show a brake applied inside it.
+    /// After its speed came back from a timeout: the time since when its brake inputs must
+    /// have been heard before its brake counts as known (see `apply_input`). A brake value
+    /// held over the gap cannot show a brake applied inside it.
     resumed_us: Option<u64>,
 }
 
@@ -775,6 +776,9 @@ impl Pipeline {
         let accel = self.accel_mps2;
         let (hold_us, braked_torque_nm, switch) =
             (self.brake_hold_us, self.braked_torque_nm, self.switch);
+        let trust_delay_us = micros(std::time::Duration::from_secs_f64(
+            self.speed_fusion.settings().trust_delay_s,
+        ));
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
                 if wheel.speed.timed_out {
@@ -784,8 +788,16 @@ impl Pipeline {
                     // gap with the held brake is not safe: a brake onset inside the gap, with
                     // the held pressure still saying released, made v̂ look certain 0.7 m/s
                     // off on a Monte Carlo stop with logger gaps (mc-1-0173 of `--realism`).
+                    // A brake frame heard inside the gap counts if it is no older than the
+                    // fusion's trust delay when the wheel comes back: a brake onset after it
+                    // could build no more slip than the fusion allows a resumed reading.
                     self.speed_fusion.resume_wheel(*w);
-                    wheel.resumed_us = Some(now_us);
+                    let gap_from_us = wheel.speed.last_us.unwrap_or(0);
+                    wheel.resumed_us = Some(
+                        now_us
+                            .saturating_sub(trust_delay_us)
+                            .max(gap_from_us.saturating_add(1)),
+                    );
                 }
                 let mut brake =
                     brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm);
@@ -811,9 +823,11 @@ impl Pipeline {
                 self.speed_fusion.update_wheel(*w, wheel.omega_radps, brake);
             }
         }
-        // With an accelerometer the filter bridges a silence up to its hold (its σ growing
-        // meanwhile); without one, up to the brake inputs' hold.
-        let bridged_us = if self.has_accel {
+        // With an accelerometer and free-rolling wheels the filter bridges a silence up to the
+        // accelerometer's hold (its σ growing meanwhile); otherwise up to the brake inputs'
+        // hold, and starts over after it: a braked wheel's slip fitted afresh on a filter
+        // bridged that long claimed 0.3 m/s and was 0.9 off (mc-1-0149 of `--realism`).
+        let bridged_us = if self.has_accel && self.speed_fusion.wheels_free() {
             micros(std::time::Duration::from_secs_f64(
                 self.speed_fusion.settings().accel_hold_s,
             ))

@@ -248,6 +248,16 @@ impl SpeedFusion {
         }
     }
 
+    /// Whether every wheel that has been read rolled free at its last reading (or before the
+    /// gap it is back from): a silence is then bridged with the held acceleration, and the
+    /// wheels re-anchor v̂ as soon as their brake is heard released after it.
+    pub fn wheels_free(&self) -> bool {
+        self.wheels
+            .iter()
+            .filter(|w| w.last_time_s.is_some())
+            .all(WheelReader::was_free)
+    }
+
     /// Forgets the speed (for example after every input went stale). What the cross-checks
     /// learnt of the sensors (faults, calibration) is kept: the sensors are the same.
     pub fn reset(&mut self) {
@@ -578,11 +588,17 @@ impl SpeedFusion {
             // caller bridges): whether the wheels rolled free or slipped meanwhile is not known,
             // and a slip fitted on them may outlive the silence (0.54 m/s off while valid on a
             // lossy log). Not to be trusted until `inconsistency_hold_s` after it is known again.
-            // A wheel back from a gap waits for its brake to be heard again: that its brake is
-            // not known yet is expected there, and it is not trusted meanwhile.
+            // A free wheel back from a gap waits for its brake to be heard again: that its brake
+            // is not known yet is expected there, and it is not trusted meanwhile. A wheel
+            // braked (or settling) before the gap keeps the rule: a slip fitted after the gap
+            // on a short span made v̂ look certain 0.9 m/s off on a Monte Carlo ABS stop with
+            // logger gaps (mc-1-0149 of `--realism`).
             Brake::Unknown
                 if self.brake_was_known
-                    && !self.wheels.get(index).is_some_and(WheelReader::is_resuming) =>
+                    && !self
+                        .wheels
+                        .get(index)
+                        .is_some_and(WheelReader::is_resuming_free) =>
             {
                 self.last_inconsistent_s = Some(self.time_s);
             }
@@ -637,6 +653,10 @@ impl SpeedFusion {
             has_accel: self.has_accel,
             free_spread_var: spread_var,
             accel_samples: self.accel_samples,
+            accel_in_use: self.last_accel.is_some(),
+            last_accel_abs_mps2: self
+                .last_accel
+                .map_or(0.0, |(a, _)| (a - self.filter.bias()).abs()),
         };
         let bias_var = self.filter.bias_var();
         let Some(wheel) = self.wheels.get_mut(index) else {

@@ -47,6 +47,11 @@ pub(super) struct Context {
     pub free_spread_var: f64,
     /// Accelerometer samples used since the start.
     pub accel_samples: u64,
+    /// An accelerometer carries v̂: its latest sample, or one held through a gap (unlike
+    /// `has_accel`, which is false while a gap's last value is held).
+    pub accel_in_use: bool,
+    /// |a − b̂| of the latest accelerometer sample, held or not, m/s².
+    pub last_accel_abs_mps2: f64,
 }
 
 /// A wheel back from a gap in its readings, before its first reading with a known brake.
@@ -54,14 +59,10 @@ pub(super) struct Context {
 pub(super) struct Resume {
     /// It was trusted (unbraked and settled) when the gap began.
     free_before: bool,
-    /// How long it had been unbraked when the gap began, s: a settling time under way goes
-    /// on after the gap, or a lossy bus would never let it end.
-    unbraked_for_s: f64,
     /// Its last reading before the gap.
     last_time_s: Option<f64>,
-    /// The fusion's accelerometer samples when it resumed: it waits for a newer one, so
-    /// that the slip a traction or brake force needs is judged on the body's motion after
-    /// the gap, not before it.
+    /// The fusion's accelerometer samples when it resumed: without a newer one, the slip a
+    /// drive force needs is judged on the last acceleration, widened by the gap.
     accel_samples: u64,
 }
 
@@ -104,11 +105,16 @@ impl WheelReader {
     /// Back from a gap: everything measured before it is dropped (the queue, the trend, the
     /// held-slip fit); whether it was free when the gap began is kept.
     pub fn resume(&mut self, s: &FusionSettings, accel_samples: u64) {
+        if let Some(resume) = &mut self.resume {
+            // A second gap before the first one's brake was heard: what it knew of the wheel
+            // before the first still holds.
+            resume.accel_samples = accel_samples;
+            return;
+        }
         let free_before = self.last_trusted && self.unbraked_for_s >= s.release_settle_s;
         *self = Self {
             resume: Some(Resume {
                 free_before,
-                unbraked_for_s: self.unbraked_for_s,
                 last_time_s: self.last_time_s,
                 accel_samples,
             }),
@@ -121,9 +127,15 @@ impl WheelReader {
         self.resume.is_none() && self.unbraked_for_s >= s.release_settle_s
     }
 
-    /// Whether it is back from a gap and its brake is not yet known again.
-    pub fn is_resuming(&self) -> bool {
-        self.resume.is_some()
+    /// Whether it rolled free at its last reading (or before the gap it is back from).
+    pub fn was_free(&self) -> bool {
+        self.resume.map_or(self.last_trusted, |r| r.free_before)
+    }
+
+    /// Whether it is back from a gap, rolled free before it, and its brake is not yet known
+    /// again.
+    pub fn is_resuming_free(&self) -> bool {
+        self.resume.is_some_and(|r| r.free_before)
     }
 
     /// Reads `speed_mps` (R·ω) with what is known of the brake.
@@ -138,36 +150,32 @@ impl WheelReader {
         let braked = brake != Brake::Released;
         let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
         let mut resumed_free = false;
+        let mut traction_accel_mps2 = ctx.accel_abs_mps2;
         if let Some(resume) = self.resume {
             match brake {
-                // Its brake not heard since the gap, or no accelerometer sample after it yet:
-                // a lower bound only, and nothing else learnt from it.
-                Brake::Unknown => {
-                    return self.resuming_bound(ctx, speed_mps, noise_var);
-                }
-                Brake::Released
-                    if resume.free_before
-                        && ctx.has_accel
-                        && ctx.accel_samples <= resume.accel_samples =>
-                {
-                    return self.resuming_bound(ctx, speed_mps, noise_var);
-                }
+                // Its brake not heard since the gap: a lower bound only, and nothing else
+                // learnt from it.
+                Brake::Unknown => return self.resuming_bound(ctx, speed_mps, noise_var),
                 // Free before the gap and released after it: free now, unless a stab of the
                 // brake inside the gap left it still spinning up; the slip-rate check catches
-                // that once its trend has formed.
-                Brake::Released if resume.free_before && ctx.has_accel => {
+                // that once its trend has formed. The slip a drive force needs is judged on
+                // the acceleration after the gap; before a sample after it has come, on the
+                // last one, which may have changed by the hold's growth over the gap.
+                Brake::Released if resume.free_before && ctx.accel_in_use => {
                     self.unbraked_for_s = s.release_settle_s + s.settle_timeout_s;
                     resumed_free = true;
+                    if ctx.accel_samples <= resume.accel_samples {
+                        let gap_s = resume
+                            .last_time_s
+                            .map_or(0.0, |t| (ctx.time_s - t).max(0.0));
+                        traction_accel_mps2 =
+                            ctx.last_accel_abs_mps2 + s.accel_hold_std_mps2 * gap_s;
+                    }
                 }
-                // Still settling when the gap began: it goes on settling, the gap counted as
-                // unbraked (as for a free wheel above: released before it and after it).
-                Brake::Released if ctx.has_accel => {
-                    let gap_s = resume
-                        .last_time_s
-                        .map_or(0.0, |t| (ctx.time_s - t).max(0.0));
-                    self.unbraked_for_s = resume.unbraked_for_s + gap_s;
-                }
-                // Braked (or no accelerometer to judge the slip by): it settles afresh.
+                // Braked, or not yet settled before the gap (an ABS's pressure dips as low as a
+                // released brake's between its pulses: counting the gap as unbraked took an
+                // ABS-braked wheel for a free one, 0.9 m/s off while valid on mc-1-0149 of
+                // `--realism`), or no accelerometer to judge the slip by: it settles afresh.
                 _ => {}
             }
             self.resume = None;
@@ -217,7 +225,7 @@ impl WheelReader {
         if !braked && self.unbraked_for_s >= s.release_settle_s && (settled || free_for_long) {
             // A driven or loaded tyre needs slip to carry its force: the more the body
             // accelerates, the less a free wheel is exactly free.
-            let slip_std = s.free_rolling_slip_std + s.traction_slip_per_mps2 * ctx.accel_abs_mps2;
+            let slip_std = s.free_rolling_slip_std + s.traction_slip_per_mps2 * traction_accel_mps2;
             let trusted = Measured {
                 variance_mps2: noise_var + (slip_std * speed_mps).powi(2) + ctx.free_spread_var,
                 ..measured
