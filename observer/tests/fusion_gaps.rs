@@ -80,7 +80,7 @@ fn live_cruise(f: &mut SpeedFusion, v: &mut f64, accel: f64, steps: usize) {
 fn gap(f: &mut SpeedFusion, gap_s: f64) {
     f.predict(gap_s, None);
     for i in 0..4 {
-        f.resume_wheel(i);
+        f.resume_wheel(i, false);
     }
 }
 

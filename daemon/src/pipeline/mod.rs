@@ -791,7 +791,8 @@ impl Pipeline {
                     // A brake frame heard inside the gap counts if it is no older than the
                     // fusion's trust delay when the wheel comes back: a brake onset after it
                     // could build no more slip than the fusion allows a resumed reading.
-                    self.speed_fusion.resume_wheel(*w);
+                    let pedal_switch = !wheel.has_pressure && switch.is_some();
+                    self.speed_fusion.resume_wheel(*w, pedal_switch);
                     let gap_from_us = wheel.speed.last_us.unwrap_or(0);
                     wheel.resumed_us = Some(
                         now_us

@@ -239,12 +239,18 @@ impl SpeedFusion {
     /// the gap, since a held value cannot show a brake applied inside it. Otherwise it
     /// settles afresh, as after [`Self::forget_wheel`].
     ///
+    /// A wheel still settling when the gap began goes on settling after it, the gap counted
+    /// as unbraked, only where its brake is known from a pedal switch alone
+    /// (`pedal_switch`): an ABS's pressure dips as low as a released brake's between its
+    /// pulses, and counting the gap took an ABS-braked wheel for a free one (0.9 m/s off
+    /// while valid on mc-1-0149 of `report montecarlo --realism`); the pedal stays down.
+    ///
     /// Waiting out a full settling time instead left the speed invalid three quarters of
     /// the time on a logger that drops bursts four times a second.
-    pub fn resume_wheel(&mut self, index: usize) {
+    pub fn resume_wheel(&mut self, index: usize, pedal_switch: bool) {
         let (settings, samples) = (self.settings, self.accel_samples);
         if let Some(w) = self.wheels.get_mut(index) {
-            w.resume(&settings, samples);
+            w.resume(&settings, samples, pedal_switch);
         }
     }
 

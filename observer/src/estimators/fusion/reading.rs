@@ -59,6 +59,10 @@ pub(super) struct Context {
 pub(super) struct Resume {
     /// It was trusted (unbraked and settled) when the gap began.
     free_before: bool,
+    /// How long it had been unbraked when the gap began, s.
+    unbraked_for_s: f64,
+    /// Its brake is known from a pedal switch alone, which an ABS does not modulate.
+    pedal_switch: bool,
     /// Its last reading before the gap.
     last_time_s: Option<f64>,
     /// The fusion's accelerometer samples when it resumed: without a newer one, the slip a
@@ -104,7 +108,7 @@ pub(super) struct WheelReader {
 impl WheelReader {
     /// Back from a gap: everything measured before it is dropped (the queue, the trend, the
     /// held-slip fit); whether it was free when the gap began is kept.
-    pub fn resume(&mut self, s: &FusionSettings, accel_samples: u64) {
+    pub fn resume(&mut self, s: &FusionSettings, accel_samples: u64, pedal_switch: bool) {
         if let Some(resume) = &mut self.resume {
             // A second gap before the first one's brake was heard: what it knew of the wheel
             // before the first still holds.
@@ -115,6 +119,8 @@ impl WheelReader {
         *self = Self {
             resume: Some(Resume {
                 free_before,
+                unbraked_for_s: self.unbraked_for_s,
+                pedal_switch,
                 last_time_s: self.last_time_s,
                 accel_samples,
             }),
@@ -172,10 +178,18 @@ impl WheelReader {
                             ctx.last_accel_abs_mps2 + s.accel_hold_std_mps2 * gap_s;
                     }
                 }
-                // Braked, or not yet settled before the gap (an ABS's pressure dips as low as a
-                // released brake's between its pulses: counting the gap as unbraked took an
-                // ABS-braked wheel for a free one, 0.9 m/s off while valid on mc-1-0149 of
-                // `--realism`), or no accelerometer to judge the slip by: it settles afresh.
+                // Released by the pedal before the gap and after it, not yet settled: it goes
+                // on settling, the gap counted as unbraked (see `SpeedFusion::resume_wheel`).
+                Brake::Released
+                    if resume.pedal_switch && resume.unbraked_for_s > 0.0 && ctx.accel_in_use =>
+                {
+                    let gap_s = resume
+                        .last_time_s
+                        .map_or(0.0, |t| (ctx.time_s - t).max(0.0));
+                    self.unbraked_for_s = resume.unbraked_for_s + gap_s;
+                }
+                // Braked; released only briefly before the gap on a pressure an ABS modulates;
+                // or no accelerometer to judge the slip by: it settles afresh.
                 _ => {}
             }
             self.resume = None;
