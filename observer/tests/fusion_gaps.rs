@@ -78,14 +78,18 @@ fn live_cruise(f: &mut SpeedFusion, v: &mut f64, accel: f64, steps: usize) {
 /// The gap itself: the logger drops everything, the filter holds the acceleration, and
 /// every wheel comes back through [`SpeedFusion::resume_wheel`].
 fn gap(f: &mut SpeedFusion, gap_s: f64) {
+    gap_with(f, gap_s, false);
+}
+
+fn gap_with(f: &mut SpeedFusion, gap_s: f64, pedal_switch: bool) {
     f.predict(gap_s, None);
     for i in 0..4 {
-        f.resume_wheel(i, false);
+        f.resume_wheel(i, pedal_switch);
     }
 }
 
 /// A free wheel back from a gap is trusted again on its first reading with its brake heard
-/// released after the gap (and an accelerometer sample after it), not after a settling time:
+/// released after the gap (here with an accelerometer sample after it), not after a settling time:
 /// with a gap four times a second, settling afresh left the speed invalid three quarters of
 /// the time. Until the brake is heard, it is not trusted.
 #[test]
@@ -199,5 +203,56 @@ fn a_wheel_released_just_before_a_gap_settles_afresh_after_it() {
     assert!(
         after >= settings.release_settle_s,
         "trusted {after:.2} s after the gap, before a settling time"
+    );
+}
+
+/// With a pedal switch, a wheel released just before a gap (the pedal up) goes on settling
+/// after it, the gap counted: on a bus that drops bursts more often than the settling time
+/// it would otherwise never be trusted again. Four gaps of 0.15 s in every 0.4 s here.
+#[test]
+fn with_a_pedal_switch_a_wheel_settling_when_a_gap_began_goes_on_settling() {
+    let settings = FusionSettings {
+        wheel_radius_m: R,
+        ..FusionSettings::default()
+    };
+    let run = |pedal_switch: bool| {
+        let mut f = SpeedFusion::new(settings);
+        let mut v = 20.0;
+        live_cruise(&mut f, &mut v, 0.0, 300);
+        for _ in 0..50 {
+            v -= 4.0 * DT;
+            f.predict(DT, Some(live(-4.0)));
+            for i in 0..4 {
+                f.update_wheel(i, 0.95 * v / R, Brake::Applied);
+            }
+        }
+        let mut t = 0.0;
+        for cycle in 0..300 {
+            // 0.1 s of frames, then 0.15 s dropped: never a settling time in one piece.
+            if cycle % 10 == 0 {
+                gap_with(&mut f, 0.15, pedal_switch);
+                t += 0.15;
+            }
+            t += DT;
+            f.predict(DT, Some(live(0.0)));
+            for i in 0..4 {
+                f.update_wheel(i, v / R, Brake::Released);
+            }
+            let e = f.estimate();
+            if e.valid && (e.speed_mps - v).abs() < 0.1 {
+                return Some(t);
+            }
+        }
+        None
+    };
+    let after = run(true).expect("trusted again with a pedal switch");
+    assert!(
+        after <= 2.0 * (settings.release_settle_s + settings.settle_timeout_s),
+        "trusted only after {after:.2} s"
+    );
+    assert_eq!(
+        run(false),
+        None,
+        "with pressures, each gap starts the settling over"
     );
 }

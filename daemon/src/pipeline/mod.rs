@@ -596,7 +596,7 @@ impl Pipeline {
         for w in &mut self.wheels {
             let was_valid = w.speed.is_fresh();
             if w.speed.expire(now_us, start, w.speed_timeout_us) != Expiry::Unchanged {
-                // The fusion forgets the wheel when it comes back (see `apply_input`).
+                // The fusion takes the wheel back when it comes back (see `apply_input`).
                 self.counters.wheel_timeouts += 1;
                 if let Some(suppressed) = self.timing_log.allow(TimingEvent::WheelTimeout, now_us) {
                     tracing::warn!(
@@ -791,14 +791,25 @@ impl Pipeline {
                     // A brake frame heard inside the gap counts if it is no older than the
                     // fusion's trust delay when the wheel comes back: a brake onset after it
                     // could build no more slip than the fusion allows a resumed reading.
-                    let pedal_switch = !wheel.has_pressure && switch.is_some();
-                    self.speed_fusion.resume_wheel(*w, pedal_switch);
                     let gap_from_us = wheel.speed.last_us.unwrap_or(0);
-                    wheel.resumed_us = Some(
-                        now_us
-                            .saturating_sub(trust_delay_us)
-                            .max(gap_from_us.saturating_add(1)),
-                    );
+                    if wheel.resumed_us.is_none()
+                        && brake_silent_before(wheel, switch.as_ref(), gap_from_us)
+                    {
+                        // Its brake input had gone silent before the wheel did (and not in an
+                        // earlier gap the wheel is still coming back from): not a gap of the
+                        // logger but a dead input, whose return must not be taken for a release
+                        // heard after a gap. It settles afresh.
+                        self.speed_fusion.forget_wheel(*w);
+                        wheel.resumed_us = None;
+                    } else {
+                        let pedal_switch = !wheel.has_pressure && switch.is_some();
+                        self.speed_fusion.resume_wheel(*w, pedal_switch);
+                        wheel.resumed_us = Some(
+                            now_us
+                                .saturating_sub(trust_delay_us)
+                                .max(gap_from_us.saturating_add(1)),
+                        );
+                    }
                 }
                 let mut brake =
                     brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm);
@@ -1106,6 +1117,17 @@ fn brake_state(
         }
         _ => Brake::Unknown,
     }
+}
+
+/// Whether some brake input of `wheel` had been silent for longer than its timeout at
+/// `at_us` (or never heard).
+fn brake_silent_before(wheel: &Wheel, switch: Option<&BrakeSwitch>, at_us: u64) -> bool {
+    let silent = |f: &Freshness, timeout_us: u64| {
+        f.last_us
+            .is_none_or(|t| at_us.saturating_sub(t) > timeout_us)
+    };
+    (wheel.has_pressure && silent(&wheel.pressure, wheel.pressure_timeout_us))
+        || switch.is_some_and(|sw| silent(&sw.fresh, sw.timeout_us))
 }
 
 /// Whether every brake input of `wheel` has been accepted at or after `since_us`.

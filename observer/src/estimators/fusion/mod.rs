@@ -75,8 +75,9 @@ pub enum Brake {
     Released,
     /// Braked: the wheel may slip, so it only bounds the speed from below.
     Applied,
-    /// Not known (pressure not yet seen, or timed out): treated as applied, since taking an
-    /// unknown brake for released would trust a wheel that may slip.
+    /// Not known (pressure not yet seen, or timed out; or, for a wheel back from a gap, not
+    /// heard since the gap): treated as applied, since taking an unknown brake for released
+    /// would trust a wheel that may slip.
     Unknown,
 }
 
@@ -183,7 +184,8 @@ pub struct SpeedFusion {
     accel_repeat: Option<(f64, f64)>,
     /// How far each wheel has lifted v̂ as a lower bound, in an unbroken run of lifts, m/s.
     lifted_mps: [f64; 4],
-    /// Accelerometer samples used since the start (a resumed wheel waits for a new one).
+    /// Accelerometer samples used since the start (a resumed wheel's traction slip is judged
+    /// on one after the gap, once it has come).
     accel_samples: u64,
 }
 
@@ -234,10 +236,13 @@ impl SpeedFusion {
 
     /// Wheel `index` is back after a gap in its readings (its speed timed out). If it rolled
     /// free and settled before the gap, it is trusted again as soon as its first reading
-    /// after the gap comes with a known released brake and a new accelerometer sample:
-    /// the caller must pass [`Brake::Unknown`] until its brake input has been heard after
-    /// the gap, since a held value cannot show a brake applied inside it. Otherwise it
-    /// settles afresh, as after [`Self::forget_wheel`].
+    /// after the gap comes with a known released brake, an accelerometer carrying v̂: the
+    /// caller must pass [`Brake::Unknown`] until its brake input has been heard after the
+    /// gap, since a held value cannot show a brake applied inside it (and should call
+    /// [`Self::forget_wheel`] instead if the brake input itself had died before the gap).
+    /// That first reading is fused at once, widened by the slip a brake onset and the drive
+    /// force could carry (the acceleration after the gap, or the last one widened by the
+    /// hold's error until a sample after it comes). Otherwise it settles afresh.
     ///
     /// A wheel still settling when the gap began goes on settling after it, the gap counted
     /// as unbraked, only where its brake is known from a pedal switch alone
@@ -659,10 +664,17 @@ impl SpeedFusion {
             has_accel: self.has_accel,
             free_spread_var: spread_var,
             accel_samples: self.accel_samples,
-            accel_in_use: self.last_accel.is_some(),
+            accel_in_use: self
+                .last_accel
+                .is_some_and(|(_, t)| self.time_s - t <= self.settings.accel_hold_s),
             last_accel_abs_mps2: self
                 .last_accel
                 .map_or(0.0, |(a, _)| (a - self.filter.bias()).abs()),
+            wheels_read: self
+                .wheels
+                .iter()
+                .filter(|w| w.last_time_s.is_some() || w.is_resuming_free())
+                .count(),
         };
         let bias_var = self.filter.bias_var();
         let Some(wheel) = self.wheels.get_mut(index) else {

@@ -47,11 +47,13 @@ pub(super) struct Context {
     pub free_spread_var: f64,
     /// Accelerometer samples used since the start.
     pub accel_samples: u64,
-    /// An accelerometer carries v̂: its latest sample, or one held through a gap (unlike
-    /// `has_accel`, which is false while a gap's last value is held).
+    /// An accelerometer carries v̂: its latest sample, or one held within `accel_hold_s`
+    /// through a gap (unlike `has_accel`, which is false while a gap's last value is held).
     pub accel_in_use: bool,
     /// |a − b̂| of the latest accelerometer sample, held or not, m/s².
     pub last_accel_abs_mps2: f64,
+    /// How many wheels have been read.
+    pub wheels_read: usize,
 }
 
 /// A wheel back from a gap in its readings, before its first reading with a known brake.
@@ -115,7 +117,12 @@ impl WheelReader {
             resume.accel_samples = accel_samples;
             return;
         }
-        let free_before = self.last_trusted && self.unbraked_for_s >= s.release_settle_s;
+        // Trusted, and neither drifting from v̂ nor being rejected by the gate: a wheel the
+        // gate was rejecting is not to be snapped in against the gap's wide prior.
+        let free_before = self.last_trusted
+            && !self.unsettled
+            && self.rejected_since_s.is_none()
+            && self.unbraked_for_s >= s.release_settle_s;
         *self = Self {
             resume: Some(Resume {
                 free_before,
@@ -163,19 +170,16 @@ impl WheelReader {
                 // learnt from it.
                 Brake::Unknown => return self.resuming_bound(ctx, speed_mps, noise_var),
                 // Free before the gap and released after it: free now, unless a stab of the
-                // brake inside the gap left it still spinning up; the slip-rate check catches
-                // that once its trend has formed. The slip a drive force needs is judged on
-                // the acceleration after the gap; before a sample after it has come, on the
-                // last one, which may have changed by the hold's growth over the gap.
+                // brake inside the gap left it still spinning up (accepted: the stab must
+                // begin and end inside the gap, and the spin-up is over within about 0.1 s of
+                // the release). The slip a drive force needs is judged on the acceleration
+                // after the gap; before a sample after it has come, on the last one, which
+                // may be off by the held value's error, `accel_hold_std_mps2`.
                 Brake::Released if resume.free_before && ctx.accel_in_use => {
                     self.unbraked_for_s = s.release_settle_s + s.settle_timeout_s;
                     resumed_free = true;
                     if ctx.accel_samples <= resume.accel_samples {
-                        let gap_s = resume
-                            .last_time_s
-                            .map_or(0.0, |t| (ctx.time_s - t).max(0.0));
-                        traction_accel_mps2 =
-                            ctx.last_accel_abs_mps2 + s.accel_hold_std_mps2 * gap_s;
+                        traction_accel_mps2 = ctx.last_accel_abs_mps2 + s.accel_hold_std_mps2;
                     }
                 }
                 // Released by the pedal before the gap and after it, not yet settled: it goes
@@ -183,9 +187,9 @@ impl WheelReader {
                 Brake::Released
                     if resume.pedal_switch && resume.unbraked_for_s > 0.0 && ctx.accel_in_use =>
                 {
-                    let gap_s = resume
-                        .last_time_s
-                        .map_or(0.0, |t| (ctx.time_s - t).max(0.0));
+                    // Up to the last reading: the step from it to this one is added below.
+                    let last_s = self.last_time_s.unwrap_or(ctx.time_s);
+                    let gap_s = resume.last_time_s.map_or(0.0, |t| (last_s - t).max(0.0));
                     self.unbraked_for_s = resume.unbraked_for_s + gap_s;
                 }
                 // Braked; released only briefly before the gap on a pressure an ABS modulates;
@@ -246,9 +250,17 @@ impl WheelReader {
             };
             self.last_trusted = true;
             if resumed_free {
+                // The onset's and the drive force's slip are the same for every wheel that
+                // comes back together: fused as independent once per wheel, they would shrink
+                // by the wheel count, so each carries that many times their variance.
                 let onset_var = (s.onset_slip_std * speed_mps).powi(2);
+                let traction_var =
+                    (s.traction_slip_per_mps2 * traction_accel_mps2 * speed_mps).powi(2);
+                let wheels = ctx.wheels_read.max(1) as f64;
                 Reading::Resumed(Measured {
-                    variance_mps2: trusted.variance_mps2 + onset_var,
+                    variance_mps2: trusted.variance_mps2
+                        + (wheels - 1.0) * traction_var
+                        + wheels * onset_var,
                     ..trusted
                 })
             } else {
