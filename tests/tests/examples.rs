@@ -27,7 +27,12 @@ use e2e_tests::pipe::{command, scratch_dir, tail};
 use e2e_tests::{Codec, Record, Truth, parse_log};
 
 /// The examples, by folder under `examples/`.
-const EXAMPLES: &[&str] = &["toyota-rav4-2017", "honda-civic-2016", "vw-golf-mk7-mqb"];
+const EXAMPLES: &[&str] = &[
+    "toyota-rav4-2017",
+    "toyota-rav4-2019",
+    "honda-civic-2016",
+    "vw-golf-mk7-mqb",
+];
 
 fn config(example: &str) -> PathBuf {
     workspace_root()
@@ -206,7 +211,7 @@ fn simulate(example: &str) -> Score {
             _ => false,
         })
         .count();
-    if example != "toyota-rav4-2017" {
+    if !example.starts_with("toyota-rav4") {
         assert!(
             opendbc_checks > 500,
             "{example}: {opendbc_checks} frames checked"
@@ -334,6 +339,20 @@ fn check_simulated(example: &str, bounds: &Bounds) {
 fn toyota_rav4_2017_tracks_the_simulated_stop() {
     check_simulated(
         "toyota-rav4-2017",
+        &Bounds {
+            rmse_mps: 0.06,
+            max_abs_mps: 0.15,
+            valid_share: 0.85,
+            accel_fault: false,
+        },
+    );
+}
+
+#[test]
+fn toyota_rav4_2019_tracks_the_simulated_stop() {
+    // The 2017's mapping on the TSS2 car's DBC (BRAKE_MODULE at 0x226): the same bounds.
+    check_simulated(
+        "toyota-rav4-2019",
         &Bounds {
             rmse_mps: 0.06,
             max_abs_mps: 0.15,
