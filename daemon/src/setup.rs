@@ -195,8 +195,9 @@ impl Setup {
             s,
             "kalman:    {}VehicleSpeedValid while 1σ <= {} m/s (valid_max_stddev_mps); \
              sensors: wheel speed noise {} rad/s (wheel_speed_noise_radps), accel noise {} m/s² \
-             (accel_noise_mps2), accel bias prior {} m/s² (accel_bias_prior_mps2), accel scale \
-             {} (accel_scale_std), rolling radius {} (rolling_radius_std)",
+             (accel_noise_mps2), accel bias prior {} m/s² (accel_bias_prior_mps2), accel bias \
+             walk {} m/s²/√s (accel_bias_walk_mps2_per_sqrt_s), accel scale {} \
+             (accel_scale_std), rolling radius {} (rolling_radius_std)",
             if c.estimator.fusion == crate::config::Fusion::Kalman {
                 ""
             } else {
@@ -206,6 +207,7 @@ impl Setup {
             f.wheel_speed_std_radps,
             f.accel_noise_std_mps2,
             f.initial_bias_std_mps2,
+            f.bias_walk_mps2_per_sqrt_s,
             f.accel_scale_std,
             f.rolling_radius_std
         );

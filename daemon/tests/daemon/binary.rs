@@ -293,6 +293,7 @@ fn check_prints_the_plan() {
         "wheel speed noise 0.1 rad/s (wheel_speed_noise_radps)",
         "accel noise 0.1 m/s² (accel_noise_mps2)",
         "accel bias prior 0.5 m/s² (accel_bias_prior_mps2)",
+        "accel bias walk 0.002 m/s²/√s (accel_bias_walk_mps2_per_sqrt_s)",
         "timeout 50 ms",
         "\nok\n",
     ] {
@@ -312,6 +313,7 @@ fn example_config_documents_the_fusion_keys_at_their_defaults() {
         "wheel_speed_noise_radps = 0.1",
         "accel_noise_mps2 = 0.1",
         "accel_bias_prior_mps2 = 0.5",
+        "accel_bias_walk_mps2_per_sqrt_s = 0.002",
         "vehicle_speed_stddev_signal = \"VehicleSpeedStdDev\"",
     ] {
         let commented = format!("\n# {key}\n");
