@@ -180,6 +180,9 @@ pub struct Pipeline {
     switch: Option<BrakeSwitch>,
     /// How long a timed-out brake input is still believed (flagged), µs.
     brake_hold_us: u64,
+    /// The fusion's trust delay and accelerometer hold, µs (its settings, validated).
+    trust_delay_us: u64,
+    accel_hold_us: u64,
     fusion: Fusion,
     /// The vehicle-level filter behind `VehicleSpeed` with `fusion = "kalman"`.
     speed_fusion: SpeedFusion,
@@ -222,6 +225,11 @@ struct BrakeSwitch {
 
 fn micros(d: std::time::Duration) -> u64 {
     u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
+}
+
+/// A validated, finite, non-negative setting in seconds, in µs (saturating).
+fn seconds_to_micros(s: f64) -> u64 {
+    std::time::Duration::try_from_secs_f64(s).map_or(u64::MAX, micros)
 }
 
 impl Pipeline {
@@ -318,6 +326,7 @@ impl Pipeline {
                 })
             })
             .collect();
+        let settings = fusion_settings(mapping, config);
         Self {
             inputs,
             outputs,
@@ -336,8 +345,10 @@ impl Pipeline {
                 fresh: Freshness::default(),
             }),
             brake_hold_us: micros(config.estimator.brake_hold),
+            trust_delay_us: seconds_to_micros(settings.trust_delay_s),
+            accel_hold_us: seconds_to_micros(settings.accel_hold_s),
             fusion: config.estimator.fusion,
-            speed_fusion: SpeedFusion::new(fusion_settings(mapping, config)),
+            speed_fusion: SpeedFusion::new(settings),
             fusion_us: None,
             sent_speed: None,
             clock_us: 0,
@@ -776,9 +787,7 @@ impl Pipeline {
         let accel = self.accel_mps2;
         let (hold_us, braked_torque_nm, switch) =
             (self.brake_hold_us, self.braked_torque_nm, self.switch);
-        let trust_delay_us = micros(std::time::Duration::from_secs_f64(
-            self.speed_fusion.settings().trust_delay_s,
-        ));
+        let trust_delay_us = self.trust_delay_us;
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
                 if wheel.speed.timed_out {
@@ -835,33 +844,39 @@ impl Pipeline {
                 self.speed_fusion.update_wheel(*w, wheel.omega_radps, brake);
             }
         }
-        // With an accelerometer and free-rolling wheels the filter bridges a silence up to the
-        // accelerometer's hold (its σ growing meanwhile); otherwise up to the brake inputs'
-        // hold, and starts over after it: a braked wheel's slip fitted afresh on a filter
-        // bridged that long claimed 0.3 m/s and was 0.9 off (mc-1-0149 of `--realism`).
-        let bridged_us = if self.has_accel && self.speed_fusion.wheels_free() {
-            micros(std::time::Duration::from_secs_f64(
-                self.speed_fusion.settings().accel_hold_s,
-            ))
-        } else {
-            hold_us
-        };
-        let silent_long = |f: &Freshness, timeout_us: u64| {
-            f.last_us
-                .is_none_or(|t| now_us.saturating_sub(t) > timeout_us.saturating_add(bridged_us))
-        };
-        let accel_gone = self
-            .accel_timeout_us
-            .is_none_or(|t| self.accel.timed_out && silent_long(&self.accel, t));
-        if accel_gone
-            && self
-                .wheels
-                .iter()
-                .all(|w| !w.speed.is_fresh() && silent_long(&w.speed, w.speed_timeout_us))
-        {
-            // Nothing has carried the estimate for longer than a short gap: start over from
-            // the next wheel.
-            self.speed_fusion.reset();
+        // Only when every input has timed out is a reset in question (after a wheel frame,
+        // never): the rest is not worked out per frame.
+        let all_timed_out = self.accel_timeout_us.is_none_or(|_| self.accel.timed_out)
+            && self.wheels.iter().all(|w| !w.speed.is_fresh());
+        if all_timed_out {
+            // With an accelerometer and free-rolling wheels the filter bridges a silence up to
+            // the accelerometer's hold (its σ growing meanwhile); otherwise up to the brake
+            // inputs' hold, and starts over after it: a braked wheel's slip fitted afresh on a
+            // filter bridged that long claimed 0.3 m/s and was 0.9 off (mc-1-0149 of
+            // `--realism`).
+            let bridged_us = if self.has_accel && self.speed_fusion.wheels_free() {
+                self.accel_hold_us
+            } else {
+                hold_us
+            };
+            let silent_long = |f: &Freshness, timeout_us: u64| {
+                f.last_us.is_none_or(|t| {
+                    now_us.saturating_sub(t) > timeout_us.saturating_add(bridged_us)
+                })
+            };
+            let accel_gone = self
+                .accel_timeout_us
+                .is_none_or(|t| silent_long(&self.accel, t));
+            if accel_gone
+                && self
+                    .wheels
+                    .iter()
+                    .all(|w| silent_long(&w.speed, w.speed_timeout_us))
+            {
+                // Nothing has carried the estimate for longer than a short gap: start over
+                // from the next wheel.
+                self.speed_fusion.reset();
+            }
         }
         self.note_sensor_faults(now_us);
     }

@@ -670,11 +670,6 @@ impl SpeedFusion {
             last_accel_abs_mps2: self
                 .last_accel
                 .map_or(0.0, |(a, _)| (a - self.filter.bias()).abs()),
-            wheels_read: self
-                .wheels
-                .iter()
-                .filter(|w| w.last_time_s.is_some() || w.is_resuming_free())
-                .count(),
         };
         let bias_var = self.filter.bias_var();
         let Some(wheel) = self.wheels.get_mut(index) else {
@@ -697,7 +692,10 @@ impl SpeedFusion {
         }
         match reading {
             Reading::Trusted => self.fuse_due(index),
-            Reading::Resumed(m) => self.fuse_resumed(index, m),
+            Reading::Resumed {
+                measured,
+                common_var,
+            } => self.fuse_resumed(index, measured, common_var),
             Reading::LowerBound(m) => {
                 let before = (self.filter.speed(), self.filter.speed_var());
                 let past_spin_up = brake == Brake::Released
@@ -840,11 +838,19 @@ impl SpeedFusion {
     }
 
     /// Fuses a free wheel's first reading after a gap at once (see [`Reading::Resumed`]).
-    fn fuse_resumed(&mut self, index: usize, m: reading::Measured) {
+    fn fuse_resumed(&mut self, index: usize, m: reading::Measured, common_var: f64) {
+        // Fused as independent once per wheel that comes back together, a common error would
+        // shrink by their count: each carries that many times its variance.
+        let others = self
+            .wheels
+            .iter()
+            .filter(|w| w.last_time_s.is_some() || w.is_resuming_free())
+            .count()
+            .saturating_sub(1) as f64;
         let max_bias = self.settings.max_accel_bias_mps2;
         match self.filter.update(
             m.speed_mps,
-            m.variance_mps2,
+            m.variance_mps2 + others * common_var,
             self.settings.nis_gate,
             max_bias,
         ) {

@@ -26,9 +26,11 @@ pub(super) enum Reading {
     /// `v ≥ speed` only.
     LowerBound(Measured),
     /// A free wheel's first reading after a gap, its brake heard released since: fused at
-    /// once (nothing else anchors v̂ then), its variance widened by the slip a brake onset
-    /// within the trust delay could have built.
-    Resumed(Measured),
+    /// once (nothing else anchors v̂ then). `measured`'s variance includes once the slip a
+    /// brake onset within the trust delay and the drive force could carry; `common_var` is
+    /// that slip's variance, the same for every wheel that comes back with it, which the
+    /// fusion adds once more for each other such wheel.
+    Resumed { measured: Measured, common_var: f64 },
 }
 
 /// What the fusion knows at the time of a reading.
@@ -52,8 +54,6 @@ pub(super) struct Context {
     pub accel_in_use: bool,
     /// |a − b̂| of the latest accelerometer sample, held or not, m/s².
     pub last_accel_abs_mps2: f64,
-    /// How many wheels have been read.
-    pub wheels_read: usize,
 }
 
 /// A wheel back from a gap in its readings, before its first reading with a known brake.
@@ -250,19 +250,15 @@ impl WheelReader {
             };
             self.last_trusted = true;
             if resumed_free {
-                // The onset's and the drive force's slip are the same for every wheel that
-                // comes back together: fused as independent once per wheel, they would shrink
-                // by the wheel count, so each carries that many times their variance.
-                let onset_var = (s.onset_slip_std * speed_mps).powi(2);
-                let traction_var =
-                    (s.traction_slip_per_mps2 * traction_accel_mps2 * speed_mps).powi(2);
-                let wheels = ctx.wheels_read.max(1) as f64;
-                Reading::Resumed(Measured {
-                    variance_mps2: trusted.variance_mps2
-                        + (wheels - 1.0) * traction_var
-                        + wheels * onset_var,
-                    ..trusted
-                })
+                let onset_std = s.onset_slip_std * speed_mps;
+                let traction_std = s.traction_slip_per_mps2 * traction_accel_mps2 * speed_mps;
+                Reading::Resumed {
+                    measured: Measured {
+                        variance_mps2: trusted.variance_mps2 + onset_std.powi(2),
+                        ..trusted
+                    },
+                    common_var: onset_std.powi(2) + traction_std.powi(2),
+                }
             } else {
                 self.push(trusted);
                 Reading::Trusted
