@@ -9,23 +9,57 @@ use observer::estimators::{Brake, FusionSettings, SpeedFusion};
 const R: f64 = 0.25;
 const DT: f64 = 0.011;
 
-fn cruise(f: &mut SpeedFusion, v: &mut f64, accel: f64, steps: usize) {
+fn fusion() -> SpeedFusion {
+    SpeedFusion::new(settings())
+}
+
+fn settings() -> FusionSettings {
+    FusionSettings {
+        wheel_radius_m: R,
+        ..FusionSettings::default()
+    }
+}
+
+/// `steps` cycles of four free wheels at `accel`, the accelerometer reading `reading(accel)`.
+fn cruise_reading(
+    f: &mut SpeedFusion,
+    v: &mut f64,
+    accel: f64,
+    steps: usize,
+    reading: impl Fn(f64) -> f64,
+) {
     for _ in 0..steps {
         *v += accel * DT;
-        f.predict(DT, Some(accel));
+        f.predict(DT, Some(reading(accel)));
         for i in 0..4 {
             f.update_wheel(i, *v / R, Brake::Released);
         }
     }
 }
 
+fn cruise(f: &mut SpeedFusion, v: &mut f64, accel: f64, steps: usize) {
+    cruise_reading(f, v, accel, steps, |a| a);
+}
+
+/// Never far off while valid, and σ covers the error (3σ, plus the test's own slack).
+fn assert_honest(f: &SpeedFusion, v: f64, what: &str) {
+    let e = f.estimate();
+    let error = (e.speed_mps - v).abs();
+    assert!(
+        !e.valid || error <= 0.5,
+        "{what}: {error:.2} m/s off while valid ({e:?})"
+    );
+    assert!(
+        error <= 3.0 * e.speed_std_mps + 0.05,
+        "{what}: σ {:.3} does not cover {error:.2}",
+        e.speed_std_mps
+    );
+}
+
 #[test]
 fn a_measurement_from_before_a_gap_does_not_make_the_speed_after_it_look_certain() {
     for gap_s in [0.1, 0.3, 0.5, 0.7, 0.95] {
-        let mut f = SpeedFusion::new(FusionSettings {
-            wheel_radius_m: R,
-            ..FusionSettings::default()
-        });
+        let mut f = fusion();
         let mut v = 15.0;
         cruise(&mut f, &mut v, -0.7, 500);
         assert!(f.estimate().valid);
@@ -34,17 +68,7 @@ fn a_measurement_from_before_a_gap_does_not_make_the_speed_after_it_look_certain
         v += -1.2 * gap_s;
         for i in 0..4 {
             f.update_wheel(i, v / R, Brake::Released);
-            let e = f.estimate();
-            let error = (e.speed_mps - v).abs();
-            assert!(
-                !e.valid || error <= 0.5,
-                "gap {gap_s} s, wheel {i}: {error:.2} m/s off while valid ({e:?})"
-            );
-            assert!(
-                error <= 3.0 * e.speed_std_mps + 0.05,
-                "gap {gap_s} s, wheel {i}: σ {:.3} does not cover {error:.2}",
-                e.speed_std_mps
-            );
+            assert_honest(&f, v, &format!("gap {gap_s} s, wheel {i}"));
         }
         // Fresh data re-anchors it.
         cruise(&mut f, &mut v, -1.2, 100);
@@ -66,13 +90,7 @@ fn live(a: f64) -> f64 {
 }
 
 fn live_cruise(f: &mut SpeedFusion, v: &mut f64, accel: f64, steps: usize) {
-    for _ in 0..steps {
-        *v += accel * DT;
-        f.predict(DT, Some(live(accel)));
-        for i in 0..4 {
-            f.update_wheel(i, *v / R, Brake::Released);
-        }
-    }
+    cruise_reading(f, v, accel, steps, live);
 }
 
 /// The gap itself: the logger drops everything, the filter holds the acceleration, and
@@ -94,10 +112,7 @@ fn gap_with(f: &mut SpeedFusion, gap_s: f64, pedal_switch: bool) {
 /// the time. Until the brake is heard, it is not trusted.
 #[test]
 fn a_free_wheel_back_from_a_gap_is_trusted_once_its_brake_is_heard_released() {
-    let mut f = SpeedFusion::new(FusionSettings {
-        wheel_radius_m: R,
-        ..FusionSettings::default()
-    });
+    let mut f = fusion();
     let mut v = 20.0;
     live_cruise(&mut f, &mut v, 0.3, 300);
     assert!(f.estimate().valid);
@@ -128,10 +143,7 @@ fn a_free_wheel_back_from_a_gap_is_trusted_once_its_brake_is_heard_released() {
 #[test]
 fn a_brake_applied_inside_a_gap_is_not_taken_for_free_rolling() {
     for brake in [Brake::Applied, Brake::Unknown] {
-        let mut f = SpeedFusion::new(FusionSettings {
-            wheel_radius_m: R,
-            ..FusionSettings::default()
-        });
+        let mut f = fusion();
         let mut v = 20.0;
         live_cruise(&mut f, &mut v, 0.0, 300);
         gap(&mut f, 0.5);
@@ -143,17 +155,7 @@ fn a_brake_applied_inside_a_gap_is_not_taken_for_free_rolling() {
             for i in 0..4 {
                 f.update_wheel(i, 0.92 * v / R, brake);
             }
-            let e = f.estimate();
-            let error = (e.speed_mps - v).abs();
-            assert!(
-                !e.valid || error <= 0.5,
-                "{brake:?}: {error:.2} m/s off while valid ({e:?})"
-            );
-            assert!(
-                error <= 3.0 * e.speed_std_mps + 0.05,
-                "{brake:?}: σ {:.3} does not cover {error:.2}",
-                e.speed_std_mps
-            );
+            assert_honest(&f, v, &format!("{brake:?}"));
         }
     }
 }
@@ -164,10 +166,7 @@ fn a_brake_applied_inside_a_gap_is_not_taken_for_free_rolling() {
 /// wheel for a free one, 0.9 m/s off while valid (mc-1-0149 of `report montecarlo --realism`).
 #[test]
 fn a_wheel_released_just_before_a_gap_settles_afresh_after_it() {
-    let settings = FusionSettings {
-        wheel_radius_m: R,
-        ..FusionSettings::default()
-    };
+    let settings = settings();
     let mut f = SpeedFusion::new(settings);
     let mut v = 20.0;
     live_cruise(&mut f, &mut v, 0.0, 300);
@@ -211,10 +210,7 @@ fn a_wheel_released_just_before_a_gap_settles_afresh_after_it() {
 /// it would otherwise never be trusted again. Four gaps of 0.15 s in every 0.4 s here.
 #[test]
 fn with_a_pedal_switch_a_wheel_settling_when_a_gap_began_goes_on_settling() {
-    let settings = FusionSettings {
-        wheel_radius_m: R,
-        ..FusionSettings::default()
-    };
+    let settings = settings();
     let run = |pedal_switch: bool| {
         let mut f = SpeedFusion::new(settings);
         let mut v = 20.0;

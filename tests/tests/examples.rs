@@ -335,31 +335,22 @@ fn check_simulated(example: &str, bounds: &Bounds) {
 // Measured (debug build, seed of the scenario): RAV4 RMSE 0.022, max 0.072, valid 93.6 %;
 // Civic 0.008, 0.063, 58.4 %; Golf 0.046, 0.119, 76.6 %.
 
+/// Both RAV4s: the 2019's is the 2017's mapping on the TSS2 car's DBC (BRAKE_MODULE at 0x226).
+const RAV4_BOUNDS: Bounds = Bounds {
+    rmse_mps: 0.06,
+    max_abs_mps: 0.15,
+    valid_share: 0.85,
+    accel_fault: false,
+};
+
 #[test]
 fn toyota_rav4_2017_tracks_the_simulated_stop() {
-    check_simulated(
-        "toyota-rav4-2017",
-        &Bounds {
-            rmse_mps: 0.06,
-            max_abs_mps: 0.15,
-            valid_share: 0.85,
-            accel_fault: false,
-        },
-    );
+    check_simulated("toyota-rav4-2017", &RAV4_BOUNDS);
 }
 
 #[test]
 fn toyota_rav4_2019_tracks_the_simulated_stop() {
-    // The 2017's mapping on the TSS2 car's DBC (BRAKE_MODULE at 0x226): the same bounds.
-    check_simulated(
-        "toyota-rav4-2019",
-        &Bounds {
-            rmse_mps: 0.06,
-            max_abs_mps: 0.15,
-            valid_share: 0.85,
-            accel_fault: false,
-        },
-    );
+    check_simulated("toyota-rav4-2019", &RAV4_BOUNDS);
 }
 
 #[test]
