@@ -137,6 +137,56 @@ fn a_free_wheel_back_from_a_gap_is_trusted_once_its_brake_is_heard_released() {
     assert!((e.speed_mps - v).abs() < 0.1, "{e:?} vs {v}");
 }
 
+/// At speed, a brake onset's slip allowed for (1 % of 25 m/s) keeps σ above the limit: the
+/// reading heard before the brake frame that says released is the one fused instead, since
+/// that frame shows the wheel was free when it was taken. Waiting out the trust delay for the
+/// next one left the speed invalid for four wheel frames after every gap on the RAV4 drive.
+#[test]
+fn the_reading_before_the_released_brake_frame_re_anchors_at_once() {
+    let mut f = fusion();
+    let mut v = 25.0;
+    live_cruise(&mut f, &mut v, 0.3, 300);
+    // As on the RAV4's bus: the accelerometer's first frame after the gap comes before the
+    // wheels' (it stands for the whole gap), and the brake frame between two wheel frames.
+    f.predict(0.4, Some(live(0.3)));
+    v += 0.3 * 0.4;
+    for i in 0..4 {
+        f.resume_wheel(i, false);
+        f.update_wheel(i, v / R, Brake::Unknown);
+    }
+    assert!(!f.estimate().valid, "{:?}", f.estimate());
+    for i in 0..4 {
+        f.update_wheel(i, v / R, Brake::Released);
+    }
+    let e = f.estimate();
+    assert!(
+        e.valid,
+        "valid at the first reading after the brake frame: {e:?}"
+    );
+    assert!((e.speed_mps - v).abs() < 0.1, "{e:?} vs {v}");
+}
+
+/// Over a bump after a gap the front wheels read 1.2 m/s above the rear: the wheels that
+/// come back together are fused one by one, and the first must carry the others'
+/// disagreement. Without it v̂ came out between them, 0.6 m/s off the body, flagged valid.
+#[test]
+fn wheels_that_disagree_after_a_gap_do_not_make_the_speed_valid() {
+    let mut f = fusion();
+    let mut v = 15.0;
+    live_cruise(&mut f, &mut v, 0.0, 300);
+    gap(&mut f, 0.6);
+    let read = |f: &mut SpeedFusion, v: f64, brake: Brake| {
+        f.predict(DT, Some(live(0.0)));
+        for i in 0..4 {
+            let front = if i < 2 { 1.2 } else { 0.0 };
+            f.update_wheel(i, (v + front) / R, brake);
+            assert_honest(f, v, &format!("wheel {i}, {brake:?}"));
+        }
+    };
+    read(&mut f, v, Brake::Unknown);
+    read(&mut f, v, Brake::Released);
+}
+
 /// A brake applied inside the gap, the wheels slipping 8 % after it: read as braked (or with
 /// the brake not heard yet), they bound v̂ from below only, and the speed is never claimed
 /// closer than it is.

@@ -184,9 +184,6 @@ pub struct SpeedFusion {
     accel_repeat: Option<(f64, f64)>,
     /// How far each wheel has lifted v̂ as a lower bound, in an unbroken run of lifts, m/s.
     lifted_mps: [f64; 4],
-    /// Accelerometer samples used since the start (a resumed wheel's traction slip is judged
-    /// on one after the gap, once it has come).
-    accel_samples: u64,
 }
 
 impl SpeedFusion {
@@ -217,7 +214,6 @@ impl SpeedFusion {
             plausibility: Plausibility::new(settings.plausibility),
             accel_repeat: None,
             lifted_mps: [0.0; 4],
-            accel_samples: 0,
         }
     }
 
@@ -253,9 +249,9 @@ impl SpeedFusion {
     /// Waiting out a full settling time instead left the speed invalid three quarters of
     /// the time on a logger that drops bursts four times a second.
     pub fn resume_wheel(&mut self, index: usize, pedal_switch: bool) {
-        let (settings, samples) = (self.settings, self.accel_samples);
+        let settings = self.settings;
         if let Some(w) = self.wheels.get_mut(index) {
-            w.resume(&settings, samples, pedal_switch);
+            w.resume(&settings, pedal_switch);
         }
     }
 
@@ -524,7 +520,6 @@ impl SpeedFusion {
         self.has_accel = accel.is_some();
         match accel {
             Some(a) => {
-                self.accel_samples += 1;
                 self.last_accel = Some((a, self.time_s));
                 // A sample that ends a gap (samples missed, or the bus silent) stands for the
                 // whole gap, over which the deceleration may have changed.
@@ -663,7 +658,6 @@ impl SpeedFusion {
             accel_abs_mps2: self.accel_abs_mps2,
             has_accel: self.has_accel,
             free_spread_var: spread_var,
-            accel_samples: self.accel_samples,
             accel_in_use: self
                 .last_accel
                 .is_some_and(|(_, t)| self.time_s - t <= self.settings.accel_hold_s),
@@ -695,7 +689,13 @@ impl SpeedFusion {
             Reading::Resumed {
                 measured,
                 common_var,
-            } => self.fuse_resumed(index, measured, common_var),
+                queued,
+            } => {
+                self.fuse_resumed(index, measured, common_var);
+                if queued {
+                    self.fuse_due(index);
+                }
+            }
             Reading::LowerBound(m) => {
                 let before = (self.filter.speed(), self.filter.speed_var());
                 let past_spin_up = brake == Brake::Released
@@ -791,8 +791,14 @@ impl SpeedFusion {
         let (lo, hi) = self
             .wheels
             .iter()
+            // A free wheel back from a gap counts with its reading while it waits for its
+            // brake: the wheels that come back together are fused one by one, and the first
+            // of them must not be taken as certain before the others' disagreement is seen
+            // (front and rear 0.9 m/s apart over a bump made v̂ 0.6 m/s off, flagged valid,
+            // on the RAV4 drive with logger gaps).
             .filter(|w| {
-                w.is_released() && w.last_time_s.is_some_and(|t| self.time_s - t <= FRESH_S)
+                (w.is_released() || w.is_resuming_free())
+                    && w.last_time_s.is_some_and(|t| self.time_s - t <= FRESH_S)
             })
             .filter_map(|w| w.last_speed_mps)
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {

@@ -25,12 +25,19 @@ pub(super) enum Reading {
     Trusted,
     /// `v ≥ speed` only.
     LowerBound(Measured),
-    /// A free wheel's first reading after a gap, its brake heard released since: fused at
-    /// once (nothing else anchors v̂ then). `measured`'s variance includes once the slip a
-    /// brake onset within the trust delay and the drive force could carry; `common_var` is
-    /// that slip's variance, the same for every wheel that comes back with it, which the
-    /// fusion adds once more for each other such wheel.
-    Resumed { measured: Measured, common_var: f64 },
+    /// A free wheel back from a gap, its brake heard released since: one reading fused at
+    /// once (nothing else anchors v̂ then), carried to now by the accelerometer's integral.
+    /// It is the last reading taken before the brake frame that said released, or, if none
+    /// came between the gap and that frame, this reading, whose variance then includes the
+    /// slip a brake onset within the trust delay could carry. `common_var` is the slip
+    /// common to every wheel that comes back with it (the drive force's, and an onset's),
+    /// which the fusion adds once more for each other such wheel. With `queued`, this
+    /// reading also waits in the queue like any trusted one.
+    Resumed {
+        measured: Measured,
+        common_var: f64,
+        queued: bool,
+    },
 }
 
 /// What the fusion knows at the time of a reading.
@@ -47,8 +54,6 @@ pub(super) struct Context {
     pub has_accel: bool,
     /// The spread of the free wheels' readings (rolling radii, cornering), as a variance.
     pub free_spread_var: f64,
-    /// Accelerometer samples used since the start.
-    pub accel_samples: u64,
     /// An accelerometer carries v̂: its latest sample, or one held within `accel_hold_s`
     /// through a gap (unlike `has_accel`, which is false while a gap's last value is held).
     pub accel_in_use: bool,
@@ -67,9 +72,10 @@ pub(super) struct Resume {
     pedal_switch: bool,
     /// Its last reading before the gap.
     last_time_s: Option<f64>,
-    /// The fusion's accelerometer samples when it resumed: without a newer one, the slip a
-    /// drive force needs is judged on the last acceleration, widened by the gap.
-    accel_samples: u64,
+    /// Its last reading since the gap, taken while its brake was not yet heard. A brake
+    /// frame that comes after it and says released shows it was free when it was taken
+    /// (the pedal switch, or the pressure, leads the slip), with no onset to allow for.
+    waiting: Option<Measured>,
 }
 
 /// One wheel's bookkeeping.
@@ -110,11 +116,12 @@ pub(super) struct WheelReader {
 impl WheelReader {
     /// Back from a gap: everything measured before it is dropped (the queue, the trend, the
     /// held-slip fit); whether it was free when the gap began is kept.
-    pub fn resume(&mut self, s: &FusionSettings, accel_samples: u64, pedal_switch: bool) {
+    pub fn resume(&mut self, s: &FusionSettings, pedal_switch: bool) {
         if let Some(resume) = &mut self.resume {
             // A second gap before the first one's brake was heard: what it knew of the wheel
             // before the first still holds.
-            resume.accel_samples = accel_samples;
+            // A reading from before this gap is not confirmed by a brake frame after it.
+            resume.waiting = None;
             return;
         }
         // Trusted, and neither drifting from v̂ nor being rejected by the gate: a wheel the
@@ -129,7 +136,7 @@ impl WheelReader {
                 unbraked_for_s: self.unbraked_for_s,
                 pedal_switch,
                 last_time_s: self.last_time_s,
-                accel_samples,
+                waiting: None,
             }),
             ..Self::default()
         };
@@ -162,7 +169,8 @@ impl WheelReader {
     ) -> Reading {
         let braked = brake != Brake::Released;
         let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
-        let mut resumed_free = false;
+        let mut resumed_free = None;
+        let mut carry_hold_var = 0.0;
         let mut traction_accel_mps2 = ctx.accel_abs_mps2;
         if let Some(resume) = self.resume {
             match brake {
@@ -173,13 +181,19 @@ impl WheelReader {
                 // brake inside the gap left it still spinning up (accepted: the stab must
                 // begin and end inside the gap, and the spin-up is over within about 0.1 s of
                 // the release). The slip a drive force needs is judged on the acceleration
-                // after the gap; before a sample after it has come, on the last one, which
-                // may be off by the held value's error, `accel_hold_std_mps2`.
+                // after the gap; while the filter runs on the held value (the wheels came
+                // back before the accelerometer), on that value widened by its error,
+                // `accel_hold_std_mps2`. (Counting samples since the wheel resumed missed the
+                // one that came just before it, and held a 3 m/s² error against a fresh
+                // sample: σ 0.44 m/s at 19 m/s, the speed invalid after most gaps.)
                 Brake::Released if resume.free_before && ctx.accel_in_use => {
                     self.unbraked_for_s = s.release_settle_s + s.settle_timeout_s;
-                    resumed_free = true;
-                    if ctx.accel_samples <= resume.accel_samples {
+                    resumed_free = Some(resume.waiting);
+                    if !ctx.has_accel {
                         traction_accel_mps2 = ctx.last_accel_abs_mps2 + s.accel_hold_std_mps2;
+                        // The waiting reading is carried to now on the held acceleration.
+                        let age_s = resume.waiting.map_or(0.0, |w| ctx.time_s - w.time_s);
+                        carry_hold_var = (s.accel_hold_std_mps2 * age_s.max(0.0)).powi(2);
                     }
                 }
                 // Released by the pedal before the gap and after it, not yet settled: it goes
@@ -249,19 +263,51 @@ impl WheelReader {
                 ..measured
             };
             self.last_trusted = true;
-            if resumed_free {
-                let onset_std = s.onset_slip_std * speed_mps;
-                let traction_std = s.traction_slip_per_mps2 * traction_accel_mps2 * speed_mps;
-                Reading::Resumed {
-                    measured: Measured {
-                        variance_mps2: trusted.variance_mps2 + onset_std.powi(2),
-                        ..trusted
-                    },
-                    common_var: onset_std.powi(2) + traction_std.powi(2),
+            let traction_slip = s.traction_slip_per_mps2 * traction_accel_mps2;
+            match resumed_free {
+                // Confirmed free by the brake frame after it: as trusted as a queued reading
+                // that waited out the trust delay; this one queues like any other.
+                Some(Some(waiting)) => {
+                    self.push(trusted);
+                    let slip_var =
+                        ((s.free_rolling_slip_std + traction_slip) * waiting.speed_mps).powi(2);
+                    // Carried to now by the accelerometer's motion since, as a queued reading is.
+                    let age_s = (ctx.time_s - waiting.time_s).max(0.0);
+                    let carry_var =
+                        s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s
+                            + carry_hold_var;
+                    Reading::Resumed {
+                        measured: Measured {
+                            time_s: ctx.time_s,
+                            speed_mps: (waiting.speed_mps + ctx.integral_mps
+                                - waiting.integral_mps)
+                                .max(0.0),
+                            variance_mps2: waiting.variance_mps2
+                                + slip_var
+                                + ctx.free_spread_var
+                                + carry_var,
+                            integral_mps: ctx.integral_mps,
+                        },
+                        common_var: (traction_slip * waiting.speed_mps).powi(2),
+                        queued: true,
+                    }
                 }
-            } else {
-                self.push(trusted);
-                Reading::Trusted
+                Some(None) => {
+                    let onset_std = s.onset_slip_std * speed_mps;
+                    let traction_std = traction_slip * speed_mps;
+                    Reading::Resumed {
+                        measured: Measured {
+                            variance_mps2: trusted.variance_mps2 + onset_std.powi(2),
+                            ..trusted
+                        },
+                        common_var: onset_std.powi(2) + traction_std.powi(2),
+                        queued: false,
+                    }
+                }
+                None => {
+                    self.push(trusted);
+                    Reading::Trusted
+                }
             }
         } else {
             // Not trusted now: a rejection streak, if any, has ended.
@@ -276,12 +322,16 @@ impl WheelReader {
     fn resuming_bound(&mut self, ctx: &Context, speed_mps: f64, noise_var: f64) -> Reading {
         self.last_time_s = Some(ctx.time_s);
         self.last_speed_mps = Some(speed_mps);
-        Reading::LowerBound(Measured {
+        let measured = Measured {
             time_s: ctx.time_s,
             speed_mps,
             variance_mps2: noise_var,
             integral_mps: ctx.integral_mps,
-        })
+        };
+        if let Some(resume) = &mut self.resume {
+            resume.waiting = Some(measured);
+        }
+        Reading::LowerBound(measured)
     }
 
     fn fit(
