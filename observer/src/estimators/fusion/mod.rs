@@ -319,8 +319,10 @@ impl SpeedFusion {
         let s = &self.settings;
         let filter = &at.filter;
         let (prior, prior_var) = (filter.speed(), filter.speed_var());
+        let mut fixed = false;
         let (speed, var) = match self.best_fix(at) {
             Some(fix) if filter.nis(fix.speed_mps, fix.variance_mps2) <= s.nis_gate => {
+                fixed = true;
                 let (wide, wide_var) = filter.fused_with(fix.speed_mps, fix.variance_mps2);
                 let onset_var = (prior_var - self.start_excess_var).max(1e-6);
                 let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + fix.variance_mps2);
@@ -334,10 +336,22 @@ impl SpeedFusion {
             }
             _ => (prior, prior_var),
         };
+        // A held-slip fix narrows σ without the filter's check of the wheels' lower bound: a
+        // wheel's current reading above the fused speed by more than its noise says the fix
+        // is wrong (a slip fitted on an accelerometer biased by a grade it never learnt: 0.5
+        // m/s below a braked wheel at 3 m/s, σ 0.25, on mc-1-0031 of `--realism`). The speed
+        // is lifted to the wheel, widened by the lift, and not to be trusted.
+        let (speed, var, below_wheel) = match self.wheel_floor(at) {
+            Some(floor) if fixed && speed < floor => {
+                (floor, var + (floor - speed).powi(2), true)
+            }
+            _ => (speed, var, false),
+        };
         let speed_std_mps = (var + self.systematic_var).sqrt();
-        let consistent = at
-            .last_inconsistent_s
-            .is_none_or(|t| at.time_s - t >= s.inconsistency_hold_s);
+        let consistent = !below_wheel
+            && at
+                .last_inconsistent_s
+                .is_none_or(|t| at.time_s - t >= s.inconsistency_hold_s);
         let finite = speed.is_finite() && var.is_finite();
         FusionEstimate {
             speed_mps: if speed.is_finite() {
@@ -354,6 +368,31 @@ impl SpeedFusion {
                 && speed_std_mps.is_finite()
                 && speed_std_mps <= s.valid_max_stddev_mps,
         }
+    }
+
+    /// The highest current wheel reading carried to `at` by the accelerometer's integral, less
+    /// `BOUND_SIGMAS` of its noise and of the integral's over its age: what v is certainly
+    /// above, whatever the brakes do (a braked wheel's slip is ≥ 0).
+    fn wheel_floor(&self, at: &Ahead) -> Option<f64> {
+        if !at.has_accel {
+            return None;
+        }
+        let s = &self.settings;
+        let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        self.wheels
+            .iter()
+            .filter_map(|w| {
+                let t = w.last_time_s.filter(|t| at.time_s - t <= FRESH_S)?;
+                let age_s = (at.time_s - t).max(0.0);
+                let carried = w.last_speed_mps? + at.integral_mps - w.last_integral_mps;
+                // A free wheel reads v within its rolling slip (radii learnt by the
+                // cross-checks), a braked one below it.
+                let var = noise_var
+                    + (s.free_rolling_slip_std * carried).powi(2)
+                    + s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s;
+                Some(carried - BOUND_SIGMAS * var.sqrt())
+            })
+            .reduce(f64::max)
     }
 
     /// The tightest held-slip fix among the wheels, carried to `at`'s time and integral.

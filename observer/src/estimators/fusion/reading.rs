@@ -86,6 +86,8 @@ pub(super) struct WheelReader {
     pub last_time_s: Option<f64>,
     /// The last reading, m/s.
     pub last_speed_mps: Option<f64>,
+    /// `∫(a − b̂) dt` at the last reading, to carry it to a later time.
+    pub last_integral_mps: f64,
     /// Exponentially weighted regression of the gap R·ω − v̂ on time since the brake released.
     slip_rate: ExpSlope,
     /// Ring buffer of trusted measurements, oldest at `head`.
@@ -215,6 +217,7 @@ impl WheelReader {
         let dt = self.last_time_s.map_or(0.0, |t| (ctx.time_s - t).max(0.0));
         self.last_time_s = Some(ctx.time_s);
         self.last_speed_mps = Some(speed_mps);
+        self.last_integral_mps = ctx.integral_mps;
         if (braked || self.stop_s.is_some()) && ctx.has_accel {
             self.fit(s, ctx, speed_mps, dt, noise_var, bias_var);
         }
@@ -322,6 +325,7 @@ impl WheelReader {
     fn resuming_bound(&mut self, ctx: &Context, speed_mps: f64, noise_var: f64) -> Reading {
         self.last_time_s = Some(ctx.time_s);
         self.last_speed_mps = Some(speed_mps);
+        self.last_integral_mps = ctx.integral_mps;
         let measured = Measured {
             time_s: ctx.time_s,
             speed_mps,
