@@ -36,6 +36,7 @@
 
 mod filter;
 mod held_slip;
+mod noise;
 mod plausibility;
 mod reading;
 mod settings;
@@ -49,6 +50,7 @@ pub use settings::{FusionSettings, FusionSettingsError};
 
 use filter::{Filter, Gate};
 use held_slip::HeldSlipFix;
+use noise::NoiseTrack;
 use plausibility::Plausibility;
 use reading::{Context, Reading, WheelReader};
 use trend::ExpSlope;
@@ -184,6 +186,10 @@ pub struct SpeedFusion {
     accel_repeat: Option<(f64, f64)>,
     /// How far each wheel has lifted v̂ as a lower bound, in an unbroken run of lifts, m/s.
     lifted_mps: [f64; 4],
+    /// Each wheel's speed noise (rad/s) and the accelerometer's, learnt while they roll free;
+    /// `settings` carries the largest, never below what was configured.
+    wheel_noise: [NoiseTrack; 4],
+    accel_noise: NoiseTrack,
 }
 
 impl SpeedFusion {
@@ -212,6 +218,8 @@ impl SpeedFusion {
             trend: Trend::default(),
             wheels: [WheelReader::default(); 4],
             plausibility: Plausibility::new(settings.plausibility),
+            wheel_noise: [NoiseTrack::new(settings.wheel_speed_std_radps); 4],
+            accel_noise: NoiseTrack::new(settings.accel_noise_std_mps2),
             accel_repeat: None,
             lifted_mps: [0.0; 4],
         }
@@ -269,9 +277,12 @@ impl SpeedFusion {
     /// learnt of the sensors (faults, calibration) is kept: the sensors are the same.
     pub fn reset(&mut self) {
         let (plausibility, brake_was_known) = (self.plausibility, self.brake_was_known);
+        let (wheel_noise, accel_noise) = (self.wheel_noise, self.accel_noise);
         *self = Self::new(self.settings);
         self.plausibility = plausibility;
         self.brake_was_known = brake_was_known;
+        self.wheel_noise = wheel_noise;
+        self.accel_noise = accel_noise;
     }
 
     /// The sensors left out now.
@@ -342,9 +353,7 @@ impl SpeedFusion {
         // m/s below a braked wheel at 3 m/s, σ 0.25, on mc-1-0031 of `--realism`). The speed
         // is lifted to the wheel, widened by the lift, and not to be trusted.
         let (speed, var, below_wheel) = match self.wheel_floor(at) {
-            Some(floor) if fixed && speed < floor => {
-                (floor, var + (floor - speed).powi(2), true)
-            }
+            Some(floor) if fixed && speed < floor => (floor, var + (floor - speed).powi(2), true),
             _ => (speed, var, false),
         };
         let speed_std_mps = (var + self.systematic_var).sqrt();
@@ -559,6 +568,17 @@ impl SpeedFusion {
         self.has_accel = accel.is_some();
         match accel {
             Some(a) => {
+                // Learnt while the wheels roll free: an ABS modulates the deceleration itself.
+                if self
+                    .wheels
+                    .iter()
+                    .all(|w| w.last_time_s.is_none() || w.is_released())
+                {
+                    self.accel_noise.observe(self.time_s, a);
+                } else {
+                    self.accel_noise.break_run();
+                }
+                self.settings.accel_noise_std_mps2 = self.accel_noise.std();
                 self.last_accel = Some((a, self.time_s));
                 // A sample that ends a gap (samples missed, or the bus silent) stands for the
                 // whole gap, over which the deceleration may have changed.
@@ -653,6 +673,19 @@ impl SpeedFusion {
 
         // No copy of the settings here: this runs four times a cycle.
         let raw_mps = (wheel_speed_radps * self.settings.wheel_radius_m).max(0.0);
+        // A braked wheel's speed moves with the brake, not only its noise.
+        if let Some(track) = self.wheel_noise.get_mut(index) {
+            if brake == Brake::Released {
+                track.observe(self.time_s, wheel_speed_radps);
+            } else {
+                track.break_run();
+            }
+        }
+        self.settings.wheel_speed_std_radps = self
+            .wheel_noise
+            .iter()
+            .map(NoiseTrack::std)
+            .fold(0.0, f64::max);
         let verdict = self.plausibility.observe_wheel(
             index,
             self.time_s,

@@ -1,0 +1,141 @@
+//! How noisy the sensors really are, learnt from their own samples: a configured noise below
+//! the true one makes the filter learn the accelerometer's bias from noise and claim it
+//! known, and v̂ then drifts through a stop with a σ that does not cover it (a Monte Carlo
+//! stop with wheel and accelerometer noise twice the defaults: 0.99 m/s off while valid, 3σ
+//! coverage 73 %; 0.08 m/s with the true noise configured). The configured values are the
+//! floor: a learnt noise only ever widens what the filter believes.
+//!
+//! For white noise of σ on a signal that changes smoothly, the second difference of three
+//! evenly spaced samples, `x₂ − 2x₁ + x₀`, has variance 6σ² (the signal's own curvature over
+//! two sample periods is negligible at the rates a CAN bus carries).
+
+/// Samples the running mean of the squared second differences averages over once it has that
+/// many (before, it is the plain mean of those it has).
+const MEMORY_SAMPLES: f64 = 200.0;
+
+/// Longest step between two samples that still counts as consecutive, s: across a longer gap
+/// the signal's change is not noise.
+const MAX_STEP_S: f64 = 0.05;
+
+/// How unevenly three samples may be spaced (relative to the first step) and still count.
+const MAX_JITTER: f64 = 0.25;
+
+/// One sensor's noise, learnt.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct NoiseTrack {
+    configured_std: f64,
+    mean_square: f64,
+    samples: f64,
+    /// The last two samples, newest first: (time, value).
+    last: [Option<(f64, f64)>; 2],
+}
+
+impl NoiseTrack {
+    pub fn new(configured_std: f64) -> Self {
+        Self {
+            configured_std,
+            mean_square: 0.0,
+            samples: 0.0,
+            last: [None, None],
+        }
+    }
+
+    /// A sample taken at `time_s`. Samples at the same time as the last are skipped.
+    pub fn observe(&mut self, time_s: f64, value: f64) {
+        if !(time_s.is_finite() && value.is_finite()) {
+            return;
+        }
+        if let [Some((t1, x1)), second] = self.last {
+            let step = time_s - t1;
+            if step <= 0.0 {
+                return;
+            }
+            if step > MAX_STEP_S {
+                self.last = [Some((time_s, value)), None];
+                return;
+            }
+            if let Some((t0, x0)) = second {
+                let first = t1 - t0;
+                if (step - first).abs() <= MAX_JITTER * first {
+                    let d2 = value - 2.0 * x1 + x0;
+                    self.samples = (self.samples + 1.0).min(MEMORY_SAMPLES);
+                    self.mean_square += (d2 * d2 - self.mean_square) / self.samples;
+                }
+            }
+        }
+        self.last = [Some((time_s, value)), self.last[0]];
+    }
+
+    /// The samples so far are not to be differenced with the next (the signal is about to
+    /// change for reasons other than noise, such as a brake).
+    pub fn break_run(&mut self) {
+        self.last = [None, None];
+    }
+
+    /// 1σ of the noise: the learnt value, never below the configured one.
+    pub fn std(&self) -> f64 {
+        (self.mean_square / 6.0).sqrt().max(self.configured_std)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Deterministic Gaussian samples (Box–Muller on an xorshift).
+    fn gaussian(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        move || (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos()
+    }
+
+    #[test]
+    fn learns_a_noise_above_the_configured_one_on_a_ramp() {
+        let mut noise = gaussian(1);
+        let mut track = NoiseTrack::new(0.1);
+        for k in 0..2000 {
+            let t = k as f64 * 0.01;
+            // A steady deceleration: its second difference is zero.
+            track.observe(t, 30.0 - 3.0 * t + 0.2 * noise());
+        }
+        assert!((track.std() - 0.2).abs() < 0.02, "{}", track.std());
+    }
+
+    #[test]
+    fn gaps_and_uneven_steps_are_not_taken_for_noise() {
+        let mut track = NoiseTrack::new(0.05);
+        let mut t = 0.0;
+        for k in 0..500 {
+            // Every tenth step a 0.3 s gap; every seventh a step twice as long.
+            t += match (k % 10, k % 7) {
+                (0, _) => 0.3,
+                (_, 0) => 0.02,
+                _ => 0.01,
+            };
+            track.observe(t, 20.0 - 4.0 * t);
+        }
+        assert_eq!(track.std(), 0.05);
+    }
+
+    proptest! {
+        /// Never below the configured noise, whatever the samples.
+        #[test]
+        fn never_below_the_configured_noise(
+            configured in 0.0f64..1.0,
+            values in proptest::collection::vec(-1e3f64..1e3, 0..50),
+        ) {
+            let mut track = NoiseTrack::new(configured);
+            for (k, v) in values.iter().enumerate() {
+                track.observe(k as f64 * 0.01, *v);
+            }
+            prop_assert!(track.std() >= configured);
+            prop_assert!(track.std().is_finite());
+        }
+    }
+}
