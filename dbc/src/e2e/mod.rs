@@ -225,30 +225,32 @@ impl E2e {
     /// The checksum; `data` is already known to be long enough (and at most 64 bytes).
     #[inline]
     fn compute(&self, id: u32, data: &[u8]) -> u16 {
-        let counter = self.counter_of(data);
         let (first, last) = self.checksum_bytes;
         let before = data.get(..first).unwrap_or_default();
         let after = data.get(last + 1..).unwrap_or_default();
-        let mut buf = [0u8; MAX_FRAME];
-        let masked = if self.profile.nibble_wise() {
-            let m = buf.get_mut(..data.len()).unwrap_or_default();
-            m.copy_from_slice(data);
-            // In range: `check_len` ran. A failed insert would leave the checksum in.
-            let _ = self.checksum.insert(0, m);
-            &*m
-        } else {
-            &[]
+        let frame = Frame {
+            len: data.len(),
+            before,
+            after,
+            masked: &[],
         };
-        self.profile.compute(
-            id,
-            Frame {
-                len: data.len(),
-                before,
-                after,
-                masked,
-            },
-            counter,
-        )
+        // Today's scheme, on every frame in and out: neither the counter nor a masked copy.
+        if self.profile == Profile::Crc8J1850 {
+            return profile::crc8_j1850(id, before, after);
+        }
+        let counter = self.counter_of(data);
+        if !self.profile.nibble_wise() {
+            return self.profile.compute(id, frame, counter);
+        }
+        // Only the nibble-wise profiles read a copy with the checksum's bits zeroed: the
+        // 64-byte buffer is not cleared for the others.
+        let mut buf = [0u8; MAX_FRAME];
+        let m = buf.get_mut(..data.len()).unwrap_or_default();
+        m.copy_from_slice(data);
+        // In range: `check_len` ran. A failed insert would leave the checksum in.
+        let _ = self.checksum.insert(0, m);
+        self.profile
+            .compute(id, Frame { masked: m, ..frame }, counter)
     }
 
     /// Writes `counter` (taken modulo the counter's width; ignored without a counter) and

@@ -294,15 +294,7 @@ impl Profile {
         } = frame;
         let raw_id = id & 0x1FFF_FFFF;
         match *self {
-            Self::Crc8J1850 => {
-                let c = crc8(
-                    &CRC8_J1850,
-                    0xFF,
-                    &[(id & 0xFF) as u8, ((id >> 8) & 0xFF) as u8],
-                );
-                let c = crc8(&CRC8_J1850, crc8(&CRC8_J1850, c, before), after);
-                u16::from(c ^ 0xFF)
-            }
+            Self::Crc8J1850 => crc8_j1850(id, before, after),
             Self::AutosarP1 { data_id, mode } => {
                 let [lo, hi] = data_id.to_le_bytes();
                 let c = match mode {
@@ -369,6 +361,19 @@ pub(crate) struct Frame<'a> {
     pub before: &'a [u8],
     pub after: &'a [u8],
     pub masked: &'a [u8],
+}
+
+/// [`Profile::Crc8J1850`]: CRC-8/SAE-J1850 over the id's low and high byte, then the bytes
+/// before and after the checksum's.
+#[inline]
+pub(crate) fn crc8_j1850(id: u32, before: &[u8], after: &[u8]) -> u16 {
+    let c = crc8(
+        &CRC8_J1850,
+        0xFF,
+        &[(id & 0xFF) as u8, ((id >> 8) & 0xFF) as u8],
+    );
+    let c = crc8(&CRC8_J1850, crc8(&CRC8_J1850, c, before), after);
+    u16::from(c ^ 0xFF)
 }
 
 /// AUTOSAR profile 2 / Volkswagen: CRC8H2F over the data, then the counter's data ID.
