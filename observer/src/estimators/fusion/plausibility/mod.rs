@@ -42,9 +42,12 @@ impl SensorFaults {
 }
 
 /// The cross-checks of up to four wheels and an accelerometer.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Plausibility {
     settings: PlausibilitySettings,
+    /// `settings.wheel_fault_ratio.exp()`, the spread the other wheels may have among
+    /// themselves: a constant, so worked out once rather than once per wheel reading.
+    agree_factor: f64,
     wheels: [WheelCheck; 4],
     accel: AccelCheck,
     /// Isolations so far (every sensor, counted at each new isolation).
@@ -66,7 +69,10 @@ impl Plausibility {
     pub fn new(settings: PlausibilitySettings) -> Self {
         Self {
             settings,
-            ..Self::default()
+            agree_factor: settings.wheel_fault_ratio.exp(),
+            wheels: [WheelCheck::default(); 4],
+            accel: AccelCheck::default(),
+            isolations: 0,
         }
     }
 
@@ -123,8 +129,13 @@ impl Plausibility {
     ) -> WheelVerdict {
         let mut others = self.others(index, time_s);
         others.motion_mps = accel_integral_mps.or(others.median_mps);
-        let s = self.settings;
-        let Some(wheel) = self.wheels.get_mut(index) else {
+        // Borrowed, not copied: the settings are ~200 bytes, and this runs per reading.
+        let Self {
+            settings: s,
+            wheels,
+            ..
+        } = self;
+        let Some(wheel) = wheels.get_mut(index) else {
             return WheelVerdict {
                 speed_mps: raw_mps,
                 isolated: true,
@@ -132,7 +143,7 @@ impl Plausibility {
             };
         };
         let before = wheel.fault.is_some();
-        let speed_mps = wheel.observe(&s, time_s, raw_mps, released, &others);
+        let speed_mps = wheel.observe(s, time_s, raw_mps, released, &others);
         let isolated = wheel.fault.is_some();
         let newly_isolated = isolated && !before;
         if newly_isolated {
@@ -155,10 +166,10 @@ impl Plausibility {
         bias_mps2: f64,
     ) -> Option<f64> {
         let view = self.wheels_view(time_s);
-        let s = self.settings;
-        let suspect = self
-            .accel
-            .observe(&s, time_s, dt_s, accel_mps2, bias_mps2, &view);
+        let Self {
+            settings: s, accel, ..
+        } = self;
+        let suspect = accel.observe(s, time_s, dt_s, accel_mps2, bias_mps2, &view);
         if suspect.is_some() {
             self.isolations = self.isolations.saturating_add(1);
         }
@@ -188,7 +199,7 @@ impl Plausibility {
         let median_mps = median(speeds.get_mut(..count).unwrap_or_default());
         // The others must agree among themselves to be a consensus: two driven wheels
         // spinning against two rolling ones leave no majority to judge by.
-        let agree = count > 0 && hi <= lo * (self.settings.wheel_fault_ratio).exp();
+        let agree = count > 0 && hi <= lo * self.agree_factor;
         Others {
             median_mps,
             count,
@@ -241,14 +252,54 @@ impl Plausibility {
     }
 }
 
-/// The median of a few values (the mean of the middle two for an even count).
+/// The median of a few values (the mean of the middle two for an even count), in
+/// `f64::total_cmp` order.
+///
+/// Up to four values (every call here: the other wheels, or all four) by compare-and-swap
+/// rather than a sort, which was most of the cost. The same values in the same order as
+/// sorting: `total_cmp` is a total order on the bits, so the middle ones are the same bits
+/// however they are found, and the mean adds them low + high as after a sort.
 fn median(values: &mut [f64]) -> Option<f64> {
-    values.sort_unstable_by(f64::total_cmp);
-    let n = values.len();
-    match n {
-        0 => None,
-        _ if n % 2 == 1 => values.get(n / 2).copied(),
-        _ => Some(0.5 * (values.get(n / 2 - 1)? + values.get(n / 2)?)),
+    /// The pair in `total_cmp` order.
+    fn ordered(a: f64, b: f64) -> (f64, f64) {
+        if b.total_cmp(&a).is_lt() {
+            (b, a)
+        } else {
+            (a, b)
+        }
+    }
+    match *values {
+        [] => None,
+        [a] => Some(a),
+        [a, b] => {
+            let (lo, hi) = ordered(a, b);
+            Some(0.5 * (lo + hi))
+        }
+        [a, b, c] => {
+            let (lo, hi) = ordered(a, b);
+            Some(if c.total_cmp(&lo).is_le() {
+                lo
+            } else if c.total_cmp(&hi).is_ge() {
+                hi
+            } else {
+                c
+            })
+        }
+        [a, b, c, d] => {
+            // With a ≤ b and c ≤ d, the middle two are the larger low and the smaller high.
+            let ((a, b), (c, d)) = (ordered(a, b), ordered(c, d));
+            let (lo, hi) = ordered(ordered(a, c).1, ordered(b, d).0);
+            Some(0.5 * (lo + hi))
+        }
+        _ => {
+            values.sort_unstable_by(f64::total_cmp);
+            let n = values.len();
+            if n % 2 == 1 {
+                values.get(n / 2).copied()
+            } else {
+                Some(0.5 * (values.get(n / 2 - 1)? + values.get(n / 2)?))
+            }
+        }
     }
 }
 
@@ -493,5 +544,39 @@ mod tests {
         assert_eq!(median(&mut [3.0]), Some(3.0));
         assert_eq!(median(&mut [4.0, 1.0, 3.0]), Some(3.0));
         assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), Some(2.5));
+        assert_eq!(median(&mut [5.0, 4.0, 1.0, 3.0, 2.0]), Some(3.0));
+    }
+
+    /// The median of a sorted copy, as `median` was before it stopped sorting.
+    fn sorted_median(values: &[f64]) -> Option<f64> {
+        let mut v = values.to_vec();
+        v.sort_unstable_by(f64::total_cmp);
+        let n = v.len();
+        match n {
+            0 => None,
+            _ if n % 2 == 1 => v.get(n / 2).copied(),
+            _ => Some(0.5 * (v.get(n / 2 - 1)? + v.get(n / 2)?)),
+        }
+    }
+
+    proptest::proptest! {
+        /// Bit for bit the sorted median, for every order and for ties, signed zeros,
+        /// infinities and NaN.
+        #[test]
+        fn the_median_is_the_sorted_one(
+            values in proptest::collection::vec(
+                proptest::prop_oneof![
+                    -50.0f64..50.0,
+                    proptest::sample::select(vec![
+                        0.0, -0.0, 1.0, 1.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN, -f64::NAN,
+                    ]),
+                ],
+                0..6,
+            )
+        ) {
+            let expected = sorted_median(&values).map(f64::to_bits);
+            let got = median(&mut values.clone()).map(f64::to_bits);
+            proptest::prop_assert_eq!(got, expected, "{:?}", values);
+        }
     }
 }
