@@ -112,6 +112,37 @@ proptest! {
         }
     }
 
+    /// `reset_and_estimate` (the fuzzy observer's skips its blend) is `reset` then `step` by
+    /// 0 s, to the bit, from any state: state and estimate alike, then on the next step.
+    #[test]
+    fn reset_and_estimate_is_reset_then_a_zero_step(
+        kind in any_estimator(),
+        history in prop::collection::vec((0.0f64..0.02, 0.0f64..300.0, 0.0f64..5000.0), 0..20),
+        omega in prop_oneof![
+            Just(0.0), Just(-0.0), Just(1e-300), -50.0f64..0.0, 0.0f64..300.0, Just(1e300),
+            Just(f64::NAN), Just(f64::INFINITY)
+        ],
+        torque in prop_oneof![Just(0.0), -2000.0f64..5000.0, Just(f64::NAN)],
+        next in (0.0f64..0.02, 0.0f64..300.0, 0.0f64..5000.0),
+    ) {
+        let mut a = AnyEstimator::from_gains(kind, dry_gains());
+        for (dt, omega, torque) in history {
+            a.step(dt, &Measurement { wheel_speed_radps: omega, brake_torque_nm: torque, long_accel_mps2: None });
+        }
+        let mut b = a.clone();
+        let m = Measurement { wheel_speed_radps: omega, brake_torque_nm: torque, long_accel_mps2: None };
+        let bits = |e: observer::estimators::Estimate| {
+            (e.speed_mps.to_bits(), e.wheel_speed_radps.to_bits(), e.slip.to_bits(), e.mode)
+        };
+        let fast = a.reset_and_estimate(&m);
+        b.reset(&m);
+        let full = b.step(0.0, &m);
+        prop_assert_eq!(bits(fast), bits(full));
+        let (dt, omega, torque) = next;
+        let m = Measurement { wheel_speed_radps: omega, brake_torque_nm: torque, long_accel_mps2: None };
+        prop_assert_eq!(bits(a.step(dt, &m)), bits(b.step(dt, &m)));
+    }
+
     /// Non-finite samples are refused, not propagated.
     #[test]
     fn non_finite_measurements_are_ignored(kind in any_estimator(), bad in prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY)]) {

@@ -68,8 +68,7 @@ impl<E: Estimator> Estimator for BrakeArmed<E> {
             self.unbraked_for_s = 0.0;
             if !self.armed {
                 self.armed = true;
-                self.inner.reset(m);
-                return self.inner.step(0.0, m);
+                return self.inner.reset_and_estimate(m);
             }
         } else if self.armed {
             self.unbraked_for_s += if dt_s.is_finite() { dt_s.max(0.0) } else { 0.0 };
@@ -81,8 +80,7 @@ impl<E: Estimator> Estimator for BrakeArmed<E> {
             self.inner.step(dt_s, m)
         } else {
             // Free rolling: the wheel is the speed.
-            self.inner.reset(m);
-            let mut e = self.inner.step(0.0, m);
+            let mut e = self.inner.reset_and_estimate(m);
             if e.mode == Mode::Tracking {
                 e.slip = 0.0;
             }

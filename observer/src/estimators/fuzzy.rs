@@ -102,25 +102,55 @@ impl Estimator for FuzzyObserver {
                 // this is the clean re-initialisation v̂ = R·ω, ω̂ = ω.
                 self.state = Vector2::new(wheel_linear_mps.max(0.0), m.wheel_speed_radps);
             }
+            GateStep::Track => self.track(dt_s, m),
+        }
+        self.estimate()
+    }
+
+    fn reset_and_estimate(&mut self, m: &Measurement) -> Estimate {
+        self.reset(m);
+        if !m.is_finite() {
+            return self.estimate();
+        }
+        let radius = self.model.vehicle.wheel_radius_m;
+        let wheel_linear_mps = m.wheel_speed_radps * radius;
+        match self.gate.update(self.state[0], wheel_linear_mps) {
+            GateStep::Low | GateStep::Enter => {
+                self.state = Vector2::new(wheel_linear_mps.max(0.0), m.wheel_speed_radps);
+            }
+            // `step` by 0 s from the reset state leaves that state as it is, so the blend
+            // (two `exp` of the tyre model) is skipped: each Euler substep adds dx·0, which
+            // is ±0 where dx is finite (x + ±0 = x for any x but −0.0) and NaN otherwise,
+            // and a state gone NaN is reset to the same reset state. Only a −0.0 in the
+            // state (ω = −0.0) could come out +0.0: that takes the full step.
             GateStep::Track => {
-                let dt_s = finite_dt(dt_s);
-                let steps = ((dt_s * self.rate_bound / SUBSTEP_FRACTION).ceil() as usize)
-                    .clamp(1, MAX_SUBSTEPS);
-                let h = dt_s / steps as f64;
-                // The memberships are held over the sample (they move with v̂ and λ̂, slowly
-                // against 10 ms); the error dynamics are then linear and the Euler substeps
-                // only resolve the fast ω̂ error poles.
-                let (a, l) = self.blend(&self.state);
-                let forced = l * m.wheel_speed_radps + self.model.b2 * m.brake_torque_nm;
-                for _ in 0..steps {
-                    let dx = a * self.state - l * self.state[1] + forced;
-                    self.state += dx * h;
-                }
-                if !self.state.iter().all(|x| x.is_finite()) {
-                    self.reset(m);
+                if self.state.iter().any(|x| *x == 0.0 && x.is_sign_negative()) {
+                    self.track(0.0, m);
                 }
             }
         }
         self.estimate()
+    }
+}
+
+impl FuzzyObserver {
+    /// Integrates the model over `dt_s` (the `Track` regime of a step).
+    fn track(&mut self, dt_s: f64, m: &Measurement) {
+        let dt_s = finite_dt(dt_s);
+        let steps =
+            ((dt_s * self.rate_bound / SUBSTEP_FRACTION).ceil() as usize).clamp(1, MAX_SUBSTEPS);
+        let h = dt_s / steps as f64;
+        // The memberships are held over the sample (they move with v̂ and λ̂, slowly
+        // against 10 ms); the error dynamics are then linear and the Euler substeps
+        // only resolve the fast ω̂ error poles.
+        let (a, l) = self.blend(&self.state);
+        let forced = l * m.wheel_speed_radps + self.model.b2 * m.brake_torque_nm;
+        for _ in 0..steps {
+            let dx = a * self.state - l * self.state[1] + forced;
+            self.state += dx * h;
+        }
+        if !self.state.iter().all(|x| x.is_finite()) {
+            self.reset(m);
+        }
     }
 }

@@ -43,6 +43,13 @@ pub trait Estimator {
     fn reset(&mut self, measurement: &Measurement);
     /// Advances by `dt_s` seconds with the measurement taken at the end of the interval.
     fn step(&mut self, dt_s: f64, measurement: &Measurement) -> Estimate;
+    /// [`Self::reset`], then [`Self::step`] by 0 s: the estimate from the measurement alone
+    /// (a free-rolling wheel's, every sample). An estimator may do it more cheaply, with the
+    /// same result to the bit.
+    fn reset_and_estimate(&mut self, measurement: &Measurement) -> Estimate {
+        self.reset(measurement);
+        self.step(0.0, measurement)
+    }
 }
 
 pub mod armed;
@@ -197,6 +204,10 @@ impl Estimator for AnyEstimator {
 
     fn step(&mut self, dt_s: f64, measurement: &Measurement) -> Estimate {
         self.inner().step(dt_s, measurement)
+    }
+
+    fn reset_and_estimate(&mut self, measurement: &Measurement) -> Estimate {
+        self.inner().reset_and_estimate(measurement)
     }
 }
 
