@@ -208,6 +208,11 @@ pub struct Pipeline {
     limiter: RateLimiter,
     /// Time of the first frame: inputs never seen count as timed out from then on.
     start_us: Option<u64>,
+    /// Time of the latest frame (inputs are accepted only at frame times, which never go
+    /// back).
+    frame_us: u64,
+    /// No input can time out at or before this time, µs (see `check_timeouts`).
+    quiet_until_us: u64,
     /// Frame time, made monotonic: every time above is on this clock.
     time: MonotonicClock,
     time_backwards_log: Throttle,
@@ -365,6 +370,8 @@ impl Pipeline {
             counters: Counters::default(),
             limiter: RateLimiter::default(),
             start_us: None,
+            frame_us: 0,
+            quiet_until_us: 0,
             time: MonotonicClock::default(),
             time_backwards_log: Throttle::default(),
             timing_log: TimingLog::default(),
@@ -513,6 +520,7 @@ impl Pipeline {
         }
         self.counters.frames_in += 1;
         self.start_us.get_or_insert(now_us);
+        self.frame_us = now_us;
         let stale = self.check_timeouts(now_us);
 
         if frame.is_error() {
@@ -601,7 +609,50 @@ impl Pipeline {
     }
 
     /// Marks inputs stale; true if a wheel became invalid.
+    ///
+    /// Most frames find nothing to mark: after a pass, the earliest time any input could
+    /// time out is kept, and until then the pass is skipped. Exact, because an input's
+    /// deadline (its last sample, or the start, plus its timeout) only moves later: samples
+    /// are accepted at frame times, which never go back; one timed out now can come back
+    /// no earlier than the latest frame.
     fn check_timeouts(&mut self, now_us: u64) -> bool {
+        if now_us <= self.quiet_until_us {
+            return false;
+        }
+        let wheel_lost = self.expire_inputs(now_us);
+        self.quiet_until_us = self.earliest_timeout_us();
+        wheel_lost
+    }
+
+    /// The earliest time after which some input may time out (see `check_timeouts`).
+    fn earliest_timeout_us(&self) -> u64 {
+        let (start_us, frame_us) = (self.start_us.unwrap_or(self.frame_us), self.frame_us);
+        let deadline = |f: &Freshness, timeout_us: u64| {
+            let from = if f.timed_out {
+                frame_us
+            } else {
+                f.last_us.unwrap_or(start_us)
+            };
+            from.saturating_add(timeout_us)
+        };
+        let mut earliest = u64::MAX;
+        for w in &self.wheels {
+            earliest = earliest.min(deadline(&w.speed, w.speed_timeout_us));
+            if w.has_pressure {
+                earliest = earliest.min(deadline(&w.pressure, w.pressure_timeout_us));
+            }
+        }
+        if let Some(timeout_us) = self.accel_timeout_us {
+            earliest = earliest.min(deadline(&self.accel, timeout_us));
+        }
+        if let Some(sw) = &self.switch {
+            earliest = earliest.min(deadline(&sw.fresh, sw.timeout_us));
+        }
+        earliest
+    }
+
+    /// Marks inputs stale (the pass of `check_timeouts`); true if a wheel became invalid.
+    fn expire_inputs(&mut self, now_us: u64) -> bool {
         let start = self.start_us.unwrap_or(now_us);
         let mut wheel_lost = false;
         for w in &mut self.wheels {
