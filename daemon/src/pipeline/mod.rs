@@ -82,7 +82,7 @@ use crate::mapping::{InputRole, Mapping, MappingError, OutputRole};
 pub use counters::{Counters, RejectReason};
 use freshness::{Expiry, Freshness};
 use input::{Input, Rejection, RejectionDetail};
-use output::{Output, field_encoders};
+use output::{FieldEncoder, Output, field_encoders};
 use time::{LogTime, MonotonicClock, RateLimiter, Throttle, TimingEvent, TimingLog};
 
 /// The comparison estimators, in `ComparisonSpeeds` order.
@@ -326,6 +326,7 @@ impl Pipeline {
                     e2e: p.e2e,
                     counter: 0,
                     template: p.template,
+                    last: p.template,
                     encoders: field_encoders(&fields),
                     fields,
                 })
@@ -1054,7 +1055,13 @@ impl Pipeline {
         let Some(output) = self.outputs.get(index) else {
             return;
         };
-        let mut data = output.template;
+        // Through memos, from the last payload: a repeated value's bits are already there.
+        let remembers = output.encoders.first().is_some_and(FieldEncoder::remembers);
+        let mut data = if remembers {
+            output.last
+        } else {
+            output.template
+        };
         let payload = data.get_mut(..output.size).unwrap_or_default();
         let mut clamped = 0;
         for ((signal, role), encoder) in output.fields.iter().zip(&output.encoders) {
@@ -1086,7 +1093,12 @@ impl Pipeline {
         let Some(output) = self.outputs.get_mut(index) else {
             return;
         };
+        if remembers {
+            // Before the protection: the counter and checksum are written afresh each time.
+            output.last = data;
+        }
         if let Some(e2e) = &output.e2e {
+            let payload = data.get_mut(..output.size).unwrap_or_default();
             if e2e
                 .protect(output.can_id.raw(), payload, output.counter)
                 .is_ok()

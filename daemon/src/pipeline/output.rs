@@ -1,5 +1,6 @@
 //! Output messages: their template, protection and the encoding of each field, with a memo
-//! for the fields whose value repeats (most of a status frame).
+//! for the fields whose value repeats (most of a status frame): such a field's bits are left
+//! as the last frame of the message had them.
 
 use std::cell::Cell;
 
@@ -15,6 +16,10 @@ pub(super) struct Output {
     pub(super) e2e: Option<E2e>,
     pub(super) counter: u8,
     pub(super) template: [u8; 8],
+    /// With memos: the payload as the last frame's fields left it (before its protection),
+    /// which the next frame starts from, so a field whose value repeats is already in
+    /// place. Its bits outside the fields are the template's.
+    pub(super) last: [u8; 8],
     pub(super) fields: Vec<(Signal, OutputRole)>,
     /// How each field is encoded, in `fields` order.
     pub(super) encoders: Vec<FieldEncoder>,
@@ -25,10 +30,11 @@ pub(super) struct Output {
 pub(super) struct FieldEncoder {
     /// The signal's `encodable_range()`, worked out once: it is asked for on every frame.
     pub(super) range: (f64, f64),
-    /// The last value encoded, with the field bits and clamp count it gave, while the value
-    /// repeats (flags, the mode, counters: most of a status frame) the bits are copied, not
-    /// worked out again. Exact, because an encode is a function of the value alone, and a
-    /// field's bits are then its alone: `None` (no memo) in a message whose fields overlap.
+    /// The last value encoded and the clamp count it gave: while the value repeats (flags,
+    /// the mode, counters: most of a status frame) the field's bits are left as the last
+    /// frame had them ([`Output::last`]), not worked out again. Exact, because an encode is
+    /// a function of the value alone, and a field's bits are then its alone: `None` (no
+    /// memo) in a message whose fields overlap.
     pub(super) memo: Option<Cell<FieldMemo>>,
 }
 
@@ -36,16 +42,18 @@ pub(super) struct FieldEncoder {
 pub(super) struct FieldMemo {
     /// Something is remembered.
     pub(super) filled: bool,
-    /// The value was `Some`, with these bits.
+    /// The value was `Some`, with these bits (its field's bits are in [`Output::last`]).
     pub(super) some: bool,
     pub(super) bits: u64,
-    pub(super) raw: u64,
     pub(super) clamped: u64,
 }
 
 impl FieldEncoder {
     /// `encode_value` for this field, through the memo. The hit is inline; the rest is not,
     /// so the loop over a frame's fields stays small.
+    ///
+    /// With a memo, `payload` must be the one the last call for this field wrote into
+    /// ([`Output::last`]): a hit leaves the field's bits as they are, the remembered ones.
     #[inline(always)]
     pub(super) fn encode(&self, signal: &Signal, value: Option<f64>, payload: &mut [u8]) -> u64 {
         let Some(memo) = &self.memo else {
@@ -53,14 +61,15 @@ impl FieldEncoder {
         };
         let m = memo.get();
         let bits = value.map_or(0, f64::to_bits);
-        if m.filled
-            && m.some == value.is_some()
-            && m.bits == bits
-            && signal.layout().insert(m.raw, payload).is_some()
-        {
+        if m.filled && m.some == value.is_some() && m.bits == bits {
             return m.clamped;
         }
         self.encode_and_remember(memo, signal, value, payload)
+    }
+
+    /// Whether the field is encoded through a memo (all of a message's fields or none).
+    pub(super) fn remembers(&self) -> bool {
+        self.memo.is_some()
     }
 
     #[inline(never)]
@@ -71,7 +80,7 @@ impl FieldEncoder {
         value: Option<f64>,
         payload: &mut [u8],
     ) -> u64 {
-        // `encode_value`'s common case, keeping the raw value it writes for the memo.
+        // `encode_value`'s common case.
         if let Some(v) = value.filter(|v| v.is_finite()) {
             let clamped = v.clamp(self.range.0, self.range.1);
             if let Some(raw) = signal.raw_if_encodable(clamped) {
@@ -81,7 +90,6 @@ impl FieldEncoder {
                         filled: true,
                         some: true,
                         bits: v.to_bits(),
-                        raw,
                         clamped,
                     });
                     return clamped;
@@ -89,12 +97,12 @@ impl FieldEncoder {
             }
         }
         let clamped = encode_value_slow(signal, self.range, value, payload);
+        // Remembered only if the field fits the payload (it always does in a built pipeline).
         memo.set(match signal.layout().extract(payload) {
-            Some(raw) => FieldMemo {
+            Some(_) => FieldMemo {
                 filled: true,
                 some: value.is_some(),
                 bits: value.map_or(0, f64::to_bits),
-                raw,
                 clamped,
             },
             None => FieldMemo::default(),
