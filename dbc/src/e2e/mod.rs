@@ -46,6 +46,8 @@ pub struct E2e {
     checksum: BitLayout,
     /// Bytes holding the checksum (inclusive), skipped by the byte-wise algorithms.
     checksum_bytes: (usize, usize),
+    /// Bytes a frame needs to hold the counter and the checksum (checked on every frame).
+    needed: usize,
 }
 
 impl E2e {
@@ -134,6 +136,9 @@ impl E2e {
             counter,
             checksum: sl,
             checksum_bytes: (first, last),
+            needed: counter
+                .map_or(0, |c| c.bytes_needed())
+                .max(sl.bytes_needed()),
         })
     }
 
@@ -179,11 +184,7 @@ impl E2e {
 
     #[inline]
     fn needed(&self) -> usize {
-        let c = match &self.counter {
-            Some(c) => c.bytes_needed(),
-            None => 0,
-        };
-        c.max(self.checksum.bytes_needed())
+        self.needed
     }
 
     #[inline]
@@ -260,12 +261,12 @@ impl E2e {
         self.check_len(data)?;
         if let Some(c) = &self.counter {
             c.insert(u64::from(counter) & c.mask(), data)
-                .ok_or(self.short(data))?;
+                .ok_or_else(|| self.short(data))?;
         }
         let sum = self.compute(id, data);
         self.checksum
             .insert(u64::from(sum), data)
-            .ok_or(self.short(data))
+            .ok_or_else(|| self.short(data))
     }
 
     /// Verifies the checksum and returns the frame's alive counter (0 without a counter).
@@ -273,7 +274,10 @@ impl E2e {
     pub fn check(&self, id: u32, data: &[u8]) -> Result<u8, E2eError> {
         let expected = self.compute_checksum(id, data)?;
         // At most 16 bits wide (checked in `with_profile`): the cast is exact.
-        let found = self.checksum.extract(data).ok_or(self.short(data))? as u16;
+        let found = self
+            .checksum
+            .extract(data)
+            .ok_or_else(|| self.short(data))? as u16;
         if found != expected {
             return Err(E2eError::BadChecksum { expected, found });
         }
