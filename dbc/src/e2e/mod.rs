@@ -46,6 +46,8 @@ pub struct E2e {
     checksum: BitLayout,
     /// Bytes holding the checksum (inclusive), skipped by the byte-wise algorithms.
     checksum_bytes: (usize, usize),
+    /// Bytes a frame needs to hold the counter and the checksum (checked on every frame).
+    needed: usize,
 }
 
 impl E2e {
@@ -134,6 +136,9 @@ impl E2e {
             counter,
             checksum: sl,
             checksum_bytes: (first, last),
+            needed: counter
+                .map_or(0, |c| c.bytes_needed())
+                .max(sl.bytes_needed()),
         })
     }
 
@@ -179,11 +184,7 @@ impl E2e {
 
     #[inline]
     fn needed(&self) -> usize {
-        let c = match &self.counter {
-            Some(c) => c.bytes_needed(),
-            None => 0,
-        };
-        c.max(self.checksum.bytes_needed())
+        self.needed
     }
 
     #[inline]
@@ -225,30 +226,32 @@ impl E2e {
     /// The checksum; `data` is already known to be long enough (and at most 64 bytes).
     #[inline]
     fn compute(&self, id: u32, data: &[u8]) -> u16 {
-        let counter = self.counter_of(data);
         let (first, last) = self.checksum_bytes;
         let before = data.get(..first).unwrap_or_default();
         let after = data.get(last + 1..).unwrap_or_default();
-        let mut buf = [0u8; MAX_FRAME];
-        let masked = if self.profile.nibble_wise() {
-            let m = buf.get_mut(..data.len()).unwrap_or_default();
-            m.copy_from_slice(data);
-            // In range: `check_len` ran. A failed insert would leave the checksum in.
-            let _ = self.checksum.insert(0, m);
-            &*m
-        } else {
-            &[]
+        let frame = Frame {
+            len: data.len(),
+            before,
+            after,
+            masked: &[],
         };
-        self.profile.compute(
-            id,
-            Frame {
-                len: data.len(),
-                before,
-                after,
-                masked,
-            },
-            counter,
-        )
+        // Today's scheme, on every frame in and out: neither the counter nor a masked copy.
+        if self.profile == Profile::Crc8J1850 {
+            return profile::crc8_j1850(id, before, after);
+        }
+        let counter = self.counter_of(data);
+        if !self.profile.nibble_wise() {
+            return self.profile.compute(id, frame, counter);
+        }
+        // Only the nibble-wise profiles read a copy with the checksum's bits zeroed: the
+        // 64-byte buffer is not cleared for the others.
+        let mut buf = [0u8; MAX_FRAME];
+        let m = buf.get_mut(..data.len()).unwrap_or_default();
+        m.copy_from_slice(data);
+        // In range: `check_len` ran. A failed insert would leave the checksum in.
+        let _ = self.checksum.insert(0, m);
+        self.profile
+            .compute(id, Frame { masked: m, ..frame }, counter)
     }
 
     /// Writes `counter` (taken modulo the counter's width; ignored without a counter) and
@@ -258,12 +261,12 @@ impl E2e {
         self.check_len(data)?;
         if let Some(c) = &self.counter {
             c.insert(u64::from(counter) & c.mask(), data)
-                .ok_or(self.short(data))?;
+                .ok_or_else(|| self.short(data))?;
         }
         let sum = self.compute(id, data);
         self.checksum
             .insert(u64::from(sum), data)
-            .ok_or(self.short(data))
+            .ok_or_else(|| self.short(data))
     }
 
     /// Verifies the checksum and returns the frame's alive counter (0 without a counter).
@@ -271,7 +274,10 @@ impl E2e {
     pub fn check(&self, id: u32, data: &[u8]) -> Result<u8, E2eError> {
         let expected = self.compute_checksum(id, data)?;
         // At most 16 bits wide (checked in `with_profile`): the cast is exact.
-        let found = self.checksum.extract(data).ok_or(self.short(data))? as u16;
+        let found = self
+            .checksum
+            .extract(data)
+            .ok_or_else(|| self.short(data))? as u16;
         if found != expected {
             return Err(E2eError::BadChecksum { expected, found });
         }
