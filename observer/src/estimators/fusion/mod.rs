@@ -741,6 +741,13 @@ impl SpeedFusion {
         let Some(wheel) = self.wheels.get_mut(index) else {
             return;
         };
+        if !ctx.accel_in_use && brake != Brake::Released && wheel.is_released() {
+            // No accelerometer: v̂ follows the wheels' trend, which lags a brake onset by its
+            // memory while the deceleration may jump to a tyre's limit at once (0.53 m/s off,
+            // σ 0.29, flagged valid, 60 ms after the brake on Monte Carlo stop mc-3-0108). Not
+            // to be trusted until the trend has caught up.
+            self.last_inconsistent_s = Some(self.time_s);
+        }
         let reading = wheel.read(&self.settings, &ctx, speed_mps, brake, bias_var);
         if wheel.unsettled {
             self.last_inconsistent_s = Some(self.time_s);
@@ -998,6 +1005,36 @@ mod tests {
     /// the wheels move is what a stuck sensor looks like.
     fn live(a: f64, k: usize) -> f64 {
         a + if k % 2 == 0 { 0.01 } else { -0.01 }
+    }
+
+    /// Without an accelerometer a brake onset makes the speed invalid at once: the wheels'
+    /// trend lags the deceleration, which may jump to a tyre's limit (mc-3-0108: 0.53 m/s off,
+    /// flagged valid, 60 ms after the brake).
+    #[test]
+    fn without_an_accelerometer_a_brake_onset_is_not_trusted() {
+        let r = 0.3;
+        let mut f = SpeedFusion::new(FusionSettings {
+            wheel_radius_m: r,
+            ..FusionSettings::default()
+        });
+        let (dt, mut v) = (0.01, 14.0);
+        for _ in 0..300 {
+            f.predict(dt, None);
+            for i in 0..4 {
+                f.update_wheel(i, v / r, Brake::Released);
+            }
+        }
+        assert!(f.estimate().valid, "{:?}", f.estimate());
+        // 11 m/s² from the first step, the wheels slipping 5 %.
+        for step in 0..6 {
+            v -= 11.0 * dt;
+            f.predict(dt, None);
+            for i in 0..4 {
+                f.update_wheel(i, 0.95 * v / r, Brake::Applied);
+            }
+            let e = f.estimate();
+            assert!(!e.valid, "step {step}: {e:?} vs {v}");
+        }
     }
 
     /// The brake state a torque stands for, at a 30 N·m threshold.
