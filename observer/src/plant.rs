@@ -72,6 +72,9 @@ pub struct Plant {
     /// Body pitch per unit deceleration, rad per m/s² (default 0): pitch = this · (−v'),
     /// positive nose-down while braking. Only the accelerometer sees it.
     pub pitch_rad_per_mps2: f64,
+    /// v' as the last step integrated it, (v₁ − v₀)/dt, for the accelerometer (`None` before
+    /// the first step).
+    step_accel_mps2: Option<f64>,
 }
 
 impl Plant {
@@ -96,6 +99,7 @@ impl Plant {
             yaw_rate_radps: 0.0,
             grade_rad: 0.0,
             pitch_rad_per_mps2: 0.0,
+            step_accel_mps2: None,
         }
     }
 
@@ -178,8 +182,13 @@ impl Plant {
     /// down) it reads less negative than v'. On a grade, gravity along the road is not an
     /// acceleration it can feel: it reads the tyre forces alone (coasting, only the drag that
     /// spins the wheels down with the body). Equals v' by default.
+    ///
+    /// v' is the mean over the last step, as the state was integrated: the derivative at the
+    /// step's end is not what the body did when a light wheel's brake chatters within the step
+    /// (at the end of a stop it read −10 m/s² while the body slowed at −4.7, and the estimator
+    /// that trusted it was 0.7 m/s off). Before the first step, the derivative now.
     pub fn accelerometer_mps2(&self) -> f64 {
-        let accel = self.accel_mps2();
+        let accel = self.step_accel_mps2.unwrap_or_else(|| self.accel_mps2());
         let pitch_rad = self.pitch_rad_per_mps2 * -accel;
         accel + self.vehicle.gravity_mps2 * (self.grade_rad + pitch_rad).sin()
     }
@@ -209,6 +218,9 @@ impl Plant {
             .map(|j| state[j] + dt_s / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]))
             .collect();
         self.distance_m += dt_s * 0.5 * (self.speed_mps + next[0].max(0.0));
+        if dt_s > 0.0 {
+            self.step_accel_mps2 = Some((next[0].max(0.0) - self.speed_mps) / dt_s);
+        }
         self.speed_mps = next[0].max(0.0);
         for (i, w) in self.wheels.iter_mut().enumerate() {
             // A braked wheel locks at ω = 0 rather than reversing.
@@ -399,7 +411,8 @@ mod tests {
         let mut driven = plant.clone();
         driven.step_driven(1e-3, &[800.0], &[0.0]);
         assert_eq!(braked, driven);
-        assert_eq!(braked.accelerometer_mps2(), braked.accel_mps2());
+        // Flat and unpitched it reads the step's mean v', within RK4's curvature of v.
+        assert!((braked.accelerometer_mps2() - braked.accel_mps2()).abs() < 0.05);
     }
 
     #[test]
@@ -498,6 +511,31 @@ mod tests {
         assert!(down.speed_mps > 20.0);
     }
 
+    /// The accelerometer reads what the body did: over any run of steps, its readings sum to
+    /// the change of v (a light wheel's brake chattering at the end of a stop made the
+    /// derivative at each step's end read twice the body's deceleration).
+    #[test]
+    fn the_accelerometer_integrates_to_the_speed_change() {
+        let q = QuarterVehicle {
+            wheel_inertia_kgm2: 0.93,
+            ..QuarterVehicle::default()
+        };
+        let mut plant = Plant::new(q, 3.0, &[Surface::DryAsphalt.into()]);
+        let abs = BangBangAbs {
+            target_slip: 0.09,
+            max_torque_nm: 2500.0,
+        };
+        let (dt, v0) = (1e-3, plant.speed_mps);
+        let mut integral = 0.0;
+        while plant.speed_mps > 1.0 {
+            let command = abs.command(plant.slip(0));
+            plant.step(dt, &[command]);
+            integral += plant.accelerometer_mps2() * dt;
+        }
+        let change = plant.speed_mps - v0;
+        assert!((integral - change).abs() < 1e-9, "{integral} vs {change}");
+    }
+
     #[test]
     fn pitch_changes_only_the_accelerometer() {
         let mut flat = Plant::new(
@@ -513,13 +551,14 @@ mod tests {
         }
         assert_eq!(flat.speed_mps, pitched.speed_mps);
         assert_eq!(flat.wheels, pitched.wheels);
-        let a = pitched.accel_mps2();
+        // v' as the last step integrated it.
+        let a = flat.accelerometer_mps2();
         assert!(a < -3.0, "braking: {a}");
+        assert!((a - pitched.accel_mps2()).abs() < 0.05, "{a}");
         let expected = a + 9.81 * (0.5f64.to_radians() * -a).sin();
         assert!((pitched.accelerometer_mps2() - expected).abs() < 1e-12);
         // Nose down: less negative than v'.
         assert!(pitched.accelerometer_mps2() > a);
-        assert_eq!(flat.accelerometer_mps2(), a);
     }
 
     #[test]
