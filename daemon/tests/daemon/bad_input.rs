@@ -489,14 +489,18 @@ fn a_locking_wheel_at_speed_reports_braking_slip() {
     let mut ecu = Ecu::new();
     let mut t = T0;
     let mut out = Vec::new();
-    // 0.6 s rolling free: long enough for the wheel to be trusted (settled after 0.2 s).
-    for _ in 0..60 {
+    // 0.6 s rolling free: long enough for the wheel to be trusted (settled after 0.2 s). The
+    // accelerometer carries the body speed through the lock (without one, a brake onset
+    // makes the speed invalid at once, and the slip SNA).
+    for k in 0..60 {
+        let accel = if k % 2 == 0 { 0.01 } else { -0.01 };
         out = feed_all(
             &mut p,
             t,
             &[
                 ecu.frame("BrakePressuresFront", &[("BrakePressure_FL", 0.0)]),
                 ecu.frame(FRONT, &[("WheelSpeed_FL", 80.0)]),
+                ecu.frame("VehicleAccel", &[("LongAccel", accel)]),
             ],
         );
         t += 10_000;
@@ -509,6 +513,7 @@ fn a_locking_wheel_at_speed_reports_braking_slip() {
             &[
                 ecu.frame("BrakePressuresFront", &[("BrakePressure_FL", 100.0)]),
                 ecu.frame(FRONT, &[("WheelSpeed_FL", 80.0 - 16.0 * f64::from(k))]),
+                ecu.frame("VehicleAccel", &[("LongAccel", -2.0 - 0.01 * f64::from(k))]),
             ],
         );
         t += 10_000;

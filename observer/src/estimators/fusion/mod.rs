@@ -878,7 +878,7 @@ impl SpeedFusion {
     /// The spread of the current unbraked wheels' readings, as a variance (half the range,
     /// squared): radii and cornering make free wheels disagree, systematically.
     fn free_spread_var(&self) -> f64 {
-        let (lo, hi) = self
+        let (lo, hi, n) = self
             .wheels
             .iter()
             // A free wheel back from a gap counts with its reading while it waits for its
@@ -891,13 +891,16 @@ impl SpeedFusion {
                     && w.last_time_s.is_some_and(|t| self.time_s - t <= FRESH_S)
             })
             .filter_map(|w| w.last_speed_mps)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                (lo.min(v), hi.max(v))
+            .fold((f64::INFINITY, f64::NEG_INFINITY, 0u8), |(lo, hi, n), v| {
+                (lo.min(v), hi.max(v), n.saturating_add(1))
             });
-        if hi > lo {
-            (0.5 * (hi - lo)).powi(2)
-        } else {
-            0.0
+        match n {
+            0 => 0.0,
+            // One alone: its cornering and radius, which another wheel would show, assumed.
+            // Taken as exact, a single wheel in a turn or under traction was 0.6–0.96 m/s off
+            // while valid on 7 of 3,000 Monte Carlo stops with realism (seeds 1–5).
+            1 => (self.settings.lone_wheel_spread * lo).powi(2),
+            _ => (0.5 * (hi - lo)).powi(2),
         }
     }
 
@@ -1046,6 +1049,35 @@ mod tests {
             let e = f.estimate();
             assert!(!e.valid, "step {step}: {e:?} vs {v}");
         }
+    }
+
+    /// One wheel alone cannot show its own cornering or radius: σ carries
+    /// `lone_wheel_spread` of the speed, which four wheels that agree do not need.
+    #[test]
+    fn a_lone_wheel_carries_the_spread_it_cannot_show() {
+        let r = 0.3;
+        let run = |wheels: usize| {
+            let mut f = SpeedFusion::new(FusionSettings {
+                wheel_radius_m: r,
+                ..FusionSettings::default()
+            });
+            for k in 0..500 {
+                f.predict(0.01, Some(live(0.0, k)));
+                for i in 0..wheels {
+                    f.update_wheel(i, 30.0 / r, Brake::Released);
+                }
+            }
+            f.estimate()
+        };
+        let (one, four) = (run(1), run(4));
+        let s = FusionSettings::default();
+        // The radius's error and the assumed spread, both systematic.
+        let floor = (s.rolling_radius_std * 30.0).hypot(s.lone_wheel_spread * 30.0);
+        assert!(one.speed_std_mps >= floor, "{one:?}");
+        assert!(
+            four.speed_std_mps < one.speed_std_mps,
+            "{four:?} vs {one:?}"
+        );
     }
 
     /// The brake state a torque stands for, at a 30 N·m threshold.

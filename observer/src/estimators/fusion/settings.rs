@@ -30,6 +30,10 @@ pub struct FusionSettings {
     /// Slip a free (undriven or lightly driven) wheel may carry per m/s² of body
     /// acceleration, relative: the tyre's force needs slip (1/(g·μ'(0)), μ'(0) ≥ 15).
     pub traction_slip_per_mps2: f64,
+    /// Spread assumed for a free wheel that rolls alone (one wheel, or the only unbraked one),
+    /// relative: cornering and its own radius move it off the body's speed, and with no other
+    /// wheel to disagree with, nothing shows by how much.
+    pub lone_wheel_spread: f64,
     /// Systematic error of the configured rolling radius, relative (tyre wear, pressure, load).
     /// It does not average out over samples, so it is carried apart from the filter.
     pub rolling_radius_std: f64,
@@ -121,6 +125,8 @@ impl Default for FusionSettings {
             wheel_speed_std_radps: 0.1,
             free_rolling_slip_std: 0.002,
             traction_slip_per_mps2: 0.007,
+            // Half the left–right difference in a 0.2 rad/s turn at 30 m/s (a 1.5 m track).
+            lone_wheel_spread: 0.005,
             rolling_radius_std: 0.005,
             release_settle_s: 0.2,
             max_slip_rate_mps2: 0.3,
@@ -204,6 +210,7 @@ impl FusionSettings {
             ("accel_scale_std", self.accel_scale_std),
             ("free_rolling_slip_std", self.free_rolling_slip_std),
             ("traction_slip_per_mps2", self.traction_slip_per_mps2),
+            ("lone_wheel_spread", self.lone_wheel_spread),
             ("rolling_radius_std", self.rolling_radius_std),
             ("settle_timeout_s", self.settle_timeout_s),
             ("reanchor_after_s", self.reanchor_after_s),
