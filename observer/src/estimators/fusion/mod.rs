@@ -1115,8 +1115,10 @@ mod tests {
         // 2 s of cruising at 30 m/s; then one sample already 0.3 m/s slow (the wheel slips)
         // while the pressure still reads below the threshold, and the brake shows next cycle.
         let run = |trust_delay_s: f64| {
+            // One wheel, its spread taken as known: the gate, not σ, is under test.
             let mut f = SpeedFusion::new(FusionSettings {
                 trust_delay_s,
+                lone_wheel_spread: 0.0,
                 ..FusionSettings::default()
             });
             for _ in 0..200 {
