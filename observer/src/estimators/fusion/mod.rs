@@ -333,17 +333,6 @@ impl SpeedFusion {
         let mut fixed = false;
         let (speed, var) = match self.best_fix(at) {
             Some(fix) if filter.nis(fix.speed_mps, fix.variance_mps2) <= s.nis_gate => {
-                if std::env::var_os("DIAG").is_some() {
-                    eprintln!(
-                        "FIX t={:.3} fix={:.3}±{:.3} prior={:.3}±{:.3} excess={:.3}",
-                        at.time_s,
-                        fix.speed_mps,
-                        fix.variance_mps2.sqrt(),
-                        prior,
-                        prior_var.sqrt(),
-                        self.start_excess_var
-                    );
-                }
                 fixed = true;
                 let (wide, wide_var) = filter.fused_with(fix.speed_mps, fix.variance_mps2);
                 let onset_var = (prior_var - self.start_excess_var).max(1e-6);
