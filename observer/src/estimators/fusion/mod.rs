@@ -244,9 +244,11 @@ impl SpeedFusion {
     /// caller must pass [`Brake::Unknown`] until its brake input has been heard after the
     /// gap, since a held value cannot show a brake applied inside it (and should call
     /// [`Self::forget_wheel`] instead if the brake input itself had died before the gap).
-    /// That first reading is fused at once, widened by the slip a brake onset and the drive
-    /// force could carry (the acceleration after the gap, or the last one widened by the
-    /// hold's error until a sample after it comes). Otherwise it settles afresh.
+    /// One reading is then fused at once: its last one before the brake frame that said
+    /// released (carried to now by the integral), or, if none came between, this one widened
+    /// by the slip a brake onset could carry; either with the drive force's slip (on the
+    /// acceleration after the gap, or the held one widened by the hold's error while the filter
+    /// runs on it). Otherwise it settles afresh.
     ///
     /// A wheel still settling when the gap began goes on settling after it, the gap counted
     /// as unbraked, only where its brake is known from a pedal switch alone
@@ -281,8 +283,14 @@ impl SpeedFusion {
         *self = Self::new(self.settings);
         self.plausibility = plausibility;
         self.brake_was_known = brake_was_known;
+        // What was learnt is kept; the samples before are not differenced with those after
+        // (the clock starts again from 0).
         self.wheel_noise = wheel_noise;
         self.accel_noise = accel_noise;
+        for track in &mut self.wheel_noise {
+            track.break_run();
+        }
+        self.accel_noise.break_run();
     }
 
     /// The sensors left out now.
@@ -380,8 +388,10 @@ impl SpeedFusion {
     }
 
     /// The highest current wheel reading carried to `at` by the accelerometer's integral, less
-    /// `BOUND_SIGMAS` of its noise and of the integral's over its age: what v is certainly
-    /// above, whatever the brakes do (a braked wheel's slip is ≥ 0).
+    /// `BOUND_SIGMAS` of its noise, its rolling slip and the integral's noise over its age: what
+    /// v is above, whatever the brakes do (a braked wheel's slip is ≥ 0). A wheel radius that
+    /// is off, or a driven wheel's traction slip, can put a wheel above it; the floor can only
+    /// make the speed invalid, never valid.
     fn wheel_floor(&self, at: &Ahead) -> Option<f64> {
         if !at.has_accel {
             return None;
@@ -673,9 +683,24 @@ impl SpeedFusion {
 
         // No copy of the settings here: this runs four times a cycle.
         let raw_mps = (wheel_speed_radps * self.settings.wheel_radius_m).max(0.0);
-        // A braked wheel's speed moves with the brake, not only its noise.
+        let verdict = self.plausibility.observe_wheel(
+            index,
+            self.time_s,
+            raw_mps,
+            brake == Brake::Released,
+            self.has_accel.then_some(self.integral_mps),
+        );
+        // Learnt on a wheel that rolls free, past its spin-up, and is not left out: a braked or
+        // spinning-up wheel's speed moves with the brake, not only its noise, and a faulty
+        // wheel's is not the others'.
+        let rolls_free = brake == Brake::Released
+            && !verdict.isolated
+            && self
+                .wheels
+                .get(index)
+                .is_some_and(|w| w.is_past_spin_up(&self.settings));
         if let Some(track) = self.wheel_noise.get_mut(index) {
-            if brake == Brake::Released {
+            if rolls_free {
                 track.observe(self.time_s, wheel_speed_radps);
             } else {
                 track.break_run();
@@ -686,13 +711,6 @@ impl SpeedFusion {
             .iter()
             .map(NoiseTrack::std)
             .fold(0.0, f64::max);
-        let verdict = self.plausibility.observe_wheel(
-            index,
-            self.time_s,
-            raw_mps,
-            brake == Brake::Released,
-            self.has_accel.then_some(self.integral_mps),
-        );
         if verdict.newly_isolated {
             // Its queued measurements go with it; what it did to v̂ as a lower bound is undone
             // in the variance (the value may be that much too high).
@@ -741,11 +759,12 @@ impl SpeedFusion {
         let Some(wheel) = self.wheels.get_mut(index) else {
             return;
         };
-        if !ctx.accel_in_use && brake != Brake::Released && wheel.is_released() {
-            // No accelerometer: v̂ follows the wheels' trend, which lags a brake onset by its
-            // memory while the deceleration may jump to a tyre's limit at once (0.53 m/s off,
-            // σ 0.29, flagged valid, 60 ms after the brake on Monte Carlo stop mc-3-0108). Not
-            // to be trusted until the trend has caught up.
+        if !ctx.has_accel && brake != Brake::Released && wheel.is_released() {
+            // No fresh accelerometer sample: v̂ follows the wheels' trend, which lags a brake
+            // onset by its memory, or a held acceleration from before it, while the
+            // deceleration may jump to a tyre's limit at once (0.53 m/s off, σ 0.29, flagged
+            // valid, 60 ms after the brake on Monte Carlo stop mc-3-0108). Not to be trusted
+            // for `inconsistency_hold_s`.
             self.last_inconsistent_s = Some(self.time_s);
         }
         let reading = wheel.read(&self.settings, &ctx, speed_mps, brake, bias_var);

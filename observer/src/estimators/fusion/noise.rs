@@ -3,7 +3,8 @@
 //! known, and v̂ then drifts through a stop with a σ that does not cover it (a Monte Carlo
 //! stop with wheel and accelerometer noise twice the defaults: 0.99 m/s off while valid, 3σ
 //! coverage 73 %; 0.08 m/s with the true noise configured). The configured values are the
-//! floor: a learnt noise only ever widens what the filter believes.
+//! floor: a learnt noise only ever widens the filter's variances (it also widens its gates,
+//! which is why one outlier may move it only a little).
 //!
 //! For white noise of σ on a signal that changes smoothly, the second difference of three
 //! evenly spaced samples, `x₂ − 2x₁ + x₀`, has variance 6σ² (the signal's own curvature over
@@ -19,6 +20,11 @@ const MAX_STEP_S: f64 = 0.05;
 
 /// How unevenly three samples may be spaced (relative to the first step) and still count.
 const MAX_JITTER: f64 = 0.25;
+
+/// A second difference beyond this many of its own σ (√6 σ) counts only up to it: one spike
+/// (a frame reading 0) would otherwise raise σ fortyfold and loosen every consistency check for
+/// many seconds. Each such sample raises the variance by at most a few per cent.
+const CLIP_SIGMAS: f64 = 4.0;
 
 /// One sensor's noise, learnt.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,9 +63,14 @@ impl NoiseTrack {
             if let Some((t0, x0)) = second {
                 let first = t1 - t0;
                 if (step - first).abs() <= MAX_JITTER * first {
-                    let d2 = value - 2.0 * x1 + x0;
-                    self.samples = (self.samples + 1.0).min(MEMORY_SAMPLES);
-                    self.mean_square += (d2 * d2 - self.mean_square) / self.samples;
+                    let limit = CLIP_SIGMAS * (6.0f64).sqrt() * self.std();
+                    let d2 = (value - 2.0 * x1 + x0).clamp(-limit, limit);
+                    let next = self.mean_square
+                        + (d2 * d2 - self.mean_square) / (self.samples + 1.0).min(MEMORY_SAMPLES);
+                    if next.is_finite() {
+                        self.samples = (self.samples + 1.0).min(MEMORY_SAMPLES);
+                        self.mean_square = next;
+                    }
                 }
             }
         }
@@ -105,6 +116,29 @@ mod tests {
             track.observe(t, 30.0 - 3.0 * t + 0.2 * noise());
         }
         assert!((track.std() - 0.2).abs() < 0.02, "{}", track.std());
+    }
+
+    /// One frame reading 0 at 67 rad/s among white noise of the configured σ.
+    #[test]
+    fn one_spike_moves_the_noise_only_a_little() {
+        let mut noise = gaussian(2);
+        let mut track = NoiseTrack::new(0.1);
+        for k in 0..1000 {
+            let spike = if k == 500 { -67.0 } else { 0.0 };
+            track.observe(k as f64 * 0.01, 67.0 + 0.1 * noise() + spike);
+        }
+        assert!(track.std() < 0.15, "{}", track.std());
+    }
+
+    /// Noise four times the configured value is still learnt, through the clipping.
+    #[test]
+    fn learns_a_noise_far_above_the_configured_one() {
+        let mut noise = gaussian(3);
+        let mut track = NoiseTrack::new(0.05);
+        for k in 0..3000 {
+            track.observe(k as f64 * 0.01, 20.0 + 0.2 * noise());
+        }
+        assert!((track.std() - 0.2).abs() < 0.03, "{}", track.std());
     }
 
     #[test]
