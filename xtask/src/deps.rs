@@ -6,6 +6,7 @@ use std::process::{Command, Stdio};
 use anyhow::{Context, Result, bail};
 
 use crate::util::{self, Privilege};
+use crate::vcan::qemu_unpacked;
 
 /// What a dependency is for. Each task, and each stage of `cargo xtask test`, installs only
 /// the packages of the needs it has (see [`DEMO`], [`STAGE_NEEDS`], ...).
@@ -212,6 +213,8 @@ fn missing_apt_packages(packages: &[&'static str]) -> Result<Vec<&'static str>> 
         .iter()
         .copied()
         .filter(|pkg| !is_installed(&listing, pkg))
+        // Where apt could not install it, an unpacked qemu stands in for it.
+        .filter(|pkg| !(*pkg == qemu_unpacked::PACKAGE && qemu_unpacked::is_available()))
         .collect())
 }
 
@@ -287,9 +290,28 @@ fn install_apt(packages: &[&str]) -> Result<()> {
     util::run(&mut apt(&["update"]))?;
     // --no-remove: installing a project dependency must never uninstall anything (apt would
     // otherwise remove a conflicting package to satisfy it, and -y would not ask).
-    let mut install = apt(&["install", "-y", "--no-install-recommends", "--no-remove"]);
-    install.args(packages);
-    util::run(&mut install)
+    let install = |packages: &[&str]| {
+        let mut install = apt(&["install", "-y", "--no-install-recommends", "--no-remove"]);
+        install.args(packages);
+        util::run(&mut install)
+    };
+    let Err(err) = install(packages) else {
+        return Ok(());
+    };
+    if !packages.contains(&qemu_unpacked::PACKAGE) {
+        return Err(err);
+    }
+    // The usual cause: a newer qemu-utils that Breaks Debian's qemu (see qemu_unpacked).
+    // Install the rest and qemu's own libraries and firmware, and unpack qemu itself.
+    let runtime = qemu_unpacked::runtime_packages()?;
+    let mut rest: Vec<&str> = packages
+        .iter()
+        .copied()
+        .filter(|p| *p != qemu_unpacked::PACKAGE)
+        .collect();
+    rest.extend(runtime.iter().map(String::as_str));
+    install(&rest).with_context(|| format!("after: {err:#}"))?;
+    qemu_unpacked::unpack()
 }
 
 fn install_pip(modules: &[(&str, &str)]) -> Result<()> {

@@ -87,8 +87,9 @@
 //! depends on the last bits of the BLAS results: with OpenBLAS on two threads l2 of rule 1 was
 //! 85.04 1/s, on one 86.51 1/s. The solve therefore pins OpenBLAS to one thread
 //! (`openblas_link::pin_single_thread`), so `estimatord design` reproduces the shipped
-//! systemd/gains.toml byte for byte whatever `OPENBLAS_NUM_THREADS` is (on the same CPU
-//! family: OpenBLAS picks its kernels by CPU).
+//! systemd/gains.toml byte for byte whatever `OPENBLAS_NUM_THREADS` is, on the same CPU
+//! family. OpenBLAS picks its kernels by CPU: on an AMD EPYC γ agreed to 2e-7 and l2 of rule 1
+//! was 88.47 against the shipped 86.51, both certified.
 //!
 //! # Numerics
 //!

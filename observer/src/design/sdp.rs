@@ -829,12 +829,16 @@ mod tests {
         }
     }
 
-    /// The shipped systemd/gains.toml is what the design gives for the inputs it records,
-    /// byte for byte after its two comment lines (what `estimatord design --config
-    /// systemd/estimatord.toml` writes), whatever OPENBLAS_NUM_THREADS is: the design pins
-    /// OpenBLAS to one thread. Regenerate the file when this fails after an intended change.
+    /// The shipped systemd/gains.toml is what the design gives for the inputs it records (what
+    /// `estimatord design --config systemd/estimatord.toml` writes), whatever
+    /// OPENBLAS_NUM_THREADS is: the design pins OpenBLAS to one thread. Bit for bit only on the
+    /// CPU family it was made on: OpenBLAS picks its kernels by CPU, and the optimum's X and L
+    /// are one point of a flat set (on an AMD EPYC, γ agreed to 2e-7 while l2 of rule 1 was
+    /// 88.47 against the shipped 86.51, both certified). So γ must agree closely, X and L to
+    /// within that set's spread, and the shipped file must certify and be written as shipped.
+    /// Regenerate the file when this fails after an intended change.
     #[test]
-    fn design_reproduces_the_shipped_gains_byte_for_byte() {
+    fn design_reproduces_the_shipped_gains() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../systemd/gains.toml");
         let text = std::fs::read_to_string(path).unwrap();
         let shipped = Gains::from_toml_str(&text, path).unwrap();
@@ -842,6 +846,8 @@ mod tests {
             .split_inclusive('\n')
             .skip_while(|line| line.starts_with('#'))
             .collect();
+        assert_eq!(shipped.to_toml_string().unwrap(), body);
+        crate::design::certify(&shipped).unwrap();
 
         let model = TsModel::new(&shipped.tyre, shipped.vehicle, shipped.envelope).unwrap();
         let options = DesignOptions::from_settings(&shipped.settings);
@@ -851,9 +857,40 @@ mod tests {
             "gamma {} (paper set-up, dry asphalt)",
             g.gamma
         );
-        assert_eq!(g, shipped);
-        assert_eq!(g.to_toml_string().unwrap(), body);
-        // Twice in one process gives the same bits too.
+        assert!(
+            (g.gamma - shipped.gamma).abs() < 1e-6 * shipped.gamma,
+            "gamma {} against the shipped {}",
+            g.gamma,
+            shipped.gamma
+        );
+        let close = |a: &[f64], b: &[f64], spread: f64| {
+            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            a.iter()
+                .zip(b)
+                .all(|(x, y)| (x - y).abs() <= spread * scale)
+        };
+        assert!(
+            close(g.x.as_flattened(), shipped.x.as_flattened(), 0.05),
+            "X {:?} against the shipped {:?}",
+            g.x,
+            shipped.x
+        );
+        assert!(
+            close(g.l.as_flattened(), shipped.l.as_flattened(), 0.05),
+            "L {:?} against the shipped {:?}",
+            g.l,
+            shipped.l
+        );
+        assert_eq!(
+            (g.envelope, g.bounds, g.vehicle, g.settings),
+            (
+                shipped.envelope,
+                shipped.bounds,
+                shipped.vehicle,
+                shipped.settings
+            )
+        );
+        // Twice in one process gives the same bits.
         assert_eq!(design(&model, &shipped.tyre, &options).unwrap(), g);
     }
 
@@ -866,8 +903,9 @@ mod tests {
         ] {
             let (tyre, model) = setup(surface);
             let g = design(&model, &tyre, &DesignOptions::default()).unwrap();
+            // Relative: the last digits move with OpenBLAS's kernels (24.04932 on an AMD EPYC).
             assert!(
-                (g.gamma - gamma).abs() < 1e-4,
+                (g.gamma - gamma).abs() < 1e-5 * gamma,
                 "{surface:?}: gamma {}",
                 g.gamma
             );

@@ -137,7 +137,7 @@ fn fetch(kernel_dir: &Path, package: &str, version: &str, root: &Path) -> Result
     result
 }
 
-fn download(package: &str, into: &Path) -> Result<()> {
+pub(super) fn download(package: &str, into: &Path) -> Result<()> {
     let attempt = || {
         let mut cmd = Command::new("apt-get");
         cmd.args(["download", "-q"]);

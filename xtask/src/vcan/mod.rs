@@ -10,6 +10,7 @@
 mod initramfs;
 mod kernel;
 mod qemu;
+pub mod qemu_unpacked;
 
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -2,7 +2,7 @@
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::thread;
 use std::time::{Duration, Instant};
 
@@ -23,7 +23,7 @@ struct Verdict {
 
 /// Boots the VM and returns the guest script's exit code.
 pub fn boot(kernel: &Path, initrd: &Path, append: &str, timeout: Duration) -> Result<i32> {
-    let mut cmd = Command::new("qemu-system-x86_64");
+    let mut cmd = super::qemu_unpacked::command()?;
     cmd.args(["-accel", "tcg"])
         // All features TCG can emulate, so host-built binaries find the instructions they probe for.
         .args(["-cpu", "max"])
