@@ -690,17 +690,15 @@ impl SpeedFusion {
             brake == Brake::Released,
             self.has_accel.then_some(self.integral_mps),
         );
-        // Learnt on a wheel that rolls free, past its spin-up, and is not left out: a braked or
-        // spinning-up wheel's speed moves with the brake, not only its noise, and a faulty
-        // wheel's is not the others'.
-        let rolls_free = brake == Brake::Released
-            && !verdict.isolated
-            && self
-                .wheels
-                .get(index)
-                .is_some_and(|w| w.is_past_spin_up(&self.settings));
+        // Learnt on a wheel whose brake is released and that is not left out: a braked wheel's
+        // speed moves with the brake, not only its noise, and a faulty wheel's is not the
+        // others'. A wheel spinning up after a release or a gap is kept: what its speed adds
+        // can only widen the variances, while a noise learnt too low locks the filter out (a
+        // realism Monte Carlo stop on ice, mc-1-0244: v̂ stayed near 41 m/s through an 80 s
+        // stop, RMSE 19.6 m/s, when spin-up was left out too; 1.0 with it).
+        let learns = brake == Brake::Released && !verdict.isolated;
         if let Some(track) = self.wheel_noise.get_mut(index) {
-            if rolls_free {
+            if learns {
                 track.observe(self.time_s, wheel_speed_radps);
             } else {
                 track.break_run();
