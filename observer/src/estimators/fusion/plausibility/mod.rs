@@ -560,8 +560,8 @@ mod tests {
     }
 
     proptest::proptest! {
-        /// Bit for bit the sorted median, for every order and for ties, signed zeros,
-        /// infinities and NaN.
+        /// Bit for bit the sorted median, for every order and for ties, signed zeros and
+        /// infinities; a NaN where it gives a NaN.
         #[test]
         fn the_median_is_the_sorted_one(
             values in proptest::collection::vec(
@@ -574,8 +574,11 @@ mod tests {
                 0..6,
             )
         ) {
-            let expected = sorted_median(&values).map(f64::to_bits);
-            let got = median(&mut values.clone()).map(f64::to_bits);
+            // Any NaN for a NaN: Rust leaves the sign and payload of an arithmetic NaN result
+            // unspecified, and the optimiser may swap the operands of `lo + hi`.
+            let bits = |v: f64| if v.is_nan() { f64::NAN.to_bits() } else { v.to_bits() };
+            let expected = sorted_median(&values).map(bits);
+            let got = median(&mut values.clone()).map(bits);
             proptest::prop_assert_eq!(got, expected, "{:?}", values);
         }
     }
