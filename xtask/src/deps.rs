@@ -301,8 +301,9 @@ fn install_apt(packages: &[&str]) -> Result<()> {
     if !packages.contains(&qemu_unpacked::PACKAGE) {
         return Err(err);
     }
-    // The usual cause: a newer qemu-utils that Breaks Debian's qemu (see qemu_unpacked).
-    // Install the rest and qemu's own libraries and firmware, and unpack qemu itself.
+    // Perhaps a newer qemu-utils that Breaks Debian's qemu (see qemu_unpacked). Install the
+    // rest with qemu's own libraries and firmware, then qemu alone; unpack it only if apt
+    // would have to remove a package for it.
     let runtime = qemu_unpacked::runtime_packages()?;
     let mut rest: Vec<&str> = packages
         .iter()
@@ -311,6 +312,15 @@ fn install_apt(packages: &[&str]) -> Result<()> {
         .collect();
     rest.extend(runtime.iter().map(String::as_str));
     install(&rest).with_context(|| format!("after: {err:#}"))?;
+    let Err(qemu_err) = install(&[qemu_unpacked::PACKAGE]) else {
+        return Ok(());
+    };
+    let mut simulate = apt(&["install", "-s", "--no-install-recommends"]);
+    simulate.arg(qemu_unpacked::PACKAGE);
+    let plan = util::output(&mut simulate)?;
+    if !plan.lines().any(|line| line.starts_with("Remv ")) {
+        return Err(qemu_err);
+    }
     qemu_unpacked::unpack()
 }
 

@@ -863,11 +863,11 @@ mod tests {
             g.gamma,
             shipped.gamma
         );
+        // Entry by entry (the largest spread seen was 2.3 %, on l2 of rule 1).
         let close = |a: &[f64], b: &[f64], spread: f64| {
-            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             a.iter()
                 .zip(b)
-                .all(|(x, y)| (x - y).abs() <= spread * scale)
+                .all(|(x, y)| (x - y).abs() <= spread * y.abs())
         };
         assert!(
             close(g.x.as_flattened(), shipped.x.as_flattened(), 0.05),

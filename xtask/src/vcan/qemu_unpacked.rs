@@ -69,7 +69,7 @@ pub fn command() -> Result<Command> {
 }
 
 /// What the unpacked packages need installed: their Depends, less each other and virtual
-/// packages (apt resolves those through the real ones it lists too).
+/// packages (none in Debian 12's qemu 7.2; a new one would show when the binary is run).
 pub fn runtime_packages() -> Result<Vec<String>> {
     let listing = util::output(
         Command::new("apt-cache")
@@ -133,6 +133,9 @@ pub fn unpack() -> Result<()> {
         if !binary.exists() {
             bail!("the unpacked packages hold no {}", binary.display());
         }
+        // Its shared libraries must all be there before it counts as installed.
+        util::output(Command::new(&binary).arg("--version"))
+            .with_context(|| format!("the unpacked {} does not run", binary.display()))?;
         fs::write(tree.join(COMPLETE_MARKER), UNPACKED.join("\n"))?;
         let _ = fs::remove_dir_all(&root);
         fs::rename(&tree, &root)

@@ -698,6 +698,11 @@ impl SpeedFusion {
         // stop, RMSE 19.6 m/s, when spin-up was left out too; 1.0 with it).
         let learns = brake == Brake::Released && !verdict.isolated;
         if let Some(track) = self.wheel_noise.get_mut(index) {
+            if verdict.newly_isolated {
+                // What it learnt before it was found faulty goes too: it would stay in the
+                // maximum over the wheels below.
+                track.forget();
+            }
             if learns {
                 track.observe(self.time_s, wheel_speed_radps);
             } else {

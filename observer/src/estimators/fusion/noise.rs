@@ -23,8 +23,11 @@ const MAX_JITTER: f64 = 0.25;
 
 /// A second difference beyond this many of its own σ (√6 σ) counts only up to it: one spike
 /// (a frame reading 0) would otherwise raise σ fortyfold and loosen every consistency check for
-/// many seconds. Each such sample raises the variance by at most a few per cent.
+/// many seconds. Once the memory is full, each such sample raises the variance by about 7 %.
 const CLIP_SIGMAS: f64 = 4.0;
+/// Clipping starts once this many differences are in: before, σ is not yet known (the
+/// configured floor may be far below the truth, or 0).
+const CLIP_AFTER_SAMPLES: f64 = 20.0;
 
 /// One sensor's noise, learnt.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,8 +66,11 @@ impl NoiseTrack {
             if let Some((t0, x0)) = second {
                 let first = t1 - t0;
                 if (step - first).abs() <= MAX_JITTER * first {
+                    let mut d2 = value - 2.0 * x1 + x0;
                     let limit = CLIP_SIGMAS * (6.0f64).sqrt() * self.std();
-                    let d2 = (value - 2.0 * x1 + x0).clamp(-limit, limit);
+                    if self.samples >= CLIP_AFTER_SAMPLES && limit > 0.0 {
+                        d2 = d2.clamp(-limit, limit);
+                    }
                     let next = self.mean_square
                         + (d2 * d2 - self.mean_square) / (self.samples + 1.0).min(MEMORY_SAMPLES);
                     if next.is_finite() {
@@ -81,6 +87,11 @@ impl NoiseTrack {
     /// change for reasons other than noise, such as a brake).
     pub fn break_run(&mut self) {
         self.last = [None, None];
+    }
+
+    /// What was learnt is dropped (the sensor was found faulty: its readings were not noise).
+    pub fn forget(&mut self) {
+        *self = Self::new(self.configured_std);
     }
 
     /// 1σ of the noise: the learnt value, never below the configured one.
@@ -128,6 +139,29 @@ mod tests {
             track.observe(k as f64 * 0.01, 67.0 + 0.1 * noise() + spike);
         }
         assert!(track.std() < 0.15, "{}", track.std());
+    }
+
+    /// A configured noise of 0 (allowed) is no floor for the clipping: the noise is learnt.
+    #[test]
+    fn learns_from_a_configured_noise_of_zero() {
+        let mut noise = gaussian(4);
+        let mut track = NoiseTrack::new(0.0);
+        for k in 0..3000 {
+            track.observe(k as f64 * 0.01, -3.0 + 0.1 * noise());
+        }
+        assert!((track.std() - 0.1).abs() < 0.015, "{}", track.std());
+    }
+
+    #[test]
+    fn forgetting_goes_back_to_the_configured_noise() {
+        let mut noise = gaussian(5);
+        let mut track = NoiseTrack::new(0.05);
+        for k in 0..500 {
+            track.observe(k as f64 * 0.01, 20.0 + 0.5 * noise());
+        }
+        assert!(track.std() > 0.3, "{}", track.std());
+        track.forget();
+        assert_eq!(track.std(), 0.05);
     }
 
     /// Noise four times the configured value is still learnt, through the clipping.

@@ -574,9 +574,11 @@ mod tests {
                 0..6,
             )
         ) {
-            // Any NaN for a NaN: Rust leaves the sign and payload of an arithmetic NaN result
-            // unspecified, and the optimiser may swap the operands of `lo + hi`.
-            let bits = |v: f64| if v.is_nan() { f64::NAN.to_bits() } else { v.to_bits() };
+            // Of an even count, any NaN for a NaN: Rust leaves the sign and payload of an
+            // arithmetic NaN unspecified, and the optimiser may swap the operands of `lo + hi`.
+            // An odd count's median is one of the inputs, bit for bit.
+            let even = values.len() % 2 == 0;
+            let bits = |v: f64| if even && v.is_nan() { f64::NAN.to_bits() } else { v.to_bits() };
             let expected = sorted_median(&values).map(bits);
             let got = median(&mut values.clone()).map(bits);
             proptest::prop_assert_eq!(got, expected, "{:?}", values);
