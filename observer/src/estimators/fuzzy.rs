@@ -94,15 +94,8 @@ impl Estimator for FuzzyObserver {
             }
             return self.estimate();
         }
-        let radius = self.model.vehicle.wheel_radius_m;
-        let wheel_linear_mps = m.wheel_speed_radps * radius;
-        match self.gate.update(self.state[0], wheel_linear_mps) {
-            GateStep::Low | GateStep::Enter => {
-                // Outside the model's envelope, or just back in it: follow the wheel. On entry
-                // this is the clean re-initialisation v̂ = R·ω, ω̂ = ω.
-                self.state = Vector2::new(wheel_linear_mps.max(0.0), m.wheel_speed_radps);
-            }
-            GateStep::Track => self.track(dt_s, m),
+        if self.gate_tracks(m) {
+            self.track(dt_s, m);
         }
         self.estimate()
     }
@@ -112,28 +105,33 @@ impl Estimator for FuzzyObserver {
         if !m.is_finite() {
             return self.estimate();
         }
-        let radius = self.model.vehicle.wheel_radius_m;
-        let wheel_linear_mps = m.wheel_speed_radps * radius;
-        match self.gate.update(self.state[0], wheel_linear_mps) {
-            GateStep::Low | GateStep::Enter => {
-                self.state = Vector2::new(wheel_linear_mps.max(0.0), m.wheel_speed_radps);
-            }
-            // `step` by 0 s from the reset state leaves that state as it is, so the blend
-            // (two `exp` of the tyre model) is skipped: each Euler substep adds dx·0, which
-            // is ±0 where dx is finite (x + ±0 = x for any x but −0.0) and NaN otherwise,
-            // and a state gone NaN is reset to the same reset state. Only a −0.0 in the
-            // state (ω = −0.0) could come out +0.0: that takes the full step.
-            GateStep::Track => {
-                if self.state.iter().any(|x| *x == 0.0 && x.is_sign_negative()) {
-                    self.track(0.0, m);
-                }
-            }
+        // `step` by 0 s from the reset state leaves that state as it is, so the blend (two
+        // `exp` of the tyre model) is skipped: each Euler substep adds dx·0, which is ±0 where
+        // dx is finite (x + ±0 = x for any x but −0.0) and NaN otherwise, and a state gone NaN
+        // is reset to the same reset state. Only a −0.0 in the state (ω = −0.0) could come
+        // out +0.0: that takes the full step.
+        if self.gate_tracks(m) && self.state.iter().any(|x| *x == 0.0 && x.is_sign_negative()) {
+            self.track(0.0, m);
         }
         self.estimate()
     }
 }
 
 impl FuzzyObserver {
+    /// Passes the wheel's reading through the low-speed gate. Outside the model's envelope, or
+    /// just back in it, the state follows the wheel (on entry the clean re-initialisation
+    /// v̂ = R·ω, ω̂ = ω) and this is false; true where the model is to track.
+    fn gate_tracks(&mut self, m: &Measurement) -> bool {
+        let wheel_linear_mps = m.wheel_speed_radps * self.model.vehicle.wheel_radius_m;
+        match self.gate.update(self.state[0], wheel_linear_mps) {
+            GateStep::Low | GateStep::Enter => {
+                self.state = Vector2::new(wheel_linear_mps.max(0.0), m.wheel_speed_radps);
+                false
+            }
+            GateStep::Track => true,
+        }
+    }
+
     /// Integrates the model over `dt_s` (the `Track` regime of a step).
     fn track(&mut self, dt_s: f64, m: &Measurement) {
         let dt_s = finite_dt(dt_s);

@@ -117,48 +117,48 @@ mod tests {
         move || (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos()
     }
 
+    /// A track of `configured` σ fed `samples` readings 10 ms apart: `signal(k, t)` plus
+    /// white noise of `noise_std` (drawn from `seed`).
+    fn fed(
+        configured: f64,
+        seed: u64,
+        samples: usize,
+        noise_std: f64,
+        signal: impl Fn(usize, f64) -> f64,
+    ) -> NoiseTrack {
+        let mut noise = gaussian(seed);
+        let mut track = NoiseTrack::new(configured);
+        for k in 0..samples {
+            let t = k as f64 * 0.01;
+            track.observe(t, signal(k, t) + noise_std * noise());
+        }
+        track
+    }
+
     #[test]
     fn learns_a_noise_above_the_configured_one_on_a_ramp() {
-        let mut noise = gaussian(1);
-        let mut track = NoiseTrack::new(0.1);
-        for k in 0..2000 {
-            let t = k as f64 * 0.01;
-            // A steady deceleration: its second difference is zero.
-            track.observe(t, 30.0 - 3.0 * t + 0.2 * noise());
-        }
+        // A steady deceleration: its second difference is zero.
+        let track = fed(0.1, 1, 2000, 0.2, |_, t| 30.0 - 3.0 * t);
         assert!((track.std() - 0.2).abs() < 0.02, "{}", track.std());
     }
 
     /// One frame reading 0 at 67 rad/s among white noise of the configured σ.
     #[test]
     fn one_spike_moves_the_noise_only_a_little() {
-        let mut noise = gaussian(2);
-        let mut track = NoiseTrack::new(0.1);
-        for k in 0..1000 {
-            let spike = if k == 500 { -67.0 } else { 0.0 };
-            track.observe(k as f64 * 0.01, 67.0 + 0.1 * noise() + spike);
-        }
+        let track = fed(0.1, 2, 1000, 0.1, |k, _| if k == 500 { 0.0 } else { 67.0 });
         assert!(track.std() < 0.15, "{}", track.std());
     }
 
     /// A configured noise of 0 (allowed) is no floor for the clipping: the noise is learnt.
     #[test]
     fn learns_from_a_configured_noise_of_zero() {
-        let mut noise = gaussian(4);
-        let mut track = NoiseTrack::new(0.0);
-        for k in 0..3000 {
-            track.observe(k as f64 * 0.01, -3.0 + 0.1 * noise());
-        }
+        let track = fed(0.0, 4, 3000, 0.1, |_, _| -3.0);
         assert!((track.std() - 0.1).abs() < 0.015, "{}", track.std());
     }
 
     #[test]
     fn forgetting_goes_back_to_the_configured_noise() {
-        let mut noise = gaussian(5);
-        let mut track = NoiseTrack::new(0.05);
-        for k in 0..500 {
-            track.observe(k as f64 * 0.01, 20.0 + 0.5 * noise());
-        }
+        let mut track = fed(0.05, 5, 500, 0.5, |_, _| 20.0);
         assert!(track.std() > 0.3, "{}", track.std());
         track.forget();
         assert_eq!(track.std(), 0.05);
@@ -167,11 +167,7 @@ mod tests {
     /// Noise four times the configured value is still learnt, through the clipping.
     #[test]
     fn learns_a_noise_far_above_the_configured_one() {
-        let mut noise = gaussian(3);
-        let mut track = NoiseTrack::new(0.05);
-        for k in 0..3000 {
-            track.observe(k as f64 * 0.01, 20.0 + 0.2 * noise());
-        }
+        let track = fed(0.05, 3, 3000, 0.2, |_, _| 20.0);
         assert!((track.std() - 0.2).abs() < 0.03, "{}", track.std());
     }
 
