@@ -11,11 +11,11 @@ use std::process::{Command, Stdio};
 
 use anyhow::{Context, Result, bail};
 
-use crate::util::{self, Privilege};
+use super::debs;
+use crate::util;
 
 /// The meta-package whose dependency names the current kernel package.
 const META_PACKAGE: &str = "linux-image-amd64";
-const COMPLETE_MARKER: &str = ".xtask-complete";
 
 #[derive(Debug)]
 pub struct Kernel {
@@ -34,7 +34,6 @@ pub struct Kernel {
 /// Fetches (or re-uses) the kernel under `cache_dir`.
 pub fn ensure(cache_dir: &Path) -> Result<Kernel> {
     let kernel_dir = cache_dir.join("kernel");
-    remove_dead_fetches(&kernel_dir);
     let package = match kernel_package() {
         Ok(package) => package,
         Err(err) => {
@@ -54,7 +53,7 @@ pub fn ensure(cache_dir: &Path) -> Result<Kernel> {
         .with_context(|| format!("unexpected kernel package name `{package}`"))?
         .to_owned();
     let root = kernel_dir.join(&package);
-    if !root.join(COMPLETE_MARKER).exists() {
+    if !debs::is_complete(&root) {
         fetch(&kernel_dir, &package, &version, &root)?;
     }
     Kernel::load(&root, &version)
@@ -80,7 +79,7 @@ fn newest_cached(kernel_dir: &Path) -> Option<String> {
     let mut cached: Vec<(std::time::SystemTime, String)> = fs::read_dir(kernel_dir)
         .ok()?
         .filter_map(Result::ok)
-        .filter(|e| e.path().join(COMPLETE_MARKER).exists())
+        .filter(|e| debs::is_complete(&e.path()))
         .filter_map(|e| {
             let modified = e.metadata().and_then(|m| m.modified()).ok()?;
             Some((modified, e.file_name().to_string_lossy().into_owned()))
@@ -90,73 +89,18 @@ fn newest_cached(kernel_dir: &Path) -> Option<String> {
     cached.pop().map(|(_, name)| name)
 }
 
-/// Removes `.fetch-PID` folders of runs that were killed mid-download.
-fn remove_dead_fetches(kernel_dir: &Path) {
-    let Ok(entries) = fs::read_dir(kernel_dir) else {
-        return;
-    };
-    for entry in entries.filter_map(Result::ok) {
-        let name = entry.file_name().to_string_lossy().into_owned();
-        let dead = name
-            .strip_prefix(".fetch-")
-            .and_then(|pid| pid.parse::<u32>().ok())
-            .is_some_and(|pid| !Path::new("/proc").join(pid.to_string()).exists());
-        if dead {
-            let _ = fs::remove_dir_all(entry.path());
-        }
-    }
-}
-
 fn fetch(kernel_dir: &Path, package: &str, version: &str, root: &Path) -> Result<()> {
     eprintln!(
         "vcan-run: fetching {package} (once; cached in {})",
         kernel_dir.display()
     );
-    let scratch = kernel_dir.join(format!(".fetch-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&scratch);
-    fs::create_dir_all(&scratch)?;
-    let result = (|| -> Result<()> {
-        download(package, &scratch)?;
-        let deb = fs::read_dir(&scratch)?
-            .filter_map(Result::ok)
-            .map(|e| e.path())
-            .find(|p| p.extension().is_some_and(|x| x == "deb"))
-            .context("apt-get download produced no .deb")?;
-        let tree = scratch.join("tree");
-        util::run(Command::new("dpkg").arg("-x").arg(&deb).arg(&tree))?;
-        util::run(Command::new("depmod").arg("-b").arg(&tree).arg(version))?;
-        fs::rename(&deb, tree.join("package.deb"))?;
-        fs::write(tree.join(COMPLETE_MARKER), format!("{package}\n"))?;
-        // Publish atomically; a concurrent run may have won the race, which is fine.
-        if fs::rename(&tree, root).is_err() && !root.join(COMPLETE_MARKER).exists() {
-            bail!("could not move the kernel into {}", root.display());
+    debs::unpack(root, &[package], |tree, debs| {
+        util::run(Command::new("depmod").arg("-b").arg(tree).arg(version))?;
+        if let Some(deb) = debs.first() {
+            fs::rename(deb, tree.join("package.deb"))?;
         }
         Ok(())
-    })();
-    let _ = fs::remove_dir_all(&scratch);
-    result
-}
-
-pub(super) fn download(package: &str, into: &Path) -> Result<()> {
-    let attempt = || {
-        let mut cmd = Command::new("apt-get");
-        cmd.args(["download", "-q"]);
-        if util::is_root() {
-            // apt's `_apt` sandbox user cannot write into target/; as root say so instead of warning.
-            cmd.args(["-o", "APT::Sandbox::User=root"]);
-        }
-        util::run(cmd.arg(package).current_dir(into))
-    };
-    if attempt().is_ok() {
-        return Ok(());
-    }
-    // Stale or empty package lists are the usual cause; refresh them if we may.
-    let privilege = Privilege::detect();
-    if privilege == Privilege::None {
-        bail!("`apt-get download {package}` failed; try `sudo apt-get update` and run again");
-    }
-    util::run(privilege.command("apt-get").args(["update", "-q"]))?;
-    attempt()
+    })
 }
 
 impl Kernel {

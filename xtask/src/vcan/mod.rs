@@ -7,6 +7,7 @@
 //! in the caller's working directory. Either way the command's exit status is
 //! ours, and nothing ever skips.
 
+mod debs;
 mod initramfs;
 mod kernel;
 mod qemu;

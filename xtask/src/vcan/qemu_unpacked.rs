@@ -8,12 +8,12 @@
 //! are unpacked here instead, while their libraries, firmware and data (`seabios`,
 //! `qemu-system-data`, ...), which conflict with nothing, are installed by apt as usual.
 
-use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
+use super::debs;
 use crate::util;
 
 /// The apt package the VM needs, which this module stands in for.
@@ -22,7 +22,6 @@ pub const PACKAGE: &str = "qemu-system-x86";
 const UNPACKED: &[&str] = &["qemu-system-x86", "qemu-system-common"];
 /// The program the VM runs.
 pub const PROGRAM: &str = "qemu-system-x86_64";
-const COMPLETE_MARKER: &str = ".complete";
 /// Where the installed `qemu-system-data` and `seabios` put the firmware an unpacked binary
 /// cannot find relative to itself.
 const FIRMWARE_DIRS: &[&str] = &[
@@ -38,9 +37,7 @@ fn root() -> PathBuf {
 /// The unpacked binary, if an earlier run unpacked it completely.
 fn unpacked_binary() -> Option<PathBuf> {
     let root = root();
-    root.join(COMPLETE_MARKER)
-        .exists()
-        .then(|| root.join("usr/bin").join(PROGRAM))
+    debs::is_complete(&root).then(|| root.join("usr/bin").join(PROGRAM))
 }
 
 /// True if a qemu for the VM is there: installed on PATH, or unpacked here.
@@ -106,29 +103,14 @@ fn parse_depends(listing: &str) -> Vec<String> {
 /// Downloads and unpacks the packages (once).
 pub fn unpack() -> Result<()> {
     let root = root();
-    if root.join(COMPLETE_MARKER).exists() {
+    if debs::is_complete(&root) {
         return Ok(());
     }
     eprintln!(
         "xtask deps: {PACKAGE} cannot be installed without removing a package; unpacking it into {} instead",
         root.display()
     );
-    let parent = root.parent().context("qemu root has no parent")?;
-    fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
-    let scratch = parent.join(format!(".qemu-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&scratch);
-    fs::create_dir_all(&scratch)?;
-    let result = (|| -> Result<()> {
-        for package in UNPACKED {
-            super::kernel::download(package, &scratch)?;
-        }
-        let tree = scratch.join("tree");
-        for entry in fs::read_dir(&scratch)? {
-            let deb = entry?.path();
-            if deb.extension().is_some_and(|x| x == "deb") {
-                util::run(Command::new("dpkg-deb").arg("-x").arg(&deb).arg(&tree))?;
-            }
-        }
+    debs::unpack(&root, UNPACKED, |tree, _| {
         let binary = tree.join("usr/bin").join(PROGRAM);
         if !binary.exists() {
             bail!("the unpacked packages hold no {}", binary.display());
@@ -136,13 +118,8 @@ pub fn unpack() -> Result<()> {
         // Its shared libraries must all be there before it counts as installed.
         util::output(Command::new(&binary).arg("--version"))
             .with_context(|| format!("the unpacked {} does not run", binary.display()))?;
-        fs::write(tree.join(COMPLETE_MARKER), UNPACKED.join("\n"))?;
-        let _ = fs::remove_dir_all(&root);
-        fs::rename(&tree, &root)
-            .with_context(|| format!("could not move qemu into {}", root.display()))
-    })();
-    let _ = fs::remove_dir_all(&scratch);
-    result
+        Ok(())
+    })
 }
 
 #[cfg(test)]
