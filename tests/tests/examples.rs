@@ -464,8 +464,10 @@ fn toyota_rav4_2017_replays_the_real_drive() {
         rmse(&median_vs_speed),
         max_abs(&median_vs_speed),
     );
-    // Measured: valid 96.8 %, vs median RMSE 0.034, max 0.194; vs SPEED RMSE 0.355, max 0.587
-    // (SPEED reads about 2 % above the wheels: the median itself is as far off it).
+    // Measured: valid 98.6 %, vs median RMSE 0.026, max 0.252 (σ 0.28 there: front and rear
+    // 0.5 m/s apart over a bump); vs SPEED RMSE 0.365, max 1.43 (SPEED reads about 2 % above
+    // the wheels, and follows the front wheels' 1.2 m/s spike over that bump: the median
+    // itself is 0.363 and 1.49 off it).
     assert!(share >= 0.93, "valid share {share}");
     assert!(
         rmse(&vs_median) <= 0.08,
@@ -479,9 +481,10 @@ fn toyota_rav4_2017_replays_the_real_drive() {
     );
     assert!(rmse(&vs_speed) <= 0.45, "RMSE vs SPEED {}", rmse(&vs_speed));
     assert!(
-        max_abs(&vs_speed) <= 0.75,
-        "max vs SPEED {}",
-        max_abs(&vs_speed)
+        max_abs(&vs_speed) <= max_abs(&median_vs_speed) + 0.1,
+        "max vs SPEED {} (the median: {})",
+        max_abs(&vs_speed),
+        max_abs(&median_vs_speed)
     );
     // No worse against SPEED than the wheels themselves are, beyond a few cm/s.
     assert!(rmse(&vs_speed) <= rmse(&median_vs_speed) + 0.03);

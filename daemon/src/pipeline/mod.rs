@@ -413,11 +413,15 @@ impl Pipeline {
                 // cycle arrives before it. Extrapolate with the held acceleration so the speed
                 // sent now is the speed now (else it is one period old: μ·g·10 ms ≈ 0.1 m/s
                 // high under hard braking), and its σ with it. Without moving it: the filter
-                // moves only with the acceleration samples.
+                // moves only with the acceleration samples. However far behind the filter
+                // stands: the extrapolation widens σ for every missed sample, and past the
+                // accelerometer's hold says it does not know. (Held to 0.1 s, and with the
+                // clock moved only by accepted frames, a wheel frame rejected after a 50 ms
+                // logger gap sent the speed from before the gap, 0.52 m/s off under hard
+                // braking and flagged valid: mc-5-0102 of `report montecarlo --realism`.)
                 let ahead_s = self
                     .fusion_us
-                    .map_or(0.0, |t| self.clock_us.saturating_sub(t) as f64 * 1e-6)
-                    .min(0.1);
+                    .map_or(0.0, |t| self.clock_us.saturating_sub(t) as f64 * 1e-6);
                 let e = if ahead_s > 0.0 {
                     self.speed_fusion.estimate_ahead(ahead_s, self.accel_mps2)
                 } else {
@@ -522,6 +526,8 @@ impl Pipeline {
         self.counters.frames_in += 1;
         self.start_us.get_or_insert(now_us);
         self.frame_us = now_us;
+        // Time passes with every frame, accepted or not: what is sent after it is the speed now.
+        self.clock_us = self.clock_us.max(now_us);
         let stale = self.check_timeouts(now_us);
 
         if frame.is_error() {
@@ -581,6 +587,7 @@ impl Pipeline {
         if self.start_us.is_none() {
             return;
         }
+        self.clock_us = self.clock_us.max(now_us);
         let stale = self.check_timeouts(now_us);
         self.emit_timeout_set(stale, out);
     }
@@ -835,7 +842,6 @@ impl Pipeline {
             // held and its error growing, rather than compare speeds a gap apart.
             self.bridge_fusion(now_us);
         }
-        self.clock_us = self.clock_us.max(now_us);
         let accel = self.accel_mps2;
         let (hold_us, braked_torque_nm, switch) =
             (self.brake_hold_us, self.braked_torque_nm, self.switch);

@@ -433,3 +433,50 @@ fn the_accelerometer_mounting_is_checked_on_load() {
         .replace("[accel]\n", "[accel]\nscale = -1.0\noffset_mps2 = 0.3\n");
     setup_from(&ok);
 }
+
+/// A wheel frame rejected after a gap still sends the speed as of now: carried over the gap
+/// by the held deceleration with σ widened for every missed sample, never the speed from
+/// before the gap (mc-5-0102 of `report montecarlo --realism`: 0.52 m/s off, flagged valid,
+/// when the frame after a 50 ms gap failed its counter check under hard braking).
+#[test]
+fn a_rejected_frame_after_a_gap_sends_the_speed_now() {
+    let db = db();
+    let mut p = four_wheels().pipeline();
+    let mut ecu = Ecu::new();
+    let (r, decel) = (0.25, 4.0);
+    let mut v = 25.0;
+    let mut t = T0;
+    let mut out = Vec::new();
+    // Coasting down at 4 m/s² on free wheels until the filter trusts the speed.
+    for k in 0..300 {
+        v -= decel * 0.01;
+        // A live sensor's least noise: a value repeated exactly looks stuck.
+        let accel = -decel + if k % 2 == 0 { 0.01 } else { -0.01 };
+        out = feed_all(&mut p, t, &ecu.cycle([v / r; 4], [0.0; 4], accel));
+        t += 10_000;
+    }
+    assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(1.0));
+    // 40 ms lost (the wheels not yet timed out), and the first frame after the gap fails
+    // its checksum.
+    for _ in 0..4 {
+        v -= decel * 0.01;
+        t += 10_000;
+    }
+    let rejected_before: u64 = p.counters().rejected.iter().sum();
+    let mut data = ecu.payload(
+        "WheelSpeedsFront",
+        &[("WheelSpeed_FL", v / r), ("WheelSpeed_FR", v / r)],
+        0,
+    );
+    data[7] ^= 0x01;
+    let id = db.message_by_name("WheelSpeedsFront").unwrap().id();
+    let front = canbus::Frame::standard(id as u16, &data).unwrap();
+    let out = feed(&mut p, t - 10_000, &front);
+    let rejected: u64 = p.counters().rejected.iter().sum();
+    assert_eq!(rejected, rejected_before + 1, "the frame is rejected");
+    let sent = last(&db, &out, "VehicleSpeed").unwrap();
+    let valid = last(&db, &out, "VehicleSpeedValid") == Some(1.0);
+    // 0.16 m/s below the speed before the gap; 0.08 m/s is half of that.
+    assert!(valid, "sent {sent}, not valid");
+    assert!((sent - v).abs() < 0.08, "sent {sent} against {v}");
+}

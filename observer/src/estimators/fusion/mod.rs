@@ -771,7 +771,14 @@ impl SpeedFusion {
             self.last_inconsistent_s = Some(self.time_s);
         }
         let reading = wheel.read(&self.settings, &ctx, speed_mps, brake, bias_var);
-        if wheel.unsettled {
+        // A wheel whose gap to v̂ moves says v̂ may drift, unless the gate has been taking its
+        // measurements all along (v̂ is anchored on it, and the gap moves by noise: across a
+        // short logger gap four free wheels' trends read "moving" while v̂ was 0.03 m/s off,
+        // and the RAV4 drive went invalid 0.5 s each time), or the other wheels outvote it.
+        let drifting = self.wheels.get(index).is_some_and(|w| {
+            w.unsettled && !w.applied_s.is_some_and(|t| self.time_s - t <= FRESH_S)
+        });
+        if drifting && !self.outvoted(index) {
             self.last_inconsistent_s = Some(self.time_s);
         }
         // Once per time step: the fastest current wheel feeds the trend and the standstill.
@@ -813,7 +820,7 @@ impl SpeedFusion {
                     // from free wheels, flagged valid, on the RAV4 drive with logger gaps.
                     let slip = self.settings.traction_slip_per_mps2 * self.accel_abs_mps2;
                     let var = before.1 + m.variance_mps2 + (slip * m.speed_mps).powi(2);
-                    if before.0 - m.speed_mps > BOUND_SIGMAS * var.sqrt() {
+                    if before.0 - m.speed_mps > BOUND_SIGMAS * var.sqrt() && !self.outvoted(index) {
                         self.last_inconsistent_s = Some(self.time_s);
                     }
                 }
@@ -964,7 +971,12 @@ impl SpeedFusion {
             self.settings.nis_gate,
             max_bias,
         ) {
-            Gate::Applied => self.anchored(m.speed_mps),
+            Gate::Applied => {
+                if let Some(w) = self.wheels.get_mut(index) {
+                    w.applied_s = Some(self.time_s);
+                }
+                self.anchored(m.speed_mps);
+            }
             // v̂ was bridged over the gap with σ growing; a free wheel far outside it says the
             // bridge was wrong: not to be trusted until the wheels settle it again.
             Gate::Rejected => {
@@ -974,6 +986,25 @@ impl SpeedFusion {
                 }
             }
         }
+    }
+
+    /// Whether wheel `index`'s disagreement with v̂ is its own: at least two other wheels had
+    /// a trusted measurement fused within `FRESH_S` and are neither rejected nor drifting,
+    /// and they outnumber the wheels that disagree (this one included). Two against two
+    /// cannot say which pair is off, so that stays v̂'s inconsistency.
+    fn outvoted(&self, index: usize) -> bool {
+        let (mut agreeing, mut disagreeing) = (0u8, 1u8);
+        for (i, w) in self.wheels.iter().enumerate() {
+            if i == index {
+                continue;
+            }
+            if w.rejected_since_s.is_some() || w.unsettled {
+                disagreeing += 1;
+            } else if w.applied_s.is_some_and(|t| self.time_s - t <= FRESH_S) {
+                agreeing += 1;
+            }
+        }
+        agreeing >= 2 && agreeing > disagreeing
     }
 
     /// Fuses wheel `index`'s held measurements that have waited `trust_delay_s`.
@@ -995,17 +1026,26 @@ impl SpeedFusion {
                 r += (s.accel_hold_std_mps2 * stale_s).powi(2);
             }
             let gate = self.filter.update(z, r, s.nis_gate, s.max_accel_bias_mps2);
+            let outvoted = gate == Gate::Rejected && self.outvoted(index);
             let Some(wheel) = self.wheels.get_mut(index) else {
                 return;
             };
             match gate {
                 Gate::Applied => {
                     wheel.rejected_since_s = None;
+                    wheel.applied_s = Some(self.time_s);
                     self.anchored(z);
                 }
                 Gate::Rejected => {
-                    self.last_inconsistent_s = Some(self.time_s);
                     let since = *wheel.rejected_since_s.get_or_insert(m.time_s);
+                    if outvoted {
+                        // The other wheels agree with v̂: this one is off (a bump, a turn, its
+                        // own radius), not v̂. Left out while it disagrees; v̂ stays
+                        // anchored on the others. (Counted as v̂'s inconsistency, one wheel
+                        // 0.7 m/s off in a turn left the RAV4 drive invalid 1.2 s.)
+                        continue;
+                    }
+                    self.last_inconsistent_s = Some(self.time_s);
                     if m.time_s - since >= s.reanchor_after_s {
                         // The wheel has disagreed for too long: the filter, not the free
                         // wheel, is wrong. Widen v̂ to the disagreement and take the wheel.
@@ -1089,6 +1129,47 @@ mod tests {
             four.speed_std_mps < one.speed_std_mps,
             "{four:?} vs {one:?}"
         );
+    }
+
+    /// Four free wheels at 20 m/s for 3 s, then `off` of them reading `jump` m/s higher for
+    /// 0.3 s (a bump, a turn): the estimate at the end, and whether it was valid throughout.
+    fn wheels_jump(off: usize, jump: f64) -> (FusionEstimate, bool) {
+        let r = 0.3;
+        let mut f = SpeedFusion::new(FusionSettings {
+            wheel_radius_m: r,
+            ..FusionSettings::default()
+        });
+        for k in 0..300 {
+            f.predict(0.01, Some(live(0.0, k)));
+            for i in 0..4 {
+                f.update_wheel(i, 20.0 / r, Brake::Released);
+            }
+        }
+        let mut always_valid = true;
+        for k in 300..330 {
+            f.predict(0.01, Some(live(0.0, k)));
+            for i in 0..4 {
+                let v = if i < off { 20.0 + jump } else { 20.0 };
+                f.update_wheel(i, v / r, Brake::Released);
+            }
+            always_valid &= f.estimate().valid;
+        }
+        (f.estimate(), always_valid)
+    }
+
+    /// One wheel off while three agree with v̂ is that wheel's fault: it is left out, and v̂
+    /// stays valid on the others (the RAV4 drive: a rear wheel 0.7 m/s low over a bump left
+    /// the speed invalid 1.2 s). Two against two cannot say which pair is right: their
+    /// spread is in σ, and the speed is not valid.
+    #[test]
+    fn one_wheel_off_is_outvoted_two_are_not() {
+        let (e, valid) = wheels_jump(1, 0.4);
+        assert!(valid, "{e:?}");
+        assert!((e.speed_mps - 20.0).abs() < 0.1, "{e:?}");
+        let (e, valid) = wheels_jump(2, 1.0);
+        assert!(!valid, "two of four off, still valid: {e:?}");
+        // Without the jump nothing changes: the test can tell.
+        assert!(wheels_jump(2, 0.0).1);
     }
 
     /// The brake state a torque stands for, at a 30 N·m threshold.

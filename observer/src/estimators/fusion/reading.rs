@@ -104,6 +104,8 @@ pub(super) struct WheelReader {
     pub fix_time_s: Option<f64>,
     /// Since when a trusted measurement of this wheel has been rejected by the gate.
     pub rejected_since_s: Option<f64>,
+    /// When a trusted measurement of this wheel was last fused (through the gate).
+    pub applied_s: Option<f64>,
     /// Unbraked and past its settling time, but its gap to v̂ still moving: either the wheel
     /// spins up or v̂ drifts, and until that is known v̂ is not to be trusted.
     pub unsettled: bool,
