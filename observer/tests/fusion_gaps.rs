@@ -302,3 +302,57 @@ fn with_a_pedal_switch_a_wheel_settling_when_a_gap_began_goes_on_settling() {
         "with pressures, each gap starts the settling over"
     );
 }
+
+/// Gaps from the first cycles on, a pedal switch, and after each gap two frames before the
+/// brake is heard: when the speed is first valid and within 0.1 m/s, with or without a short
+/// brake application at the start.
+fn first_valid_through_early_gaps(braked_first: bool) -> Option<f64> {
+    let mut f = fusion();
+    let v = 20.0;
+    let brake = if braked_first {
+        Brake::Applied
+    } else {
+        Brake::Released
+    };
+    for _ in 0..5 {
+        f.predict(DT, Some(live(0.0)));
+        for i in 0..4 {
+            f.update_wheel(i, v / R, brake);
+        }
+    }
+    let mut t = 5.0 * DT;
+    for cycle in 0..400 {
+        let after_gap = cycle % 25;
+        if after_gap == 0 {
+            gap_with(&mut f, 0.1, true);
+            t += 0.1;
+        }
+        t += DT;
+        f.predict(DT, Some(live(0.0)));
+        let heard = if after_gap < 2 {
+            Brake::Unknown
+        } else {
+            Brake::Released
+        };
+        for i in 0..4 {
+            f.update_wheel(i, v / R, heard);
+        }
+        let e = f.estimate();
+        if e.valid && (e.speed_mps - v).abs() < 0.1 {
+            return Some(t);
+        }
+    }
+    None
+}
+
+/// A wheel never braked since the start, back from a gap before its trend has formed, waits
+/// for its brake without holding the speed invalid: it cannot be spinning up from a brake.
+/// (Held for `inconsistency_hold_s` after each gap, the first second of the RAV4 drive with a
+/// lossy logger stayed invalid, 1.6 % of the drive.) A wheel that was braked keeps the hold.
+#[test]
+fn early_gaps_hold_the_speed_invalid_only_after_a_brake() {
+    let never_braked = first_valid_through_early_gaps(false).expect("valid once settled");
+    let braked = first_valid_through_early_gaps(true).expect("valid once settled");
+    eprintln!("first valid: never braked {never_braked:.2} s, braked first {braked:.2} s");
+    assert!(never_braked < braked, "{never_braked} vs {braked}");
+}

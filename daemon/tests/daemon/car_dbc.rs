@@ -453,8 +453,8 @@ fn tracing_subscriber_capture() -> (
 /// 700 ms (log-uniform), half the frames lost, as a USB logger was seen to do (issue 13).
 /// The estimate is never wrong while valid, and valid again soon after each gap: a wheel
 /// that rolled free before a gap is trusted again once its brake is heard released after it
-/// (from its last reading before that brake frame). Valid 94–95 % of the wheel frames
-/// against an information limit of 96 %.
+/// (from its last reading before that brake frame). Valid 94.6–95.4 % of the wheel frames
+/// against an information limit of 95.7–96.3 %.
 #[test]
 fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
     let log = std::fs::read_to_string(rav4_dir().join("rav4-2017-segment40.log")).unwrap();
@@ -559,7 +559,7 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         assert!(kept < frames.len() * 6 / 10, "half the frames are lost");
         assert!(worst <= 0.25, "seed {seed}: {worst:.3} m/s off while valid");
         assert!(
-            share >= 0.93,
+            share >= 0.94,
             "seed {seed}: valid only {:.1} %",
             100.0 * share
         );

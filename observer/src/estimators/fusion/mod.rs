@@ -173,6 +173,9 @@ pub struct SpeedFusion {
     /// Some wheel's brake has been known (so an unknown one now means its brake input went
     /// silent, not that the filter has just started). Kept through [`Self::reset`].
     brake_was_known: bool,
+    /// Each wheel's brake has been applied since the start (so it may be spinning up after
+    /// a release). Kept through [`Self::reset`].
+    braked_seen: [bool; 4],
     standstill_for_s: f64,
     /// The fastest current wheel, and the time step it was found at.
     fastest: Option<(f64, f64)>,
@@ -212,6 +215,7 @@ impl SpeedFusion {
             unanchored_s: 0.0,
             last_inconsistent_s: None,
             brake_was_known: false,
+            braked_seen: [false; 4],
             standstill_for_s: 0.0,
             fastest: None,
             standstill_checked_s: 0.0,
@@ -280,9 +284,11 @@ impl SpeedFusion {
     pub fn reset(&mut self) {
         let (plausibility, brake_was_known) = (self.plausibility, self.brake_was_known);
         let (wheel_noise, accel_noise) = (self.wheel_noise, self.accel_noise);
+        let braked_seen = self.braked_seen;
         *self = Self::new(self.settings);
         self.plausibility = plausibility;
         self.brake_was_known = brake_was_known;
+        self.braked_seen = braked_seen;
         // What was learnt is kept; the samples before are not differenced with those after
         // (the clock starts again from 0).
         self.wheel_noise = wheel_noise;
@@ -664,21 +670,28 @@ impl SpeedFusion {
             // and a slip fitted on them may outlive the silence (0.54 m/s off while valid on a
             // lossy log). Not to be trusted until `inconsistency_hold_s` after it is known again.
             // A free wheel back from a gap waits for its brake to be heard again: that its brake
-            // is not known yet is expected there, and it is not trusted meanwhile. A wheel
-            // braked (or settling) before the gap keeps the rule: a slip fitted after the gap
-            // on a short span made v̂ look certain 0.9 m/s off on a Monte Carlo ABS stop with
-            // logger gaps (mc-1-0149 of `--realism`).
+            // is not known yet is expected there, and it is not trusted meanwhile. So does one
+            // unbraked past its spin-up whose trend had not yet formed (the first second of a
+            // drive: each gap there cost 0.5 s of validity on the RAV4 drive with a lossy
+            // logger), or one never braked since the start. A wheel braked (or spinning up)
+            // before the gap keeps the rule: a slip fitted after the gap on a short span made
+            // v̂ look certain 0.9 m/s off on a Monte Carlo ABS stop with logger gaps (mc-1-0149
+            // of `--realism`).
             Brake::Unknown
                 if self.brake_was_known
-                    && !self
-                        .wheels
-                        .get(index)
-                        .is_some_and(WheelReader::is_resuming_free) =>
+                    && !self.wheels.get(index).is_some_and(|w| {
+                        w.is_resuming_released(!self.braked_seen.get(index).is_some_and(|b| *b))
+                    }) =>
             {
                 self.last_inconsistent_s = Some(self.time_s);
             }
             Brake::Unknown => {}
             Brake::Applied | Brake::Released => self.brake_was_known = true,
+        }
+        if brake == Brake::Applied {
+            if let Some(seen) = self.braked_seen.get_mut(index) {
+                *seen = true;
+            }
         }
 
         // No copy of the settings here: this runs four times a cycle.

@@ -66,6 +66,10 @@ pub(super) struct Context {
 pub(super) struct Resume {
     /// It was trusted (unbraked and settled) when the gap began.
     free_before: bool,
+    /// It was neither drifting from v̂ nor rejected when the gap began.
+    calm_before: bool,
+    /// ... and unbraked past a spin-up: free, or not yet seen to be (its trend still forming).
+    released_before: bool,
     /// How long it had been unbraked when the gap began, s.
     unbraked_for_s: f64,
     /// Its brake is known from a pedal switch alone, which an ABS does not modulate.
@@ -130,13 +134,14 @@ impl WheelReader {
         }
         // Trusted, and neither drifting from v̂ nor being rejected by the gate: a wheel the
         // gate was rejecting is not to be snapped in against the gap's wide prior.
-        let free_before = self.last_trusted
-            && !self.unsettled
-            && self.rejected_since_s.is_none()
-            && self.unbraked_for_s >= s.release_settle_s;
+        let calm_before = !self.unsettled && self.rejected_since_s.is_none();
+        let released_before = calm_before && self.unbraked_for_s >= s.release_settle_s;
+        let free_before = self.last_trusted && released_before;
         *self = Self {
             resume: Some(Resume {
                 free_before,
+                calm_before,
+                released_before,
                 unbraked_for_s: self.unbraked_for_s,
                 pedal_switch,
                 last_time_s: self.last_time_s,
@@ -160,6 +165,14 @@ impl WheelReader {
     /// again.
     pub fn is_resuming_free(&self) -> bool {
         self.resume.is_some_and(|r| r.free_before)
+    }
+
+    /// Whether it is back from a gap, its brake not yet known again, and before the gap it
+    /// was unbraked past a spin-up (trusted or not yet), or `never_braked` and neither
+    /// drifting nor rejected.
+    pub fn is_resuming_released(&self, never_braked: bool) -> bool {
+        self.resume
+            .is_some_and(|r| r.released_before || (never_braked && r.calm_before))
     }
 
     /// Reads `speed_mps` (R·ω) with what is known of the brake.
