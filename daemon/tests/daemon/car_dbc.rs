@@ -487,6 +487,14 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
             }
         }
     }
+    // Decelerating: the reference falls faster than 0.5 m/s² over ±0.25 s around the frame.
+    let decelerating: Vec<bool> = (0..reference.len())
+        .map(|k| {
+            let (lo, hi) = (k.saturating_sub(20), (k + 20).min(reference.len() - 1));
+            let dt_s = (reference[hi].0 - reference[lo].0) as f64 * 1e-6;
+            dt_s > 0.3 && (reference[hi].1 - reference[lo].1) / dt_s < -0.5
+        })
+        .collect();
     for seed in [1u64, 2, 3] {
         // xorshift: deterministic gaps without a dependency.
         let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
@@ -509,6 +517,7 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         let mut p = setup.pipeline();
         let (mut valid, mut scored, mut worst, mut kept) = (0u32, 0u32, 0.0f64, 0usize);
         let mut squares = 0.0f64;
+        let (mut decel_squares, mut decel_scored) = (0.0f64, 0u32);
         let mut g = 0;
         // Wheel frames after a gap before the first brake frame after it: the estimator cannot
         // know then whether a brake came on inside the gap (an information limit).
@@ -538,6 +547,10 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
             before_brake += u32::from(!brake_heard);
             let error = v.speed_mps - reference[k].1;
             squares += error * error;
+            if decelerating[k] {
+                decel_squares += error * error;
+                decel_scored += 1;
+            }
             if v.valid {
                 valid += 1;
                 worst = worst.max(error.abs());
@@ -545,10 +558,12 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         }
         let share = f64::from(valid) / f64::from(scored);
         let rmse = (squares / f64::from(scored)).sqrt();
+        let decel_rmse = (decel_squares / f64::from(decel_scored.max(1))).sqrt();
         let limit = 1.0 - f64::from(before_brake) / f64::from(scored);
         println!(
-            "seed {seed}: {kept} of {} frames kept, valid {:.1} %, RMSE {rmse:.3} m/s, max |error| \
-             while valid {worst:.3} m/s (against the wheels' median of the full log); {:.1} % of \
+            "seed {seed}: {kept} of {} frames kept, valid {:.1} %, RMSE {rmse:.3} m/s ({decel_rmse:.3} \
+             over the {decel_scored} frames decelerating), max |error| while valid {worst:.3} m/s \
+             (against the wheels' median of the full log); {:.1} % of \
              the wheel frames come after a gap before its first brake frame, so at most {:.1} % \
              can be valid without believing a brake state held over a gap",
             frames.len(),
@@ -558,6 +573,14 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         );
         assert!(kept < frames.len() * 6 / 10, "half the frames are lost");
         assert!(worst <= 0.25, "seed {seed}: {worst:.3} m/s off while valid");
+        assert!(
+            decel_scored > 100,
+            "the drive decelerates: {decel_scored} frames"
+        );
+        assert!(
+            rmse <= 0.05 && decel_rmse <= 0.10,
+            "seed {seed}: RMSE {rmse}, {decel_rmse}"
+        );
         assert!(
             share >= 0.94,
             "seed {seed}: valid only {:.1} %",
