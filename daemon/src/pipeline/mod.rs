@@ -415,10 +415,10 @@ impl Pipeline {
                 // high under hard braking), and its σ with it. Without moving it: the filter
                 // moves only with the acceleration samples. However far behind the filter
                 // stands: the extrapolation widens σ for every missed sample, and past the
-                // accelerometer's hold says it does not know. (Held to 0.1 s, and with the
-                // clock moved only by accepted frames, a wheel frame rejected after a 50 ms
-                // logger gap sent the speed from before the gap, 0.52 m/s off under hard
-                // braking and flagged valid: mc-5-0102 of `report montecarlo --realism`.)
+                // accelerometer's hold says it does not know, so it needs no cut of its own.
+                // (With the clock moved only by accepted frames, a wheel frame rejected after
+                // a 50 ms logger gap sent the speed from before the gap, 0.52 m/s off under
+                // hard braking and flagged valid: mc-5-0102 of `report montecarlo --realism`.)
                 let ahead_s = self
                     .fusion_us
                     .map_or(0.0, |t| self.clock_us.saturating_sub(t) as f64 * 1e-6);

@@ -671,12 +671,11 @@ impl SpeedFusion {
             // lossy log). Not to be trusted until `inconsistency_hold_s` after it is known again.
             // A free wheel back from a gap waits for its brake to be heard again: that its brake
             // is not known yet is expected there, and it is not trusted meanwhile. So does one
-            // unbraked past its spin-up whose trend had not yet formed (the first second of a
-            // drive: each gap there cost 0.5 s of validity on the RAV4 drive with a lossy
-            // logger), or one never braked since the start. A wheel braked (or spinning up)
-            // before the gap keeps the rule: a slip fitted after the gap on a short span made
-            // v̂ look certain 0.9 m/s off on a Monte Carlo ABS stop with logger gaps (mc-1-0149
-            // of `--realism`).
+            // never braked since the start, whose trend had not yet formed (the first second
+            // of a drive: each gap there cost 0.5 s of validity on the RAV4 drive with a lossy
+            // logger). A wheel braked (or spinning up) before the gap keeps the rule: a slip
+            // fitted after the gap on a short span made v̂ look certain 0.9 m/s off on a Monte
+            // Carlo ABS stop with logger gaps (mc-1-0149 of `--realism`).
             Brake::Unknown
                 if self.brake_was_known
                     && !self.wheels.get(index).is_some_and(|w| {
@@ -784,14 +783,7 @@ impl SpeedFusion {
             self.last_inconsistent_s = Some(self.time_s);
         }
         let reading = wheel.read(&self.settings, &ctx, speed_mps, brake, bias_var);
-        // A wheel whose gap to v̂ moves says v̂ may drift, unless the gate has been taking its
-        // measurements all along (v̂ is anchored on it, and the gap moves by noise: across a
-        // short logger gap four free wheels' trends read "moving" while v̂ was 0.03 m/s off,
-        // and the RAV4 drive went invalid 0.5 s each time), or the other wheels outvote it.
-        let drifting = self.wheels.get(index).is_some_and(|w| {
-            w.unsettled && !w.applied_s.is_some_and(|t| self.time_s - t <= FRESH_S)
-        });
-        if drifting && !self.outvoted(index) {
+        if self.drifting(index) && !self.outvoted(index) {
             self.last_inconsistent_s = Some(self.time_s);
         }
         // Once per time step: the fastest current wheel feeds the trend and the standstill.
@@ -986,7 +978,7 @@ impl SpeedFusion {
         ) {
             Gate::Applied => {
                 if let Some(w) = self.wheels.get_mut(index) {
-                    w.applied_s = Some(self.time_s);
+                    w.applied_s = Some(m.time_s);
                 }
                 self.anchored(m.speed_mps);
             }
@@ -1001,9 +993,34 @@ impl SpeedFusion {
         }
     }
 
-    /// Whether wheel `index`'s disagreement with v̂ is its own: at least two other wheels had
-    /// a trusted measurement fused within `FRESH_S` and are neither rejected nor drifting,
-    /// and they outnumber the wheels that disagree (this one included). Two against two
+    /// Whether wheel `index` agrees with v̂: the gate took one of its measurements within
+    /// `FRESH_S`, and its latest reading is within `BOUND_SIGMAS` of v̂ (v̂'s σ, the wheel's
+    /// noise and the free wheels' spread).
+    fn agrees(&self, index: usize) -> bool {
+        let Some(w) = self.wheels.get(index) else {
+            return false;
+        };
+        let s = &self.settings;
+        let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        let bound = BOUND_SIGMAS * (self.filter.speed_var() + noise_var + self.spread_var).sqrt();
+        w.applied_s.is_some_and(|t| self.time_s - t <= FRESH_S)
+            && w.last_speed_mps
+                .is_some_and(|reading| (reading - self.filter.speed()).abs() <= bound)
+    }
+
+    /// Whether wheel `index`'s gap to v̂ moves (its trend) in a way that says v̂ may drift:
+    /// unless the wheel agrees with v̂ (see [`Self::agrees`]), in which case the gap moves by
+    /// noise. (Across a short logger gap four free wheels' trends read "moving" while v̂ was
+    /// 0.03 m/s off, and the RAV4 drive went invalid 0.5 s each time. Without the bound on the
+    /// reading, an accelerometer whose offset stepped by 1 m/s² carried v̂ 0.54 m/s off from
+    /// four agreeing wheels, valid.)
+    fn drifting(&self, index: usize) -> bool {
+        self.wheels.get(index).is_some_and(|w| w.unsettled) && !self.agrees(index)
+    }
+
+    /// Whether wheel `index`'s disagreement with v̂ is its own: at least two other wheels agree
+    /// with v̂ (see [`Self::agrees`]) and are neither rejected nor drifting, and they outnumber
+    /// the wheels that disagree (this one included). Two against two
     /// cannot say which pair is off, so that stays v̂'s inconsistency.
     fn outvoted(&self, index: usize) -> bool {
         let (mut agreeing, mut disagreeing) = (0u8, 1u8);
@@ -1011,9 +1028,9 @@ impl SpeedFusion {
             if i == index {
                 continue;
             }
-            if w.rejected_since_s.is_some() || w.unsettled {
+            if w.rejected_since_s.is_some() || self.drifting(i) {
                 disagreeing += 1;
-            } else if w.applied_s.is_some_and(|t| self.time_s - t <= FRESH_S) {
+            } else if self.agrees(i) {
                 agreeing += 1;
             }
         }
@@ -1046,16 +1063,23 @@ impl SpeedFusion {
             match gate {
                 Gate::Applied => {
                     wheel.rejected_since_s = None;
-                    wheel.applied_s = Some(self.time_s);
+                    // Evidence of agreement for the outvoting, as of when it was measured; one
+                    // carried over a gap is not.
+                    if stale_s <= 0.0 {
+                        wheel.applied_s = Some(m.time_s);
+                    }
                     self.anchored(z);
                 }
                 Gate::Rejected => {
                     let since = *wheel.rejected_since_s.get_or_insert(m.time_s);
                     if outvoted {
                         // The other wheels agree with v̂: this one is off (a bump, a turn, its
-                        // own radius), not v̂. Left out while it disagrees; v̂ stays
-                        // anchored on the others. (Counted as v̂'s inconsistency, one wheel
-                        // 0.7 m/s off in a turn left the RAV4 drive invalid 1.2 s.)
+                        // own radius), not v̂. Its measurement is not fused, and it does not
+                        // make the speed invalid. (Counted as v̂'s inconsistency, one wheel
+                        // 0.7 m/s off over a bump left the RAV4 drive invalid 1.2 s.) Its
+                        // rejection streak starts over, so that it does not re-anchor v̂ on
+                        // itself the moment the others stop outvoting it.
+                        wheel.rejected_since_s = Some(m.time_s);
                         continue;
                     }
                     self.last_inconsistent_s = Some(self.time_s);
@@ -1170,10 +1194,12 @@ mod tests {
         (f.estimate(), always_valid)
     }
 
-    /// One wheel off while three agree with v̂ is that wheel's fault: it is left out, and v̂
-    /// stays valid on the others (the RAV4 drive: a rear wheel 0.7 m/s low over a bump left
-    /// the speed invalid 1.2 s). Two against two cannot say which pair is right: their
-    /// spread is in σ, and the speed is not valid.
+    /// One wheel 0.4 m/s off while three agree with v̂ is that wheel's fault: the gate's
+    /// rejection of its first jumped reading does not make the speed invalid (the RAV4 drive:
+    /// a rear wheel 0.7 m/s low over a bump left the speed invalid 1.2 s), and v̂ stays within
+    /// 0.1 m/s. (Checked to fail without the outvoting.) Two of four 1 m/s off: their spread
+    /// is in σ, and the speed is not valid. Two of four only 0.4 m/s off stay valid, their
+    /// spread (0.2 m/s) in σ; the two-against-two rule itself only acts on a rejection.
     #[test]
     fn one_wheel_off_is_outvoted_two_are_not() {
         let (e, valid) = wheels_jump(1, 0.4);
@@ -1183,6 +1209,48 @@ mod tests {
         assert!(!valid, "two of four off, still valid: {e:?}");
         // Without the jump nothing changes: the test can tell.
         assert!(wheels_jump(2, 0.0).1);
+    }
+
+    /// Four free wheels steady at 20 m/s, then the accelerometer's offset steps by `step`
+    /// m/s² (a mounting that shifted, a grade the bias has not learnt): the largest error
+    /// while valid over the next 3 s.
+    fn worst_valid_after_offset_step(wheels: usize, step: f64) -> f64 {
+        let r = 0.3;
+        let mut f = SpeedFusion::new(FusionSettings {
+            wheel_radius_m: r,
+            ..FusionSettings::default()
+        });
+        let mut worst = 0.0f64;
+        for k in 0..600 {
+            let offset = if k < 300 { 0.0 } else { step };
+            f.predict(0.01, Some(live(offset, k)));
+            for i in 0..wheels {
+                let noise = if (k + i) % 2 == 0 { 0.01 } else { -0.01 };
+                f.update_wheel(i, (20.0 + noise) / r, Brake::Released);
+            }
+            let e = f.estimate();
+            if e.valid {
+                worst = worst.max((e.speed_mps - 20.0).abs());
+            }
+        }
+        worst
+    }
+
+    /// A free wheel whose gap to v̂ keeps moving says v̂ drifts, even while the gate takes its
+    /// readings: only a reading that also stays close to v̂ moves by noise. (Exempting every
+    /// wheel the gate took, v̂ ran 0.54 m/s off four agreeing wheels, valid.)
+    #[test]
+    fn an_accelerometer_offset_step_is_not_followed_while_valid() {
+        // Measured: 0.37, 0.37, 0.44, 0.42, 0.46 m/s, as before the exemption. A step of
+        // 1.5 m/s² is still followed 0.66 m/s off while valid (left open: the free wheels'
+        // traction-slip allowance grows with the acceleration the offset fakes).
+        for (wheels, step) in [(4, 1.0), (4, -1.0), (4, 1.2), (3, 1.0), (2, 1.0)] {
+            let worst = worst_valid_after_offset_step(wheels, step);
+            assert!(
+                worst < 0.5,
+                "{wheels} wheels, step {step}: {worst:.3} m/s off while valid"
+            );
+        }
     }
 
     /// The brake state a torque stands for, at a 30 N·m threshold.

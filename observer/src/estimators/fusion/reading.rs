@@ -68,8 +68,6 @@ pub(super) struct Resume {
     free_before: bool,
     /// It was neither drifting from v̂ nor rejected when the gap began.
     calm_before: bool,
-    /// ... and unbraked past a spin-up: free, or not yet seen to be (its trend still forming).
-    released_before: bool,
     /// How long it had been unbraked when the gap began, s.
     unbraked_for_s: f64,
     /// Its brake is known from a pedal switch alone, which an ABS does not modulate.
@@ -135,13 +133,12 @@ impl WheelReader {
         // Trusted, and neither drifting from v̂ nor being rejected by the gate: a wheel the
         // gate was rejecting is not to be snapped in against the gap's wide prior.
         let calm_before = !self.unsettled && self.rejected_since_s.is_none();
-        let released_before = calm_before && self.unbraked_for_s >= s.release_settle_s;
-        let free_before = self.last_trusted && released_before;
+        let free_before =
+            self.last_trusted && calm_before && self.unbraked_for_s >= s.release_settle_s;
         *self = Self {
             resume: Some(Resume {
                 free_before,
                 calm_before,
-                released_before,
                 unbraked_for_s: self.unbraked_for_s,
                 pedal_switch,
                 last_time_s: self.last_time_s,
@@ -168,11 +165,11 @@ impl WheelReader {
     }
 
     /// Whether it is back from a gap, its brake not yet known again, and before the gap it
-    /// was unbraked past a spin-up (trusted or not yet), or `never_braked` and neither
+    /// rolled free, or it was `never_braked` (so not spinning up from a brake) and neither
     /// drifting nor rejected.
     pub fn is_resuming_released(&self, never_braked: bool) -> bool {
         self.resume
-            .is_some_and(|r| r.released_before || (never_braked && r.calm_before))
+            .is_some_and(|r| r.free_before || (never_braked && r.calm_before))
     }
 
     /// Reads `speed_mps` (R·ω) with what is known of the brake.
@@ -243,6 +240,7 @@ impl WheelReader {
             // The brake came on: what this wheel measured just before was already slipping.
             self.len = 0;
             self.rejected_since_s = None;
+            self.applied_s = None;
         } else {
             self.unbraked_for_s += dt;
             if self.unbraked_for_s >= s.release_settle_s {
@@ -330,6 +328,7 @@ impl WheelReader {
         } else {
             // Not trusted now: a rejection streak, if any, has ended.
             self.rejected_since_s = None;
+            self.applied_s = None;
             self.last_trusted = false;
             Reading::LowerBound(measured)
         }
