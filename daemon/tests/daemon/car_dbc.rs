@@ -386,7 +386,14 @@ fn timeout_and_resume_lines_are_rate_limited() {
     let mut ecu = Ecu::new();
     let mut t = 0u64;
     let subscriber = tracing_subscriber_capture();
+    // tracing caches each callsite's interest process-wide, computed by the thread that
+    // registers it first; while one dispatcher is alive that thread asks only its own
+    // default, so a sibling test with none could cache "never" and this test saw no line at
+    // all (0 lines for 264 timeouts, once, in CI). A second, always-interested dispatcher
+    // makes every rebuild ask all of them.
+    let _anchor = tracing::Dispatch::new(tracing_subscriber::registry());
     let _guard = tracing::subscriber::set_default(subscriber.0);
+    tracing::callsite::rebuild_interest_cache();
     // 20 s: 200 ms of frames, 100 ms of silence, over and over.
     for k in 0..2000u64 {
         t += 10_000;
