@@ -403,7 +403,7 @@ impl SpeedFusion {
             return None;
         }
         let s = &self.settings;
-        let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        let noise_var = s.wheel_noise_var_mps2();
         self.wheels
             .iter()
             .filter_map(|w| {
@@ -679,17 +679,18 @@ impl SpeedFusion {
             Brake::Unknown
                 if self.brake_was_known
                     && !self.wheels.get(index).is_some_and(|w| {
-                        w.is_resuming_released(!self.braked_seen.get(index).is_some_and(|b| *b))
+                        w.is_resuming_released(self.braked_seen.get(index) != Some(&true))
                     }) =>
             {
                 self.last_inconsistent_s = Some(self.time_s);
             }
             Brake::Unknown => {}
-            Brake::Applied | Brake::Released => self.brake_was_known = true,
-        }
-        if brake == Brake::Applied {
-            if let Some(seen) = self.braked_seen.get_mut(index) {
-                *seen = true;
+            Brake::Released => self.brake_was_known = true,
+            Brake::Applied => {
+                self.brake_was_known = true;
+                if let Some(seen) = self.braked_seen.get_mut(index) {
+                    *seen = true;
+                }
             }
         }
 
@@ -865,7 +866,7 @@ impl SpeedFusion {
     /// The filter's start on its first reading.
     fn start(&mut self, speed_mps: f64, brake: Brake) {
         let s = &self.settings;
-        let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        let noise_var = s.wheel_noise_var_mps2();
         let speed_var = if brake == Brake::Released {
             // An unbraked wheel rolls nearly free even before it has been seen to settle.
             noise_var + (s.free_rolling_slip_std * speed_mps).powi(2)
@@ -1000,8 +1001,7 @@ impl SpeedFusion {
         let Some(w) = self.wheels.get(index) else {
             return false;
         };
-        let s = &self.settings;
-        let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        let noise_var = self.settings.wheel_noise_var_mps2();
         let bound = BOUND_SIGMAS * (self.filter.speed_var() + noise_var + self.spread_var).sqrt();
         w.applied_s.is_some_and(|t| self.time_s - t <= FRESH_S)
             && w.last_speed_mps

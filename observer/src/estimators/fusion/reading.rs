@@ -182,7 +182,7 @@ impl WheelReader {
         bias_var: f64,
     ) -> Reading {
         let braked = brake != Brake::Released;
-        let noise_var = (s.wheel_speed_std_radps * s.wheel_radius_m).powi(2);
+        let noise_var = s.wheel_noise_var_mps2();
         let mut resumed_free = None;
         let mut carry_hold_var = 0.0;
         let mut traction_accel_mps2 = ctx.accel_abs_mps2;

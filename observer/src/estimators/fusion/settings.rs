@@ -173,6 +173,11 @@ pub struct FusionSettingsError {
 }
 
 impl FusionSettings {
+    /// Variance of one wheel-speed reading as a speed, m²/s².
+    pub fn wheel_noise_var_mps2(&self) -> f64 {
+        (self.wheel_speed_std_radps * self.wheel_radius_m).powi(2)
+    }
+
     /// Checks every setting's range.
     pub fn validate(&self) -> Result<(), FusionSettingsError> {
         let positive = [
