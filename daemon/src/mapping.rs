@@ -801,24 +801,13 @@ fn e2e_of(config: &Config, message: &Message) -> Result<Option<E2e>, MappingErro
                 };
             }
             // opendbc's names when none are given; the counter only if the message has one.
-            let checksum = p.checksum.as_deref().unwrap_or(DEFAULT_CHECKSUM_SIGNAL);
-            let counter = p.counter.as_deref().or_else(|| {
-                message
-                    .signal(DEFAULT_COUNTER_SIGNAL)
-                    .map(|_| DEFAULT_COUNTER_SIGNAL)
-            });
             message
-                .e2e_profile(profile, counter, checksum)
+                .e2e_profile_named(profile, p.counter.as_deref(), p.checksum.as_deref())
                 .map(Some)
                 .map_err(e2e_err)
         }
     }
 }
-
-/// Checksum signal of a `[e2e.NAME]` profile that names none (opendbc's name).
-pub const DEFAULT_CHECKSUM_SIGNAL: &str = "CHECKSUM";
-/// Counter signal of a `[e2e.NAME]` profile that names none, used when the message has it.
-pub const DEFAULT_COUNTER_SIGNAL: &str = "COUNTER";
 
 impl fmt::Display for InputRole {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {

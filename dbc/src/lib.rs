@@ -24,7 +24,9 @@
 //!   range of the field ([`Signal::range_derived`] says so).
 //! - **E2E**: found per message from a `<PFX>_AliveCounter` / `<PFX>_Checksum` pair, or set
 //!   from explicit names with [`Message::e2e_with`] (today's scheme) or
-//!   [`Message::e2e_profile`] (any [`Profile`]). The convention's checksum is
+//!   [`Message::e2e_profile`] (any [`Profile`]), or from a config's names or opendbc's
+//!   defaults with [`Message::e2e_profile_named`], where a checksum or counter may be split
+//!   over two signals ([`Field`]). The convention's checksum is
 //!   CRC-8/SAE-J1850 over the id's low and high byte and every data byte but the checksum's
 //!   own ([`Profile::Crc8J1850`]). The alive counter
 //!   is checked against a maximum delta ([`CounterTracker::with_max_delta`], AUTOSAR's
@@ -60,11 +62,14 @@ use can_dbc::{
 };
 
 pub use crate::e2e::{
-    CounterStatus, CounterTracker, E2e, MissingParameter, P1DataIdMode, Profile, ProfileKind,
-    ProfileParams, UnknownName, vw_mqb_data_ids,
+    CounterStatus, CounterTracker, E2e, Field, FieldSignals, MissingParameter, P1DataIdMode,
+    Profile, ProfileKind, ProfileParams, UnknownName, vw_mqb_data_ids,
 };
 pub use crate::error::{DbcError, DecodeError, DlcError, E2eConfigError, E2eError, EncodeError};
-pub use crate::message::{ALIVE_COUNTER_SUFFIX, CHECKSUM_SUFFIX, Message};
+pub use crate::message::{
+    ALIVE_COUNTER_SUFFIX, CHECKSUM_SUFFIX, DEFAULT_CHECKSUM_SIGNAL, DEFAULT_COUNTER_SIGNAL,
+    Message, SPLIT_HIGH_SUFFIX, SPLIT_LOW_SUFFIX,
+};
 pub use crate::signal::{BitLayout, ByteOrder, LayoutError, Multiplex, Signal, ValueKind};
 
 /// The project's database text (`dbc/vehicle.dbc`), compiled in.

@@ -1,12 +1,21 @@
 //! One CAN message: its signals, DLC, cycle time and E2E protection.
 
-use crate::e2e::{E2e, Profile};
+use crate::e2e::{E2e, FieldSignals, Profile};
 use crate::error::{DecodeError, DlcError, E2eConfigError, E2eError};
 use crate::signal::{Multiplex, Signal};
 
 /// Suffixes of the naming convention `<PFX>_AliveCounter` / `<PFX>_Checksum`.
 pub const ALIVE_COUNTER_SUFFIX: &str = "_AliveCounter";
 pub const CHECKSUM_SUFFIX: &str = "_Checksum";
+
+/// The checksum signal of a profile that names none (opendbc's name).
+pub const DEFAULT_CHECKSUM_SIGNAL: &str = "CHECKSUM";
+/// The counter signal of a profile that names none, used when the message has it.
+pub const DEFAULT_COUNTER_SIGNAL: &str = "COUNTER";
+/// Suffixes of a value split over two signals, low bits first (opendbc's Hyundai
+/// `WHL_SPD_Checksum_LSB` / `_MSB`).
+pub const SPLIT_LOW_SUFFIX: &str = "_LSB";
+pub const SPLIT_HIGH_SUFFIX: &str = "_MSB";
 
 /// A message of the database with its signal decoders.
 #[derive(Clone, Debug, PartialEq)]
@@ -130,6 +139,63 @@ impl Message {
         };
         let counter = counter_name.map(find).transpose()?;
         E2e::with_profile(profile, counter, find(checksum_name)?)
+    }
+
+    /// E2E protection by `profile` from names as a config gives them, or opendbc's when
+    /// none are given. A name `N` is the signal `N`, or the pair `N_LSB` / `N_MSB` (a value
+    /// split in two, low bits first) where there is no signal `N`. Without a name the
+    /// checksum is [`DEFAULT_CHECKSUM_SIGNAL`], else the message's one `*Checksum_LSB` /
+    /// `*Checksum_MSB` pair; the counter is [`DEFAULT_COUNTER_SIGNAL`] or the one
+    /// `*Counter_LSB` / `*Counter_MSB` pair, and none if the message has neither.
+    pub fn e2e_profile_named(
+        &self,
+        profile: Profile,
+        counter_name: Option<&str>,
+        checksum_name: Option<&str>,
+    ) -> Result<E2e, E2eConfigError> {
+        let missing = |name: &str| E2eConfigError::NoSuchSignal {
+            message: self.name.clone(),
+            signal: name.to_owned(),
+        };
+        let checksum = match checksum_name {
+            Some(n) => self.field_signals(n).ok_or_else(|| missing(n))?,
+            None => self
+                .field_signals(DEFAULT_CHECKSUM_SIGNAL)
+                .or_else(|| self.split_pair_ending("checksum"))
+                .ok_or_else(|| missing(DEFAULT_CHECKSUM_SIGNAL))?,
+        };
+        let counter = match counter_name {
+            Some(n) => Some(self.field_signals(n).ok_or_else(|| missing(n))?),
+            None => self
+                .field_signals(DEFAULT_COUNTER_SIGNAL)
+                .or_else(|| self.split_pair_ending("counter")),
+        };
+        E2e::with_fields(profile, counter, checksum)
+    }
+
+    /// The signal `name`, or the split pair `name_LSB` / `name_MSB`.
+    fn field_signals(&self, name: &str) -> Option<FieldSignals<'_>> {
+        if let Some(s) = self.signal(name) {
+            return Some(FieldSignals::One(s));
+        }
+        let low = self.signal(&format!("{name}{SPLIT_LOW_SUFFIX}"))?;
+        let high = self.signal(&format!("{name}{SPLIT_HIGH_SUFFIX}"))?;
+        Some(FieldSignals::Split { low, high })
+    }
+
+    /// The one `<N>_LSB` / `<N>_MSB` pair whose `<N>` ends in `ending` (any case); `None`
+    /// if there is none or more than one.
+    fn split_pair_ending(&self, ending: &str) -> Option<FieldSignals<'_>> {
+        let mut pairs = self.signals.iter().filter_map(|s| {
+            let stem = s.name().strip_suffix(SPLIT_LOW_SUFFIX)?;
+            if !stem.to_ascii_lowercase().ends_with(ending) {
+                return None;
+            }
+            let high = self.signal(&format!("{stem}{SPLIT_HIGH_SUFFIX}"))?;
+            Some(FieldSignals::Split { low: s, high })
+        });
+        let first = pairs.next()?;
+        pairs.next().is_none().then_some(first)
     }
 
     /// E2E protection by the naming convention: exactly one `<PFX>_AliveCounter` with a

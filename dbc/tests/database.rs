@@ -66,10 +66,10 @@ fn vehicle_dbc_follows_the_agreed_layout() {
         let e2e = msg
             .e2e()
             .unwrap_or_else(|| panic!("{} has no E2E", msg.name()));
-        assert_eq!(e2e.counter_layout().unwrap().start_bit(), 52);
-        assert_eq!(e2e.counter_layout().unwrap().len(), 4);
-        assert_eq!(e2e.checksum_layout().start_bit(), 56);
-        assert_eq!(e2e.checksum_layout().len(), 8);
+        assert_eq!(e2e.counter_field().unwrap().low().start_bit(), 52);
+        assert_eq!(e2e.counter_field().unwrap().len(), 4);
+        assert_eq!(e2e.checksum_field().low().start_bit(), 56);
+        assert_eq!(e2e.checksum_field().len(), 8);
         for s in msg.signals() {
             assert_eq!(s.byte_order(), ByteOrder::Intel, "{}", s.name());
             assert!(s.comment().is_some(), "{} has no CM_", s.name());

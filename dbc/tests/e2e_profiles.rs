@@ -43,10 +43,16 @@
 //!   (`genesis/sedan/brakeAndPRND.log`, 1793 of 1793), commit
 //!   d09aa4d0ff39c1f3028dc36b6439ff8a4d1d0a76, layout from opendbc
 //!   `opendbc/dbc/generator/hyundai/hyundai_can.dbc` (Checksum 56|4@1+, AliveCounter
-//!   60|2@1+). TCS13's variant (last byte left out) is checked only against opendbc's
-//!   reference code (`opendbc/safety/tests/test_hyundai.py` `checksum`,
+//!   60|2@1+). TCS13's variant (last byte left out) and WHL_SPD11's bit count (checksum and
+//!   counter each split over two 2-bit signals): every `TCS13` (0x394, 678) and `WHL_SPD11`
+//!   (0x386, 1,084) frame of a parked 2019 Hyundai Kona EV, `tests/data/kona-ev-2019/`
+//!   (projectgus/hyundai-kona-ev-can-logs, commit 83a5cac813debf5e5e97a188e2b8e9c082ee307f,
+//!   CC0), and WHL_SPD11 frames of the 2018 Kona above (`kona/turnonlog.log`, 457 of 457
+//!   pass). Their wheel speeds are all zero, so they test the split fields and the constant,
+//!   not the bit count; that, and TCS13, are also checked against opendbc's reference code
+//!   (`opendbc/safety/tests/test_hyundai.py` `checksum`, both branches, and
 //!   `opendbc/safety/modes/hyundai.h` `hyundai_compute_checksum`, commit
-//!   7343a66d46213d5f73528afc6c6db713ebd88a9d): no real TCS13 frames were found.
+//!   7343a66d46213d5f73528afc6c6db713ebd88a9d) on random payloads.
 //! - **subaru** (global platform): no real frames were found (the Subaru logs at hand are
 //!   older platforms with other checksums). Checked against a transcription of opendbc's
 //!   `opendbc/car/subaru/subarucan.py` `subaru_checksum` (commit
@@ -96,7 +102,7 @@ fn verify(e: &E2e, id: u32, frames: &[(Vec<u8>, u8)]) {
     for (data, counter) in frames {
         assert_eq!(e.check(id, data), Ok(*counter), "{id:#x} {data:02X?}");
         let mut rebuilt = data.clone();
-        e.checksum_layout().insert(0, &mut rebuilt).unwrap();
+        e.checksum_field().insert(0, &mut rebuilt).unwrap();
         e.protect(id, &mut rebuilt, *counter).unwrap();
         assert_eq!(&rebuilt, data, "{id:#x}: protect rebuilds the frame");
     }
@@ -528,6 +534,153 @@ fn hyundai_matches_a_real_kona_and_genesis() {
     verify(&e, 0x260, &frames);
 }
 
+/// WHL_SPD11 (0x386) as opendbc's `hyundai_can.dbc` lays it out: four 14-bit wheel speeds
+/// with the counter and the checksum each split over two 2-bit signals.
+fn whl_spd11() -> Message {
+    message(
+        0x386,
+        8,
+        " SG_ WHL_SPD_FL : 0|14@1+ (0.03125,0.0) [0.0|511.96875] \"km/h\" ECU
+ SG_ WHL_SPD_FR : 16|14@1+ (0.03125,0.0) [0.0|511.96875] \"km/h\" ECU
+ SG_ WHL_SPD_RL : 32|14@1+ (0.03125,0.0) [0.0|511.96875] \"km/h\" ECU
+ SG_ WHL_SPD_RR : 48|14@1+ (0.03125,0.0) [0.0|511.96875] \"km/h\" ECU
+ SG_ WHL_SPD_AliveCounter_LSB : 14|2@1+ (1.0,0.0) [0.0|15.0] \"\" ECU
+ SG_ WHL_SPD_AliveCounter_MSB : 30|2@1+ (1.0,0.0) [0.0|15.0] \"\" ECU
+ SG_ WHL_SPD_Checksum_LSB : 46|2@1+ (1.0,0.0) [0.0|15.0] \"\" ECU
+ SG_ WHL_SPD_Checksum_MSB : 62|2@1+ (1.0,0.0) [0.0|15.0] \"\" ECU",
+    )
+}
+
+/// WHL_SPD11's protection as a config without names resolves it: opendbc's split pairs.
+fn whl_spd11_e2e(msg: &Message) -> E2e {
+    msg.e2e_profile_named(hyundai_profile(0x386), None, None)
+        .unwrap()
+}
+
+/// WHL_SPD11's counter: the top two bits of byte 1 (low) and of byte 3 (high).
+fn whl_spd11_counter(d: &[u8]) -> u8 {
+    (d[1] >> 6) | (d[3] >> 6) << 2
+}
+
+/// The Kona EV's frames of one id (`tests/data/kona-ev-2019/`, SavvyCAN CSV).
+fn kona_ev_frames(id: u32) -> Vec<Vec<u8>> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/data/kona-ev-2019/whl-spd11-tcs13.csv");
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.trim_end().split(',').collect::<Vec<_>>())
+        .filter(|f| u32::from_str_radix(f[1], 16).unwrap() == id)
+        .map(|f| {
+            let len: usize = f[4].parse().unwrap();
+            f[5..5 + len]
+                .iter()
+                .map(|b| u8::from_str_radix(b, 16).unwrap())
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn hyundai_matches_every_whl_spd11_and_tcs13_frame_of_a_real_kona_ev() {
+    let wheels = kona_ev_frames(0x386);
+    assert_eq!(wheels.len(), 1084);
+    let msg = whl_spd11();
+    let e = whl_spd11_e2e(&msg);
+    let frames: Vec<_> = wheels
+        .iter()
+        .map(|d| (d.clone(), whl_spd11_counter(d)))
+        .collect();
+    verify(&e, 0x386, &frames);
+    let counters: std::collections::BTreeSet<u8> = frames.iter().map(|f| f.1).collect();
+    assert_eq!(counters.len(), 16, "every counter value is in the log");
+
+    let brakes = kona_ev_frames(0x394);
+    assert_eq!(brakes.len(), 678);
+    let e = e2e(
+        &tcs13(),
+        hyundai_profile(0x394),
+        Some("AliveCounterTCS"),
+        "CheckSum_TCS3",
+    );
+    let frames: Vec<_> = brakes
+        .iter()
+        .map(|d| (d.clone(), (d[1] >> 5) & 0x7))
+        .collect();
+    verify(&e, 0x394, &frames);
+    let payloads: std::collections::BTreeSet<&Vec<u8>> = brakes.iter().collect();
+    assert!(
+        payloads.len() >= 20,
+        "{} distinct TCS13 payloads",
+        payloads.len()
+    );
+}
+
+#[test]
+fn hyundai_whl_spd11_matches_a_real_kona() {
+    let rows = [
+        "0040008000400080", // kona/turnonlog.log line 17: (1733187989.943929) can0 386#0040008000400080
+        "0080008000400080", // line 53
+        "00C0008000400080", // line 89
+        "0000000000400080", // line 7502
+        "0040000000400080", // line 17152
+    ];
+    let msg = whl_spd11();
+    let e = whl_spd11_e2e(&msg);
+    let frames: Vec<_> = rows
+        .iter()
+        .map(|r| {
+            let d = hex(r);
+            let c = whl_spd11_counter(&d);
+            (d, c)
+        })
+        .collect();
+    verify(&e, 0x386, &frames);
+}
+
+/// opendbc's WHL_SPD11 checksum (`test_hyundai.py` `checksum`, the 0x386 branch): the set
+/// bits of the frame but the top two of bytes 1, 3, 5 and 7 (counter and checksum), xor 9.
+fn whl_spd11_reference(dat: &[u8]) -> u8 {
+    let mut s: u32 = 0;
+    for (i, &b) in dat.iter().enumerate() {
+        for j in 0..8 {
+            if !(matches!(i, 1 | 3 | 5 | 7) && j >= 6) {
+                s += u32::from((b >> j) & 1);
+            }
+        }
+    }
+    ((s ^ 9) & 0xF) as u8
+}
+
+#[test]
+fn a_split_field_is_named_by_its_stem_or_found_by_opendbcs_suffixes() {
+    let msg = whl_spd11();
+    let by_stem = msg
+        .e2e_profile_named(
+            hyundai_profile(0x386),
+            Some("WHL_SPD_AliveCounter"),
+            Some("WHL_SPD_Checksum"),
+        )
+        .unwrap();
+    assert_eq!(by_stem, whl_spd11_e2e(&msg));
+    let e = whl_spd11_e2e(&msg);
+    assert!(e.checksum_field().is_split() && e.counter_field().unwrap().is_split());
+    assert_eq!(e.counter_modulus(), 16);
+    // A split checksum needs a 4-bit profile; the byte-wise ones leave whole bytes out.
+    let err = msg
+        .e2e_profile_named(Profile::Toyota, None, Some("WHL_SPD_Checksum"))
+        .unwrap_err();
+    assert!(
+        matches!(err, E2eConfigError::ChecksumPlacement { .. }),
+        "{err}"
+    );
+    // A name that is neither a signal nor a split pair says which.
+    let err = msg
+        .e2e_profile_named(hyundai_profile(0x386), None, Some("WHL_SPD_Crc"))
+        .unwrap_err();
+    assert!(err.to_string().contains("WHL_SPD_Crc"), "{err}");
+}
+
 /// opendbc's classic Hyundai nibble checksum (`test_hyundai.py` `checksum`, non-0x386 branch).
 fn hyundai_reference(addr: u32, dat: &[u8]) -> u8 {
     let mut s: u32 = 0;
@@ -572,6 +725,18 @@ proptest! {
         e.protect(0x394, &mut d, counter).unwrap();
         prop_assert_eq!(d[6] & 0x0F, hyundai_reference(0x394, &d));
         prop_assert_eq!(e.check(0x394, &d), Ok(counter));
+    }
+
+    #[test]
+    fn hyundai_whl_spd11_matches_opendbcs_reference(payload in any::<[u8; 8]>(), counter in 0u8..16) {
+        let msg = whl_spd11();
+        let e = whl_spd11_e2e(&msg);
+        let mut d = payload;
+        e.protect(0x386, &mut d, counter).unwrap();
+        let sum = (d[5] >> 6) | (d[7] >> 6) << 2;
+        prop_assert_eq!(sum, whl_spd11_reference(&d));
+        prop_assert_eq!(whl_spd11_counter(&d), counter);
+        prop_assert_eq!(e.check(0x386, &d), Ok(counter));
     }
 
     #[test]
@@ -712,6 +877,7 @@ fn protected_cases() -> Vec<(&'static str, Message, E2e, usize)> {
     let subaru = subaru_message();
     let tcs = tcs13();
     let hyundai_all = ems16();
+    let wheel_speeds = whl_spd11();
     let mut ramp = [0u8; 16];
     for (i, b) in ramp.iter_mut().enumerate() {
         *b = (i as u8).wrapping_mul(37);
@@ -848,6 +1014,14 @@ fn protected_cases() -> Vec<(&'static str, Message, E2e, usize)> {
             ),
             7,
         ),
+        // WHL_SPD11's checksum leaves the counter's bits out; the loop below checks that the
+        // counter tracker catches those.
+        (
+            "hyundai whl_spd11",
+            wheel_speeds.clone(),
+            whl_spd11_e2e(&wheel_speeds),
+            8,
+        ),
         (
             "hyundai-canfd",
             canfd.clone(),
@@ -873,9 +1047,29 @@ proptest! {
             let counter = counter & (e.counter_modulus() - 1) as u8;
             e.protect(msg.id(), &mut data, counter).unwrap();
             prop_assert_eq!(e.check(msg.id(), &data), Ok(counter), "{}", name);
+            // The counter's bits, for a checksum that does not cover them.
+            let mut counter_bits = vec![0u8; data.len()];
+            if *e.profile() == Profile::HyundaiBitCount {
+                let c = e.counter_field().unwrap();
+                c.insert(c.mask(), &mut counter_bits).unwrap();
+            }
             for bit in 0..covered * 8 {
                 let mut bad = data.clone();
                 bad[bit / 8] ^= 1 << (bit % 8);
+                if counter_bits[bit / 8] & (1 << (bit % 8)) != 0 {
+                    // Not the checksum's: the frame reads as another counter, which a
+                    // strict tracker that saw the previous frame rejects.
+                    let mut tracker = e.counter_tracker();
+                    let previous = (counter + 15) & 0xF;
+                    tracker.observe(previous);
+                    let found = e.check(msg.id(), &bad);
+                    prop_assert!(found.is_ok() && found != Ok(counter), "{}", name);
+                    prop_assert!(
+                        !matches!(tracker.observe(found.unwrap()), CounterStatus::Ok),
+                        "{}: counter bit {} flip taken as the next frame", name, bit
+                    );
+                    continue;
+                }
                 prop_assert!(
                     matches!(e.check(msg.id(), &bad), Err(E2eError::BadChecksum { .. })),
                     "{}: flip of bit {} in {:02X?} not caught", name, bit, data

@@ -851,7 +851,7 @@ fn encode_message(
         e2e.protect(tx.message.id(), data, tx.counter)?;
         tx.counter = e2e.next_counter(tx.counter);
         if active.iter().any(|f| f.kind == FaultKind::BadChecksum) {
-            let layout = e2e.checksum_layout();
+            let layout = e2e.checksum_field();
             let good = layout.extract(data).unwrap_or(0);
             // Any non-zero xor (within the field) makes it wrong.
             layout.insert((good ^ 0xA5) & layout.mask(), data);

@@ -28,11 +28,6 @@ use serde::Deserialize;
 
 use crate::scenario::WheelPos;
 
-/// Checksum signal of an `[e2e.NAME]` profile that names none (opendbc's name), as the daemon.
-const DEFAULT_CHECKSUM_SIGNAL: &str = "CHECKSUM";
-/// Counter signal of an `[e2e.NAME]` profile that names none, if the message has it.
-const DEFAULT_COUNTER_SIGNAL: &str = "COUNTER";
-
 /// Why a vehicle config cannot drive the simulator. Each names the file and the key.
 #[derive(Debug, thiserror::Error)]
 pub enum VehicleConfigError {
@@ -526,14 +521,8 @@ impl Resolver<'_> {
                 )),
             };
         }
-        let checksum = r.checksum.as_deref().unwrap_or(DEFAULT_CHECKSUM_SIGNAL);
-        let counter = r.counter.as_deref().or_else(|| {
-            message
-                .signal(DEFAULT_COUNTER_SIGNAL)
-                .map(|_| DEFAULT_COUNTER_SIGNAL)
-        });
         message
-            .e2e_profile(profile, counter, checksum)
+            .e2e_profile_named(profile, r.counter.as_deref(), r.checksum.as_deref())
             .map(Some)
             .map_err(|e| bad(&e))
     }

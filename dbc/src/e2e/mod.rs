@@ -12,7 +12,7 @@
 //! | `toyota` | 8-bit sum | none (optional) | id bytes, length |
 //! | `honda` | 4-bit nibble sum | optional (2 bits) | id nibbles, extended flag |
 //! | `vw-mqb` | AUTOSAR P2 with opendbc's per-message table | 4 bits | data-ID list |
-//! | `hyundai` | 4-bit nibble sum (TCS13, EMS16, SCC12) | optional | — |
+//! | `hyundai` | 4-bit nibble sum (TCS13, EMS16, SCC12); WHL_SPD11: 4-bit bit count, split | optional | — |
 //! | `hyundai-canfd` | CRC-16/XMODEM, 2 bytes LE, length xor | optional | id low, high byte |
 //! | `subaru` | 8-bit sum | optional | id bytes |
 //! | `none` | — (no `E2e` at all) | — | — |
@@ -23,15 +23,17 @@
 //! much else: they are what those cars send, not a choice.
 
 mod crc;
+mod field;
 mod profile;
 
+pub use field::{Field, FieldSignals};
 pub use profile::{
     MissingParameter, P1DataIdMode, Profile, ProfileKind, ProfileParams, UnknownName,
     vw_mqb_data_ids,
 };
 
 use crate::error::{E2eConfigError, E2eError};
-use crate::signal::{BitLayout, ByteOrder, Signal};
+use crate::signal::{ByteOrder, Signal};
 use profile::Frame;
 
 /// Longest frame (CAN FD).
@@ -42,8 +44,8 @@ const MAX_FRAME: usize = 64;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct E2e {
     profile: Profile,
-    counter: Option<BitLayout>,
-    checksum: BitLayout,
+    counter: Option<Field>,
+    checksum: Field,
     /// Bytes holding the checksum (inclusive), skipped by the byte-wise algorithms.
     checksum_bytes: (usize, usize),
     /// Bytes a frame needs to hold the counter and the checksum (checked on every frame).
@@ -64,15 +66,36 @@ impl E2e {
         counter: Option<&Signal>,
         checksum: &Signal,
     ) -> Result<Self, E2eConfigError> {
+        Self::with_fields(
+            profile,
+            counter.map(FieldSignals::One),
+            FieldSignals::One(checksum),
+        )
+    }
+
+    /// Protection by `profile` with a checksum and counter that may each be split over two
+    /// signals. Only the 4-bit checksums (Honda, Hyundai) may be split: the byte-wise
+    /// algorithms leave the checksum's bytes out, so theirs must be whole bytes.
+    pub fn with_fields(
+        profile: Profile,
+        counter: Option<FieldSignals<'_>>,
+        checksum: FieldSignals<'_>,
+    ) -> Result<Self, E2eConfigError> {
         let name = profile.kind().as_str();
-        let sl = *checksum.layout();
+        let cf = checksum.field();
+        let sl = *cf.low();
         let (first, last) = sl.byte_span();
         let bits = profile.checksum_bits();
         let placement = |reason: String| E2eConfigError::ChecksumPlacement {
-            signal: checksum.name().to_owned(),
+            signal: checksum.name(),
             profile: name,
             reason,
         };
+        if cf.is_split() && bits != 4 {
+            return Err(placement(format!(
+                "a {bits}-bit checksum must be one signal, not split in two"
+            )));
+        }
         match bits {
             8 if sl.len() != 8 || first != last => {
                 // The error today's scheme has always given.
@@ -93,18 +116,25 @@ impl E2e {
                     "must be 16 bits, little-endian (Intel), in two whole bytes".into(),
                 ));
             }
-            4 if sl.len() != 4 || first != last => {
-                return Err(placement("must be 4 bits in a single byte".into()));
+            4 if cf.len() != 4
+                || [Some(cf.low()), cf.high()]
+                    .into_iter()
+                    .flatten()
+                    .any(|p| p.byte_span().0 != p.byte_span().1) =>
+            {
+                return Err(placement(
+                    "must be 4 bits in a single byte (or split: each part in one byte)".into(),
+                ));
             }
             _ => {}
         }
         let counter = match counter {
             Some(c) => {
-                let cl = *c.layout();
+                let cl = c.field();
                 match profile.counter_bits() {
                     Some(w) if cl.len() != w => {
                         return Err(E2eConfigError::ProfileCounterWidth {
-                            signal: c.name().to_owned(),
+                            signal: c.name(),
                             profile: name,
                             bits: cl.len(),
                             expected: w,
@@ -112,16 +142,16 @@ impl E2e {
                     }
                     _ if !(1..=8).contains(&cl.len()) => {
                         return Err(E2eConfigError::CounterWidth {
-                            signal: c.name().to_owned(),
+                            signal: c.name(),
                             bits: cl.len(),
                         });
                     }
                     _ => {}
                 }
-                if overlaps(&cl, &sl) {
+                if overlaps(&cl, &cf) {
                     return Err(E2eConfigError::Overlap {
-                        counter: c.name().to_owned(),
-                        checksum: checksum.name().to_owned(),
+                        counter: c.name(),
+                        checksum: checksum.name(),
                     });
                 }
                 Some(cl)
@@ -134,11 +164,11 @@ impl E2e {
         Ok(Self {
             profile,
             counter,
-            checksum: sl,
+            checksum: cf,
             checksum_bytes: (first, last),
             needed: counter
                 .map_or(0, |c| c.bytes_needed())
-                .max(sl.bytes_needed()),
+                .max(cf.bytes_needed()),
         })
     }
 
@@ -148,11 +178,11 @@ impl E2e {
     }
 
     /// The alive counter's field; `None` for a profile used without a counter (Toyota).
-    pub const fn counter_layout(&self) -> Option<&BitLayout> {
+    pub const fn counter_field(&self) -> Option<&Field> {
         self.counter.as_ref()
     }
 
-    pub const fn checksum_layout(&self) -> &BitLayout {
+    pub const fn checksum_field(&self) -> &Field {
         &self.checksum
     }
 
@@ -240,16 +270,21 @@ impl E2e {
             return profile::crc8_j1850(id, before, after);
         }
         let counter = self.counter_of(data);
-        if !self.profile.nibble_wise() {
+        if !self.profile.masked() {
             return self.profile.compute(id, frame, counter);
         }
-        // Only the nibble-wise profiles read a copy with the checksum's bits zeroed: the
-        // 64-byte buffer is not cleared for the others.
+        // Only the 4-bit profiles read a copy with the checksum's bits zeroed: the 64-byte
+        // buffer is not cleared for the others.
         let mut buf = [0u8; MAX_FRAME];
         let m = buf.get_mut(..data.len()).unwrap_or_default();
         m.copy_from_slice(data);
-        // In range: `check_len` ran. A failed insert would leave the checksum in.
+        // In range: `check_len` ran. A failed insert would leave the field in.
         let _ = self.checksum.insert(0, m);
+        if self.profile.leaves_counter_out() {
+            if let Some(c) = &self.counter {
+                let _ = c.insert(0, m);
+            }
+        }
         self.profile
             .compute(id, Frame { masked: m, ..frame }, counter)
     }
@@ -286,7 +321,7 @@ impl E2e {
 }
 
 /// Whether two fields share a bit.
-fn overlaps(a: &BitLayout, b: &BitLayout) -> bool {
+fn overlaps(a: &Field, b: &Field) -> bool {
     let n = a.bytes_needed().max(b.bytes_needed());
     let mut ma = [0u8; MAX_FRAME];
     let mut mb = [0u8; MAX_FRAME];

@@ -10,8 +10,8 @@ use super::crc::{CRC8_H2F, CRC8_J1850, crc8, crc8_step, crc16};
 /// held in every protected message and evaluated once per frame.
 ///
 /// "The checksum's bytes" below are the bytes the checksum signal occupies; they are left
-/// out of the byte-wise algorithms. The nibble-wise ones (Honda, Hyundai) count the
-/// checksum's own bits as zero instead, since the checksum shares its byte with other fields.
+/// out of the byte-wise algorithms. The 4-bit ones (Honda, Hyundai) count the checksum's
+/// own bits as zero instead, since the checksum shares its byte with other fields.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Profile {
     /// estimatord's own scheme (the default): CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xorout
@@ -42,6 +42,10 @@ pub enum Profile {
     /// of the nibbles of the first `covered` data bytes (checksum bits as zero), modulo 16.
     /// `covered` is 7 for TCS13 (0x394), whose last byte is not summed, else the whole frame.
     Hyundai { covered: u8 },
+    /// Hyundai/Kia `WHL_SPD11` (0x386), the wheel speeds: the number of set bits in the
+    /// frame, leaving out the checksum's and the counter's, xor 9, modulo 16. Checksum and
+    /// counter are 4 bits each, split over two 2-bit signals (low bits first).
+    HyundaiBitCount,
     /// Hyundai/Kia CAN-FD: CRC-16/XMODEM (poly 0x1021, init 0) over every data byte but the
     /// checksum's two, then the id's low and high byte, xored with a constant per frame
     /// length (8, 16, 24, 32 bytes). Stored little-endian.
@@ -190,6 +194,7 @@ impl ProfileKind {
                     .data_id_list
                     .or_else(|| vw_mqb_data_ids(id & 0x1FFF_FFFF)),
             },
+            Self::Hyundai if id & 0x1FFF_FFFF == HYUNDAI_WHL_SPD11 => Profile::HyundaiBitCount,
             Self::Hyundai => Profile::Hyundai {
                 covered: if id == HYUNDAI_TCS13 { 7 } else { 64 },
             },
@@ -239,6 +244,8 @@ pub struct MissingParameter {
 
 /// Hyundai TCS13 (brake/traction status), whose checksum leaves the last byte out.
 const HYUNDAI_TCS13: u32 = 0x394;
+/// Hyundai WHL_SPD11 (wheel speeds), whose checksum is a bit count.
+const HYUNDAI_WHL_SPD11: u32 = 0x386;
 
 impl Profile {
     /// The kind this profile is of.
@@ -251,7 +258,7 @@ impl Profile {
             Self::Toyota => ProfileKind::Toyota,
             Self::Honda => ProfileKind::Honda,
             Self::VwMqb { .. } => ProfileKind::VwMqb,
-            Self::Hyundai { .. } => ProfileKind::Hyundai,
+            Self::Hyundai { .. } | Self::HyundaiBitCount => ProfileKind::Hyundai,
             Self::HyundaiCanFd => ProfileKind::HyundaiCanFd,
             Self::Subaru => ProfileKind::Subaru,
         }
@@ -261,7 +268,7 @@ impl Profile {
     pub const fn checksum_bits(&self) -> u8 {
         match self {
             Self::AutosarP5 { .. } | Self::HyundaiCanFd => 16,
-            Self::Honda | Self::Hyundai { .. } => 4,
+            Self::Honda | Self::Hyundai { .. } | Self::HyundaiBitCount => 4,
             _ => 8,
         }
     }
@@ -277,12 +284,21 @@ impl Profile {
 
     /// Whether the checksum is computed over bytes with the checksum's bits zeroed (true)
     /// or over the bytes outside the checksum (false).
-    pub(crate) const fn nibble_wise(&self) -> bool {
-        matches!(self, Self::Honda | Self::Hyundai { .. })
+    pub(crate) const fn masked(&self) -> bool {
+        matches!(
+            self,
+            Self::Honda | Self::Hyundai { .. } | Self::HyundaiBitCount
+        )
     }
 
-    /// The checksum of `data` (`masked`: `data` with the checksum's bits zeroed, for the
-    /// nibble-wise profiles; `before`/`after`: the bytes around the checksum's, for the
+    /// Whether the counter's bits are zeroed too (a masked profile that does not cover its
+    /// own counter).
+    pub(crate) const fn leaves_counter_out(&self) -> bool {
+        matches!(self, Self::HyundaiBitCount)
+    }
+
+    /// The checksum of `data` (`masked`: `data` with the checksum's bits zeroed, and the
+    /// counter's where [`Self::leaves_counter_out`], for the 4-bit profiles; `before`/`after`: the bytes around the checksum's, for the
     /// others). `counter` is the frame's counter value (0 without one).
     #[inline]
     pub(crate) fn compute(&self, id: u32, frame: Frame<'_>, counter: u8) -> u16 {
@@ -349,6 +365,10 @@ impl Profile {
                 let n = usize::from(covered).min(masked.len());
                 let s = nibble_sum(masked.get(..n).unwrap_or(masked));
                 ((16 - s % 16) % 16) as u16
+            }
+            Self::HyundaiBitCount => {
+                let bits: u32 = masked.iter().map(|b| b.count_ones()).sum();
+                ((bits ^ 9) & 0xF) as u16
             }
         }
     }
