@@ -313,7 +313,8 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
         "frames in={} out={} sent={} accepted={} ignored={} rejected={} ({reasons}) \
          counter_lost={} error_frames={} bus_off={} timeouts wheel={} pressure={} accel={} \
          switch={} resumes={} malformed_lines={} other_interface={} time_backwards={} rx_failures={} rx_dropped={} \
-         tx_failures={} tx_dropped={} clamped={} resets={} sensor_isolations={}",
+         tx_failures={} tx_dropped={} clamped={} resets={} sensor_isolations={} \
+         accel_full_scale={}",
         c.frames_in,
         c.frames_out,
         s.frames_sent,
@@ -338,6 +339,7 @@ pub fn summary_line(c: &Counters, s: &RunStats) -> String {
         c.clamped_outputs,
         c.estimator_resets,
         c.sensor_isolations,
+        c.accel_full_scale,
     )
 }
 
@@ -380,6 +382,7 @@ pub fn log_summary(format: LogFormat, c: &Counters, s: &RunStats) {
                 clamped = c.clamped_outputs,
                 resets = c.estimator_resets,
                 sensor_isolations = c.sensor_isolations,
+                accel_full_scale = c.accel_full_scale,
                 "counters"
             );
         }

@@ -5,7 +5,7 @@
 //! period and timeout a config needs are a measurement, not a guess. Pure code: lines in,
 //! a table out.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::time::Duration;
 
@@ -48,6 +48,9 @@ pub struct MessageTiming {
     pub suggested_timeout_ms: Option<f64>,
     /// It carries a brake pressure or the brake switch.
     pub carries_brake: bool,
+    /// The interfaces it was read on. More than one (a gateway's copy of the frame on a
+    /// second bus) mixes two streams into one, and halves every gap.
+    pub interfaces: Vec<String>,
 }
 
 /// Why a log could not be measured.
@@ -70,10 +73,10 @@ pub fn measure(
     log: &str,
     interfaces: &[String],
 ) -> Result<Vec<MessageTiming>, TimingError> {
-    let mut stamps: BTreeMap<u32, Vec<u64>> = mapping
+    let mut stamps: BTreeMap<u32, (Vec<u64>, BTreeSet<String>)> = mapping
         .inputs
         .iter()
-        .map(|p| (p.message.id(), Vec::new()))
+        .map(|p| (p.message.id(), Default::default()))
         .collect();
     for (i, line) in log.lines().enumerate() {
         let record = match parse_line(line.as_bytes()) {
@@ -95,15 +98,18 @@ pub fn measure(
         } else {
             frame.id()
         };
-        if let Some(list) = stamps.get_mut(&id) {
+        if let Some((list, seen_on)) = stamps.get_mut(&id) {
             list.push(record.timestamp.as_micros());
+            if !seen_on.contains(record.interface) {
+                seen_on.insert(record.interface.to_owned());
+            }
         }
     }
     Ok(mapping
         .inputs
         .iter()
         .map(|p| {
-            let mut list = stamps.remove(&p.message.id()).unwrap_or_default();
+            let (mut list, seen_on) = stamps.remove(&p.message.id()).unwrap_or_default();
             list.sort_unstable();
             let mut gaps: Vec<f64> = list
                 .windows(2)
@@ -141,6 +147,7 @@ pub fn measure(
                     let ms = (SUGGESTED_MIN_PERIODS * t).max(SUGGESTED_MARGIN * p99) * 1e3;
                     (ms / SUGGESTED_STEP_MS).ceil() * SUGGESTED_STEP_MS
                 }),
+                interfaces: seen_on.into_iter().collect(),
             }
         })
         .collect())
@@ -177,8 +184,18 @@ pub fn report(timings: &[MessageTiming]) -> String {
             ),
         );
     }
+    for t in timings.iter().filter(|t| t.interfaces.len() > 1) {
+        let _ = writeln!(
+            out,
+            "  {} is on {} interfaces ({}): its figures mix them, and none is suggested for it; \
+             measure one with --interface NAME (or the config's `interfaces`)",
+            t.name,
+            t.interfaces.len(),
+            t.interfaces.join(", ")
+        );
+    }
     out.push_str("suggested config (periods as measured; timeouts default to 5 periods):\n");
-    for t in timings {
+    for t in timings.iter().filter(|t| t.interfaces.len() <= 1) {
         if let Some(p) = t.period_s {
             let _ = writeln!(
                 out,
@@ -190,6 +207,7 @@ pub fn report(timings: &[MessageTiming]) -> String {
     }
     let worst = timings
         .iter()
+        .filter(|t| t.interfaces.len() <= 1)
         .filter_map(|t| t.suggested_timeout_ms)
         .fold(None::<f64>, |a, b| Some(a.map_or(b, |a| a.max(b))));
     if let Some(w) = worst {
@@ -202,7 +220,7 @@ pub fn report(timings: &[MessageTiming]) -> String {
     // The hold that would bridge every gap of the brake inputs on this log.
     let brake_gap = timings
         .iter()
-        .filter(|t| t.carries_brake)
+        .filter(|t| t.carries_brake && t.interfaces.len() <= 1)
         .filter_map(|t| t.max_gap_s.map(|g| g - t.timeout.as_secs_f64()))
         .fold(None::<f64>, |a, b| Some(a.map_or(b, |a| a.max(b))));
     if let Some(g) = brake_gap.filter(|g| *g > 0.0) {
@@ -262,6 +280,37 @@ mod tests {
             text.contains(&format!("[message.{name}]\n  cycle_ms = 10")),
             "{text}"
         );
+    }
+
+    #[test]
+    fn a_message_on_two_interfaces_is_flagged_not_measured() {
+        // A gateway copies each frame onto a second bus 0.3 ms later: unfiltered, the
+        // period would read 0.3 ms and the suggestion cycle_ms = 1.
+        let setup = setup();
+        let id = setup.mapping.inputs[0].message.arbitration_id();
+        let name = setup.mapping.inputs[0].message.name().to_owned();
+        let mut log = String::new();
+        for k in 0..100u64 {
+            let t = k * 10_000;
+            log.push_str(&format!(
+                "(0.{t:06}) can0 {id:03X}#0000000000000000\n(0.{:06}) can1 {id:03X}#0000000000000000\n",
+                t + 300
+            ));
+        }
+        let timings = measure(&setup.mapping, &log, &[]).unwrap();
+        let m = timings.iter().find(|m| m.name == name).unwrap();
+        assert_eq!(m.interfaces, ["can0", "can1"]);
+        let text = report(&timings);
+        assert!(
+            text.contains(&format!("{name} is on 2 interfaces (can0, can1)")),
+            "{text}"
+        );
+        assert!(!text.contains(&format!("[message.{name}]")), "{text}");
+        // Filtered to one, it is measured.
+        let timings = measure(&setup.mapping, &log, &["can1".into()]).unwrap();
+        let m = timings.iter().find(|m| m.name == name).unwrap();
+        assert_eq!(m.interfaces, ["can1"]);
+        assert!((m.period_s.unwrap() - 0.010).abs() < 1e-9);
     }
 
     #[test]

@@ -95,10 +95,18 @@ pub enum LookupError {
     #[error("no signal named {0} in the DBC")]
     NotFound(String),
     #[error(
-        "signal name {name} is used by several messages ({message_ids:x?}); name one as \
-         MESSAGE.{name}"
+        "signal name {name} is used by several messages ({}); name one as MESSAGE.{name}",
+        hex_ids(message_ids)
     )]
     Ambiguous { name: String, message_ids: Vec<u32> },
+}
+
+/// `0x386, 0x38e`: ids as a DBC user reads them.
+fn hex_ids(ids: &[u32]) -> String {
+    ids.iter()
+        .map(|id| format!("{id:#x}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// A parsed CAN database, messages sorted by id.

@@ -597,6 +597,16 @@ impl Signal {
         self.encode_raw(raw, data)
     }
 
+    /// Whether `physical` is at either end of [`Self::encodable_range`] (within half a step):
+    /// where a sensor clipped at its full scale reads, and where some ECUs park a signal they
+    /// cannot measure yet (Hyundai's `ESP12.LONG_ACCEL` reads +10.24 then −10.23 m/s² while
+    /// the ESP wakes). Such a value bounds the quantity rather than measures it.
+    pub fn at_full_scale(&self, physical: f64) -> bool {
+        let (lo, hi) = self.encodable_range();
+        let half_step = 0.5 * self.factor.abs();
+        (physical - lo).abs() <= half_step || (physical - hi).abs() <= half_step
+    }
+
     /// Physical bounds that [`Self::encode`] accepts (DBC range intersected with what fits).
     pub fn encodable_range(&self) -> (f64, f64) {
         match self.kind {

@@ -564,8 +564,8 @@ fn whl_spd11_counter(d: &[u8]) -> u8 {
 
 /// The Kona EV's frames of one id (`tests/data/kona-ev-2019/`, SavvyCAN CSV).
 fn kona_ev_frames(id: u32) -> Vec<Vec<u8>> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../tests/data/kona-ev-2019/whl-spd11-tcs13.csv");
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data/kona-ev-2019/parked.csv");
     let text = std::fs::read_to_string(path).unwrap();
     text.lines()
         .skip(1)

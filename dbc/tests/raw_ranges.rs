@@ -68,3 +68,34 @@ fn a_range_can_be_overridden_or_switched_off() {
     s.disable_range_check();
     assert_eq!(s.decode(&data).unwrap(), 115.0);
 }
+
+/// Hyundai's `ESP12.LONG_ACCEL` (opendbc `hyundai_can.dbc`): 11 bits of 0.01 m/s², offset
+/// −10.23, declared [-10.23|10.24] (the field's whole range).
+const ESP12: &str = r#"VERSION ""
+BS_:
+BU_: ESC
+BO_ 544 ESP12: 8 ESC
+ SG_ LONG_ACCEL : 13|11@1+ (0.01,-10.23) [-10.23|10.24] "m/s^2" ESC
+ SG_ NARROW : 40|8@1+ (0.5,0) [10|100] "" ESC
+"#;
+
+#[test]
+fn full_scale_is_either_end_of_what_a_signal_can_carry() {
+    let db = Database::parse(ESP12).expect("parses");
+    let m = db.message(544).unwrap();
+    let accel = m.signal("LONG_ACCEL").unwrap();
+    // Raw 0x7FF and raw 0, as the real Kona EV sends while its ESP wakes.
+    for raw in [0x7FFu64, 0] {
+        let mut data = [0u8; 8];
+        accel.encode_raw(raw, &mut data).unwrap();
+        let v = accel.decode(&data).unwrap();
+        assert!(accel.at_full_scale(v), "raw {raw:#x} = {v} m/s²");
+    }
+    for v in [0.91, -10.22, 10.23, 0.0] {
+        assert!(!accel.at_full_scale(v), "{v} m/s² is a measurement");
+    }
+    // A declared range inside the field: its ends, not the field's.
+    let narrow = m.signal("NARROW").unwrap();
+    assert!(narrow.at_full_scale(10.0) && narrow.at_full_scale(100.0));
+    assert!(!narrow.at_full_scale(10.5) && !narrow.at_full_scale(127.5));
+}

@@ -1,5 +1,5 @@
-//! The worked examples in `examples/` (issue 13): an estimatord config for each of three real
-//! cars, reading the car's own opendbc DBC.
+//! The worked examples in `examples/` (issue 13): an estimatord config for each of five real
+//! cars of four brands, reading the car's own opendbc DBC.
 //!
 //! For each example:
 //! - `estimatord check --config` accepts it and prints `ok`, and its README names the DBC's
@@ -7,12 +7,14 @@
 //! - `sim-bus run --scenario four-wheel --vehicle-config` writes a log through the car's DBC
 //!   (its signal names, units, periods and E2E profile), `estimatord replay` reads it with the
 //!   same config, accepts every frame, and its `VehicleSpeed` (decoded with the built-in
-//!   `vehicle.dbc`) tracks the simulator's truth while `VehicleSpeedValid` = 1. The Honda and
-//!   Volkswagen checksums are also checked with opendbc's own algorithms, rewritten here, so a
+//!   `vehicle.dbc`) tracks the simulator's truth while `VehicleSpeedValid` = 1. The Honda,
+//!   Volkswagen and Hyundai checksums are also checked with opendbc's own algorithms, rewritten here, so a
 //!   profile the simulator and the daemon got wrong the same way would not pass.
 //!
 //! For the 2017 RAV4, the real comma2k19 drive (`tests/data/comma2k19/`) is replayed through
 //! the daemon too and scored against the median of its four wheels and against its `SPEED`.
+//! For the Kona EV, the real parked car's frames (`tests/data/kona-ev-2019/`, both of its
+//! buses) go through `check --input` and `replay`: every frame of the chosen bus is accepted.
 //!
 //! Run with `--nocapture` for the figures; the bounds are the measured figures with margin
 //! (see each `Bounds`), tight enough that a regression of the daemon, the simulator's
@@ -32,6 +34,7 @@ const EXAMPLES: &[&str] = &[
     "toyota-rav4-2019",
     "honda-civic-2016",
     "vw-golf-mk7-mqb",
+    "hyundai-kona-ev-2019",
 ];
 
 fn config(example: &str) -> PathBuf {
@@ -208,6 +211,23 @@ fn simulate(example: &str) -> Score {
                 );
                 true
             }
+            ("hyundai-kona-ev-2019", id @ (0x386 | 0x394)) => {
+                let d = rec.frame.data();
+                let (expected, found) = if id == 0x386 {
+                    (
+                        opendbc_hyundai_whl_spd11_checksum(d),
+                        (d[5] >> 6) | (d[7] >> 6) << 2,
+                    )
+                } else {
+                    (opendbc_hyundai_tcs13_checksum(d), d[6] & 0x0F)
+                };
+                assert_eq!(
+                    expected, found,
+                    "{example}: line {} fails opendbc's Hyundai checksum",
+                    rec.line
+                );
+                true
+            }
             _ => false,
         })
         .count();
@@ -310,6 +330,32 @@ fn opendbc_vw_mqb_checksum(id: u32, data: &[u8]) -> u8 {
     crc ^ 0xFF
 }
 
+/// opendbc's WHL_SPD11 checksum (`opendbc/safety/tests/test_hyundai.py` `checksum`, 0x386):
+/// the set bits but the top two of bytes 1, 3, 5 and 7 (counter and checksum), xor 9.
+fn opendbc_hyundai_whl_spd11_checksum(data: &[u8]) -> u8 {
+    let mut bits = 0u32;
+    for (i, &b) in data.iter().enumerate() {
+        let b = if matches!(i, 1 | 3 | 5 | 7) {
+            b & 0x3F
+        } else {
+            b
+        };
+        bits += b.count_ones();
+    }
+    ((bits ^ 9) & 0xF) as u8
+}
+
+/// opendbc's TCS13 checksum (same function, 0x394): 16 minus the nibble sum of bytes 0..7
+/// with the checksum's low nibble of byte 6 cleared, mod 16.
+fn opendbc_hyundai_tcs13_checksum(data: &[u8]) -> u8 {
+    let mut sum = 0u32;
+    for (i, &b) in data.iter().take(7).enumerate() {
+        let b = if i == 6 { b & 0xF0 } else { b };
+        sum += u32::from(b >> 4) + u32::from(b & 0xF);
+    }
+    ((16 - sum % 16) % 16) as u8
+}
+
 fn check_simulated(example: &str, bounds: &Bounds) {
     let s = simulate(example);
     let share = s.valid as f64 / s.estimates as f64;
@@ -332,8 +378,9 @@ fn check_simulated(example: &str, bounds: &Bounds) {
     assert_eq!(s.accel_fault, bounds.accel_fault, "{example}: {s:?}");
 }
 
-// Measured (debug build, seed of the scenario): RAV4 RMSE 0.022, max 0.072, valid 93.6 %;
-// Civic 0.008, 0.063, 58.4 %; Golf 0.046, 0.119, 76.6 %.
+// Measured (seed of the scenario): RAV4 RMSE 0.021, max
+// 0.068, valid 93.6 %; Civic 0.015, 0.175, 58.7 %; Golf 0.048, 0.117, 78.2 %; Kona EV 0.007,
+// 0.023, 75.5 %.
 
 /// Both RAV4s: the 2019's is the 2017's mapping on the TSS2 car's DBC (BRAKE_MODULE at 0x226).
 const RAV4_BOUNDS: Bounds = Bounds {
@@ -355,16 +402,18 @@ fn toyota_rav4_2019_tracks_the_simulated_stop() {
 
 #[test]
 fn honda_civic_2016_tracks_the_simulated_stop() {
-    // KINEMATICS.LONG_ACCEL is 9 bits of 0.02 m/s²: it saturates at ±5.12 m/s², so in the
-    // ABS stop (about -9 m/s²) the daemon finds the accelerometer out and leaves it out,
-    // and VehicleSpeedValid drops while the wheels alone cannot vouch for the speed.
+    // KINEMATICS.LONG_ACCEL is 9 bits of 0.02 m/s²: it clips at -5.1 m/s², so in the ABS
+    // stop (about -9 m/s²) its readings sit at full scale. The daemon leaves those out (the
+    // last value below full scale held, its error growing, then the wheels' trend), so
+    // VehicleSpeedValid drops while the wheels alone cannot vouch for the speed, and the
+    // accelerometer is never found faulty: it measures right up to its rail.
     check_simulated(
         "honda-civic-2016",
         &Bounds {
             rmse_mps: 0.04,
-            max_abs_mps: 0.15,
+            max_abs_mps: 0.25,
             valid_share: 0.45,
-            accel_fault: true,
+            accel_fault: false,
         },
     );
 }
@@ -380,6 +429,134 @@ fn vw_golf_mk7_tracks_the_simulated_stop() {
             accel_fault: false,
         },
     );
+}
+
+#[test]
+fn hyundai_kona_ev_2019_tracks_the_simulated_stop() {
+    // ESP12.LONG_ACCEL ends at ±10.23 m/s²: the stop's -10 m/s² with the sensor's noise
+    // reaches it, and those samples are left out as the Civic's are.
+    check_simulated(
+        "hyundai-kona-ev-2019",
+        &Bounds {
+            rmse_mps: 0.04,
+            max_abs_mps: 0.10,
+            valid_share: 0.65,
+            accel_fault: false,
+        },
+    );
+}
+
+/// The Kona EV's real frames (SavvyCAN CSV) as a `candump -L` log, in time order.
+fn kona_ev_candump() -> String {
+    let csv = std::fs::read_to_string(workspace_root().join("tests/data/kona-ev-2019/parked.csv"))
+        .unwrap();
+    let mut lines: Vec<(u64, String)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            // Time Stamp (µs), ID, Extended, Bus, LEN, D1..D8
+            let f: Vec<&str> = l.trim_end().split(',').collect();
+            let t: u64 = f[0].parse().unwrap();
+            let id = u32::from_str_radix(f[1], 16).unwrap();
+            let len: usize = f[4].parse().unwrap();
+            let data: String = f[5..5 + len].concat();
+            let line = format!(
+                "({}.{:06}) can{} {id:03X}#{data}",
+                t / 1_000_000,
+                t % 1_000_000,
+                f[3]
+            );
+            (t, line)
+        })
+        .collect();
+    lines.sort_by_key(|(t, _)| *t);
+    lines.into_iter().map(|(_, l)| l + "\n").collect()
+}
+
+/// The Kona EV example on the real car's frames: its WHL_SPD11 split bit-count checksums,
+/// TCS13's nibble sums and ESP12 (unchecked) are all accepted, on one of its two buses.
+#[test]
+fn hyundai_kona_ev_2019_reads_the_real_cars_frames() {
+    let config = config("hyundai-kona-ev-2019");
+    let dir = scratch_dir("examples-kona-real").unwrap();
+    let input = dir.join("parked.log");
+    std::fs::write(&input, kona_ev_candump()).unwrap();
+    let output = dir.join("out.log");
+
+    // Both buses carry every frame (the gateway's copy): unfiltered, the periods mix them.
+    let mut check = command("estimatord").unwrap();
+    check
+        .args(["check", "--config"])
+        .arg(&config)
+        .arg("--input")
+        .arg(&input);
+    let both =
+        String::from_utf8_lossy(&run(check, "check --input, both buses").stdout).into_owned();
+    assert!(
+        both.contains("WHL_SPD11 is on 2 interfaces (can0, can1)"),
+        "{both}"
+    );
+    // One bus: the periods the config declares.
+    let mut check = command("estimatord").unwrap();
+    check
+        .args(["check", "--config"])
+        .arg(&config)
+        .arg("--input")
+        .arg(&input)
+        .args(["--interface", "can0"]);
+    let one = String::from_utf8_lossy(&run(check, "check --input on can0").stdout).into_owned();
+    for (message, ms) in [("ESP12", 10), ("WHL_SPD11", 20), ("TCS13", 20)] {
+        assert!(
+            one.contains(&format!("[message.{message}]\n  cycle_ms = {ms}\n")),
+            "{message}: {one}"
+        );
+    }
+
+    let mut daemon = command("estimatord").unwrap();
+    daemon
+        .args(["replay", "--config"])
+        .arg(&config)
+        .arg("--input")
+        .arg(&input)
+        .args(["--interface", "can0", "--output"])
+        .arg(&output);
+    let out = run(daemon, "estimatord replay of the Kona EV");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let summary = stderr.lines().rfind(|l| l.contains("frames in=")).unwrap();
+    // 542 WHL_SPD11 + 339 TCS13 + 679 ESP12 frames on can0, as many on can1.
+    assert!(
+        summary.contains("frames in=1560 ")
+            && summary.contains("accepted=1560 ")
+            && summary.contains(" rejected=0 ")
+            && summary.contains("other_interface=1560 "),
+        "{summary}"
+    );
+    // The car is parked: every valid estimate says so.
+    let codec = Codec::builtin().unwrap();
+    let out_log = parse_log("output log", &std::fs::read_to_string(&output).unwrap()).unwrap();
+    let speeds: Vec<(f64, bool)> = out_log
+        .iter()
+        .filter(|r| codec.value(&r.frame, "VehicleSpeed").is_some())
+        .map(|r| {
+            (
+                codec.require(r, "VehicleSpeed").unwrap(),
+                codec.flag(r, "VehicleSpeedValid").unwrap(),
+            )
+        })
+        .collect();
+    let valid = speeds.iter().filter(|s| s.1).count();
+    eprintln!(
+        "Kona EV parked, through examples/hyundai-kona-ev-2019: {} estimates, {valid} valid, \
+         max |VehicleSpeed| while valid {:.3} m/s",
+        speeds.len(),
+        speeds
+            .iter()
+            .filter(|s| s.1)
+            .fold(0.0f64, |m, s| s.0.abs().max(m))
+    );
+    assert_eq!(speeds.len(), 542, "one estimate per WHL_SPD11 frame");
+    assert!(valid >= 400, "{valid} valid estimates");
+    assert!(speeds.iter().filter(|s| s.1).all(|s| s.0.abs() <= 0.05));
 }
 
 /// The RAV4 example on the real comma2k19 drive, through the daemon.

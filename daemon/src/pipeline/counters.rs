@@ -87,6 +87,8 @@ pub struct Counters {
     pub time_backwards: u64,
     /// Sensors isolated by the cross-checks (each isolation counted once).
     pub sensor_isolations: u64,
+    /// Acceleration samples at their signal's full scale, left out of the filter.
+    pub accel_full_scale: u64,
 }
 
 impl Counters {

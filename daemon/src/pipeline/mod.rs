@@ -775,7 +775,8 @@ impl Pipeline {
         let mut n_speeds = 0;
         let mut accel_arrived = false;
         let mut new_accel = None;
-        for ((_, role, _), value) in input.fields.iter().zip(values.iter()) {
+        let mut accel_clipped = false;
+        for ((signal, role, to_si), value) in input.fields.iter().zip(values.iter()) {
             let Some(value) = value else { continue };
             match *role {
                 InputRole::BrakePressure(w) => {
@@ -809,9 +810,34 @@ impl Pipeline {
                     }
                 }
                 InputRole::LongAccel => {
-                    // A known mounting (backwards, tilted) is undone before anything uses it.
-                    let (scale, offset) = self.accel_mounting;
-                    new_accel = Some((*value - offset) / scale);
+                    if signal.at_full_scale(*value / *to_si) {
+                        // At the sensor's full scale the reading bounds the acceleration
+                        // rather than measures it (a clipped sensor, or an ECU that parks the
+                        // signal at a rail while it wakes: a real Kona EV's ESP reads +10.24
+                        // m/s² parked). The filter carries on without it as through a missed
+                        // sample: the last value below full scale held, its error growing,
+                        // then the wheels' trend. Integrated, the Kona's rail moved v̂ 0.4 m/s
+                        // in 40 ms, flagged valid. (Following the wheels' trend at once instead
+                        // lags a brake onset: a Civic's ±5.1 m/s² sensor then left v̂ 0.26 m/s
+                        // high, σ 0.25, against 0.18 with the hold.)
+                        accel_clipped = true;
+                        self.counters.accel_full_scale += 1;
+                        if let Some(suppressed) =
+                            self.timing_log.allow(TimingEvent::AccelFullScale, now_us)
+                        {
+                            tracing::warn!(
+                                log_time = %LogTime(now_us),
+                                value = *value,
+                                suppressed,
+                                "longitudinal acceleration at its full scale: not used"
+                            );
+                        }
+                    } else {
+                        // A known mounting (backwards, tilted) is undone before anything
+                        // uses it.
+                        let (scale, offset) = self.accel_mounting;
+                        new_accel = Some((*value - offset) / scale);
+                    }
                     if self.accel.accept(now_us) {
                         if let Some(suppressed) =
                             self.timing_log.allow(TimingEvent::AccelResume, now_us)
@@ -829,7 +855,9 @@ impl Pipeline {
                 }
             }
         }
-        if new_accel.is_some() {
+        if accel_clipped {
+            self.accel_mps2 = None;
+        } else if new_accel.is_some() {
             self.accel_mps2 = new_accel;
         }
         if accel_arrived || (n_speeds > 0 && (!self.has_accel || self.accel.timed_out)) {

@@ -107,12 +107,14 @@ pub(super) enum TimingEvent {
     AccelResume,
     SwitchTimeout,
     SwitchResume,
+    /// An acceleration sample at its signal's full scale, left out.
+    AccelFullScale,
 }
 
 /// A [`Throttle`] per [`TimingEvent`].
 #[derive(Debug, Clone, Default)]
 pub(super) struct TimingLog {
-    events: [Throttle; 8],
+    events: [Throttle; 9],
 }
 
 impl TimingLog {

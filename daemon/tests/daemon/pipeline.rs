@@ -480,3 +480,58 @@ fn a_rejected_frame_after_a_gap_sends_the_speed_now() {
     assert!(valid, "sent {sent}, not valid");
     assert!((sent - v).abs() < 0.08, "sent {sent} against {v}");
 }
+
+/// An acceleration at its signal's full scale bounds the acceleration, it does not measure
+/// it: a clipped sensor, or an ECU that parks the signal at a rail (a real Kona EV's ESP
+/// reads +10.24 m/s² while it wakes). The filter carries on as through missed samples, and
+/// the frames are counted, not rejected: the wheel speeds in other frames stay in use.
+#[test]
+fn an_acceleration_at_full_scale_is_not_integrated() {
+    let db = db();
+    let mut p = four_wheels().pipeline();
+    let mut ecu = Ecu::new();
+    let (r, decel, slip) = (0.25, 6.0, 0.05);
+    let mut v = 25.0;
+    let mut t = T0;
+    // Cruising on free wheels until the filter knows the speed, then braked at 6 m/s² with
+    // every wheel at 5 % slip: the wheels only bound v from below, and the accelerometer
+    // carries v̂.
+    let noise = |k: i32| if k % 2 == 0 { 0.01 } else { -0.01 };
+    for k in 0..200 {
+        feed_all(&mut p, t, &ecu.cycle([v / r; 4], [0.0; 4], noise(k)));
+        t += 10_000;
+    }
+    let mut out = Vec::new();
+    for k in 0..80 {
+        v -= decel * 0.01;
+        out = feed_all(
+            &mut p,
+            t,
+            &ecu.cycle([v * (1.0 - slip) / r; 4], [40.0; 4], -decel + noise(k)),
+        );
+        t += 10_000;
+    }
+    assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(1.0));
+    // 50 ms of the rail: vehicle.dbc's LongAccel ends at +30 m/s².
+    let mut worst: f64 = 0.0;
+    let mut valid = 0;
+    for _ in 0..5 {
+        v -= decel * 0.01;
+        let out = feed_all(
+            &mut p,
+            t,
+            &ecu.cycle([v * (1.0 - slip) / r; 4], [40.0; 4], 30.0),
+        );
+        t += 10_000;
+        if last(&db, &out, "VehicleSpeedValid") == Some(1.0) {
+            valid += 1;
+            worst = worst.max((last(&db, &out, "VehicleSpeed").unwrap() - v).abs());
+        }
+    }
+    // Integrated, +30 m/s² for 50 ms would carry v̂ up to 1.8 m/s high (the cross-checks
+    // then flag it invalid: without the rule, none of these five is valid).
+    assert!(worst < 0.05, "{worst} m/s off while valid");
+    assert_eq!(valid, 5, "a held deceleration over 50 ms is still known");
+    assert_eq!(p.counters().accel_full_scale, 5);
+    assert_eq!(p.counters().rejected.iter().sum::<u64>(), 0);
+}

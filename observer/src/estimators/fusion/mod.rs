@@ -177,6 +177,8 @@ pub struct SpeedFusion {
     /// a release). Kept through [`Self::reset`].
     braked_seen: [bool; 4],
     standstill_for_s: f64,
+    /// The standstill has anchored v̂ = 0 and no wheel has turned since.
+    at_rest: bool,
     /// The fastest current wheel, and the time step it was found at.
     fastest: Option<(f64, f64)>,
     /// When the standstill was last checked.
@@ -217,6 +219,7 @@ impl SpeedFusion {
             brake_was_known: false,
             braked_seen: [false; 4],
             standstill_for_s: 0.0,
+            at_rest: false,
             fastest: None,
             standstill_checked_s: 0.0,
             trend: Trend::default(),
@@ -941,18 +944,23 @@ impl SpeedFusion {
         let s = &self.settings;
         let dt = (self.time_s - self.standstill_checked_s).max(0.0);
         self.standstill_checked_s = self.time_s;
-        // Locked wheels in a slide read 0 too: the filter must find v = 0 plausible (within
-        // its gate), and the accelerometer must show no deceleration.
+        // Locked wheels in a slide read 0 too: to begin, the filter must find v = 0 plausible
+        // (within its gate), and the accelerometer must show no deceleration. Once at rest,
+        // the car stays so while no wheel turns: it cannot start to move with every wheel
+        // still (it would have to slide from rest), so an accelerometer reading a grade or
+        // an offset the bias has not learnt does not end it. A real Kona EV parked on a
+        // 9 % slope reads 0.91 m/s² once its ESP wakes; without this v̂ drifted 0.3 m/s,
+        // flagged valid, before σ caught up.
         let plausible = self.filter.nis(0.0, STANDSTILL_VAR) <= s.nis_gate;
-        let still = fastest_mps < s.standstill_speed_mps
-            && self.accel_abs_mps2 < s.standstill_max_accel_mps2
-            && plausible;
+        let may_begin = self.accel_abs_mps2 < s.standstill_max_accel_mps2 && plausible;
+        let still = fastest_mps < s.standstill_speed_mps && (self.at_rest || may_begin);
         self.standstill_for_s = if still {
             self.standstill_for_s + dt
         } else {
             0.0
         };
-        if still && self.standstill_for_s >= s.standstill_s {
+        self.at_rest = still && self.standstill_for_s >= s.standstill_s;
+        if self.at_rest {
             self.filter.widen_speed(self.filter.speed().powi(2));
             self.filter
                 .update(0.0, STANDSTILL_VAR, f64::INFINITY, s.max_accel_bias_mps2);
@@ -1417,6 +1425,32 @@ mod tests {
         let e = f.estimate();
         assert!(e.speed_mps < 0.02, "{e:?}");
         assert!(e.valid, "a standstill is known: {e:?}");
+    }
+
+    #[test]
+    fn a_standstill_lasts_while_no_wheel_turns_whatever_the_accelerometer_reads() {
+        // Parked, the brake held, no accelerometer yet (a Kona EV's ESP still asleep): the
+        // standstill anchors v̂ = 0. Then the accelerometer wakes reading a 9 % grade, more
+        // than the bias may hold: v̂ stays 0, valid, while every wheel reads 0.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        for _ in 0..50 {
+            f.predict(0.02, None);
+            f.update_wheel(0, 0.0, brake(900.0));
+        }
+        assert!(f.estimate().valid && f.estimate().speed_mps < 0.01);
+        for _ in 0..250 {
+            f.predict(0.02, Some(0.91));
+            f.update_wheel(0, 0.0, brake(900.0));
+            let e = f.estimate();
+            assert!(e.speed_mps < 0.02, "{e:?}");
+        }
+        assert!(f.estimate().valid, "{:?}", f.estimate());
+        // Released and rolling away: the wheel turns, and the standstill ends.
+        for _ in 0..50 {
+            f.predict(0.02, Some(0.91 + 1.0));
+            f.update_wheel(0, 1.2 / 0.25, brake(0.0));
+        }
+        assert!(f.estimate().speed_mps > 1.0, "{:?}", f.estimate());
     }
 
     #[test]
