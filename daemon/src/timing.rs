@@ -53,6 +53,13 @@ pub struct MessageTiming {
     pub interfaces: Vec<String>,
 }
 
+impl MessageTiming {
+    /// Read on more than one interface: its figures mix them, and nothing is suggested.
+    pub fn is_mixed(&self) -> bool {
+        self.interfaces.len() > 1
+    }
+}
+
 /// Why a log could not be measured.
 #[derive(Debug, thiserror::Error)]
 pub enum TimingError {
@@ -143,10 +150,12 @@ pub fn measure(
                 carries_brake: p.fields.iter().any(|f| {
                     matches!(f.role, InputRole::BrakePressure(_) | InputRole::BrakeSwitch)
                 }),
-                suggested_timeout_ms: period_s.zip(p99_gap_s).map(|(t, p99)| {
-                    let ms = (SUGGESTED_MIN_PERIODS * t).max(SUGGESTED_MARGIN * p99) * 1e3;
-                    (ms / SUGGESTED_STEP_MS).ceil() * SUGGESTED_STEP_MS
-                }),
+                suggested_timeout_ms: period_s.zip(p99_gap_s).filter(|_| seen_on.len() <= 1).map(
+                    |(t, p99)| {
+                        let ms = (SUGGESTED_MIN_PERIODS * t).max(SUGGESTED_MARGIN * p99) * 1e3;
+                        (ms / SUGGESTED_STEP_MS).ceil() * SUGGESTED_STEP_MS
+                    },
+                ),
                 interfaces: seen_on.into_iter().collect(),
             }
         })
@@ -178,13 +187,14 @@ pub fn report(timings: &[MessageTiming]) -> String {
                 PeriodSource::Dbc => "GenMsgCycleTime",
                 PeriodSource::Default => "no cycle time: assumed",
             },
-            t.suggested_timeout_ms.map_or_else(
-                || "no suggestion (under 2 frames)".to_owned(),
-                |s| format!("{s:.0} ms")
-            ),
+            match t.suggested_timeout_ms {
+                Some(s) => format!("{s:.0} ms"),
+                None if t.is_mixed() => "no suggestion (several interfaces)".to_owned(),
+                None => "no suggestion (under 2 frames)".to_owned(),
+            },
         );
     }
-    for t in timings.iter().filter(|t| t.interfaces.len() > 1) {
+    for t in timings.iter().filter(|t| t.is_mixed()) {
         let _ = writeln!(
             out,
             "  {} is on {} interfaces ({}): its figures mix them, and none is suggested for it; \
@@ -195,7 +205,7 @@ pub fn report(timings: &[MessageTiming]) -> String {
         );
     }
     out.push_str("suggested config (periods as measured; timeouts default to 5 periods):\n");
-    for t in timings.iter().filter(|t| t.interfaces.len() <= 1) {
+    for t in timings.iter().filter(|t| !t.is_mixed()) {
         if let Some(p) = t.period_s {
             let _ = writeln!(
                 out,
@@ -207,7 +217,6 @@ pub fn report(timings: &[MessageTiming]) -> String {
     }
     let worst = timings
         .iter()
-        .filter(|t| t.interfaces.len() <= 1)
         .filter_map(|t| t.suggested_timeout_ms)
         .fold(None::<f64>, |a, b| Some(a.map_or(b, |a| a.max(b))));
     if let Some(w) = worst {
@@ -220,7 +229,7 @@ pub fn report(timings: &[MessageTiming]) -> String {
     // The hold that would bridge every gap of the brake inputs on this log.
     let brake_gap = timings
         .iter()
-        .filter(|t| t.carries_brake && t.interfaces.len() <= 1)
+        .filter(|t| t.carries_brake && !t.is_mixed())
         .filter_map(|t| t.max_gap_s.map(|g| g - t.timeout.as_secs_f64()))
         .fold(None::<f64>, |a, b| Some(a.map_or(b, |a| a.max(b))));
     if let Some(g) = brake_gap.filter(|g| *g > 0.0) {
@@ -306,6 +315,7 @@ mod tests {
             "{text}"
         );
         assert!(!text.contains(&format!("[message.{name}]")), "{text}");
+        assert_eq!(m.suggested_timeout_ms, None);
         // Filtered to one, it is measured.
         let timings = measure(&setup.mapping, &log, &["can1".into()]).unwrap();
         let m = timings.iter().find(|m| m.name == name).unwrap();

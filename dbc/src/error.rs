@@ -112,4 +112,6 @@ pub enum E2eConfigError {
     },
     #[error("profile {profile} needs an alive counter signal")]
     CounterRequired { profile: &'static str },
+    #[error("the two signals of {signal} share a bit")]
+    SplitOverlap { signal: String },
 }

@@ -162,7 +162,12 @@ impl Message {
             None => self
                 .field_signals(DEFAULT_CHECKSUM_SIGNAL)
                 .or_else(|| self.split_pair_ending("checksum"))
-                .ok_or_else(|| missing(DEFAULT_CHECKSUM_SIGNAL))?,
+                .ok_or_else(|| {
+                    missing(&format!(
+                        "{DEFAULT_CHECKSUM_SIGNAL} (nor exactly one *Checksum{SPLIT_LOW_SUFFIX} / \
+                         *Checksum{SPLIT_HIGH_SUFFIX} pair)"
+                    ))
+                })?,
         };
         let counter = match counter_name {
             Some(n) => Some(self.field_signals(n).ok_or_else(|| missing(n))?),

@@ -601,10 +601,30 @@ impl Signal {
     /// where a sensor clipped at its full scale reads, and where some ECUs park a signal they
     /// cannot measure yet (Hyundai's `ESP12.LONG_ACCEL` reads +10.24 then −10.23 m/s² while
     /// the ESP wakes). Such a value bounds the quantity rather than measures it.
+    ///
+    /// For integer fields the ends are raw values; one that is the signal's "not available"
+    /// value never decodes, so the end is the raw value next to it. A float field's ends are
+    /// its declared range, exactly (none without a range).
     pub fn at_full_scale(&self, physical: f64) -> bool {
-        let (lo, hi) = self.encodable_range();
-        let half_step = 0.5 * self.factor.abs();
-        (physical - lo).abs() <= half_step || (physical - hi).abs() <= half_step
+        match self.kind {
+            ValueKind::Float32 | ValueKind::Float64 => {
+                let (lo, hi) = self.encodable_range();
+                physical <= lo || physical >= hi
+            }
+            ValueKind::Unsigned | ValueKind::Signed => {
+                let sna = self.sna_raw.map(|r| self.raw_as_i64(r) as f64);
+                let (mut lo, mut hi) = (self.raw_lo, self.raw_hi);
+                if sna == Some(lo) {
+                    lo += 1.0;
+                }
+                if sna == Some(hi) {
+                    hi -= 1.0;
+                }
+                let raw = (physical - self.offset) / self.factor;
+                // Within half a step of either end (a negative factor swaps them).
+                (raw - lo).abs() <= 0.5 || (raw - hi).abs() <= 0.5
+            }
+        }
     }
 
     /// Physical bounds that [`Self::encode`] accepts (DBC range intersected with what fits).

@@ -679,6 +679,41 @@ fn a_split_field_is_named_by_its_stem_or_found_by_opendbcs_suffixes() {
         .e2e_profile_named(hyundai_profile(0x386), None, Some("WHL_SPD_Crc"))
         .unwrap_err();
     assert!(err.to_string().contains("WHL_SPD_Crc"), "{err}");
+    // The bit count leaves the counter out, so it needs one, of 4 bits.
+    let bare = message(
+        0x386,
+        8,
+        " SG_ C_LSB : 46|2@1+ (1,0) [0|3] \"\" ECU\n SG_ C_MSB : 62|2@1+ (1,0) [0|3] \"\" ECU\n SG_ N : 14|2@1+ (1,0) [0|3] \"\" ECU",
+    );
+    let err = bare
+        .e2e_profile_named(hyundai_profile(0x386), None, Some("C"))
+        .unwrap_err();
+    assert!(
+        matches!(err, E2eConfigError::CounterRequired { .. }),
+        "{err}"
+    );
+    let err = bare
+        .e2e_profile_named(hyundai_profile(0x386), Some("N"), Some("C"))
+        .unwrap_err();
+    assert!(
+        matches!(err, E2eConfigError::ProfileCounterWidth { .. }),
+        "{err}"
+    );
+    // Two halves that share a bit are no split value.
+    let overlapping = message(
+        0x386,
+        8,
+        " SG_ C_LSB : 46|2@1+ (1,0) [0|3] \"\" ECU\n SG_ C_MSB : 47|2@1+ (1,0) [0|3] \"\" ECU\n SG_ N : 8|4@1+ (1,0) [0|15] \"\" ECU",
+    );
+    let err = overlapping
+        .e2e_profile_named(hyundai_profile(0x386), Some("N"), Some("C"))
+        .unwrap_err();
+    assert!(matches!(err, E2eConfigError::SplitOverlap { .. }), "{err}");
+    // Only a standard 0x386 is WHL_SPD11.
+    assert_eq!(
+        hyundai_profile(0x386 | 0x8000_0000),
+        Profile::Hyundai { covered: 64 }
+    );
 }
 
 /// opendbc's classic Hyundai nibble checksum (`test_hyundai.py` `checksum`, non-0x386 branch).
@@ -1058,7 +1093,10 @@ proptest! {
                 bad[bit / 8] ^= 1 << (bit % 8);
                 if counter_bits[bit / 8] & (1 << (bit % 8)) != 0 {
                     // Not the checksum's: the frame reads as another counter, which a
-                    // strict tracker that saw the previous frame rejects.
+                    // strict tracker that saw the previous frame rejects. (The daemon's
+                    // default max_counter_delta of 2 takes a flip of bit 0 on an even
+                    // counter as one frame lost: the data is still the checksum's, so
+                    // only the count of lost frames is off.)
                     let mut tracker = e.counter_tracker();
                     let previous = (counter + 15) & 0xF;
                     tracker.observe(previous);

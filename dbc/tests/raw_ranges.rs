@@ -99,3 +99,25 @@ fn full_scale_is_either_end_of_what_a_signal_can_carry() {
     assert!(narrow.at_full_scale(10.0) && narrow.at_full_scale(100.0));
     assert!(!narrow.at_full_scale(10.5) && !narrow.at_full_scale(127.5));
 }
+
+#[test]
+fn full_scale_skips_the_not_available_value() {
+    // vehicle.dbc's LongAccel: signed 16 bits of 0.001 m/s², SNA the most negative raw
+    // value. With its range check off, the field's ends are its full scale; the SNA end
+    // never decodes, so the raw value next to it is the rail.
+    let mut db = Database::builtin().unwrap();
+    let r = db.find_signal("LongAccel").unwrap();
+    let s = db.signal_mut(r).unwrap();
+    assert!(
+        s.at_full_scale(30.0) && s.at_full_scale(-30.0),
+        "the declared range's ends"
+    );
+    assert!(!s.at_full_scale(29.99));
+    s.disable_range_check();
+    assert!(s.at_full_scale(32.767));
+    assert!(
+        s.at_full_scale(-32.767),
+        "-32.768 is SNA: -32.767 is the rail"
+    );
+    assert!(!s.at_full_scale(30.0));
+}

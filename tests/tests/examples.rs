@@ -132,6 +132,10 @@ fn every_example_checks_ok_and_names_its_dbc_source() {
 /// Measured figures of one simulated run.
 #[derive(Debug)]
 struct Score {
+    /// Acceleration samples at full scale (`accel_full_scale=`), and the accelerometer's
+    /// timeouts (`timeouts … accel=`).
+    clipped: u64,
+    accel_timeouts: u64,
     estimates: usize,
     valid: usize,
     rmse_mps: f64,
@@ -144,8 +148,10 @@ struct Bounds {
     rmse_mps: f64,
     max_abs_mps: f64,
     valid_share: f64,
-    /// The accelerometer is isolated at some point (a saturating sensor).
+    /// The accelerometer is isolated at some point.
     accel_fault: bool,
+    /// The stop drives the accelerometer to its full scale (its samples then left out).
+    accel_clips: bool,
 }
 
 /// `sim-bus run --scenario four-wheel --vehicle-config C --bus log:in.log --truth truth.csv`,
@@ -245,9 +251,19 @@ fn simulate(example: &str) -> Score {
         summary.contains(&format!("frames in={} ", in_log.len()))
             && summary.contains(&format!("accepted={} ", in_log.len()))
             && summary.contains(" rejected=0 ")
-            && summary.contains("timeouts wheel=0 pressure=0 accel=0 switch=0 "),
-        "{example}: every simulated frame is accepted, nothing times out:\n{summary}"
+            && summary.contains("timeouts wheel=0 pressure=0 ")
+            && summary.contains(" switch=0 "),
+        "{example}: every simulated frame is accepted, no wheel or brake input times out:\n{summary}"
     );
+    // An accelerometer at its full scale is not used, and one that stays there times out.
+    let count = |key: &str| -> u64 {
+        summary
+            .split_whitespace()
+            .find_map(|w| w.strip_prefix(key))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{example}: no {key} in {summary}"))
+    };
+    let (clipped, accel_timeouts) = (count("accel_full_scale="), count("accel="));
 
     let codec = Codec::builtin().unwrap();
     let truth = Truth::read(&truth).unwrap();
@@ -277,6 +293,8 @@ fn simulate(example: &str) -> Score {
     });
     assert!(!errors.is_empty(), "{example}: no valid estimate");
     Score {
+        clipped,
+        accel_timeouts,
         estimates: estimates.len(),
         valid: errors.len(),
         rmse_mps: (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt(),
@@ -362,12 +380,14 @@ fn check_simulated(example: &str, bounds: &Bounds) {
     eprintln!(
         "{example}: four-wheel through the car's DBC: {} estimates, valid {:.1} %; \
          VehicleSpeed vs truth while valid: RMSE {:.3} m/s, max |error| {:.3} m/s; \
-         AccelFault {}",
+         AccelFault {}; accelerometer at full scale {} samples, timed out {} times",
         s.estimates,
         100.0 * share,
         s.rmse_mps,
         s.max_abs_mps,
-        s.accel_fault
+        s.accel_fault,
+        s.clipped,
+        s.accel_timeouts
     );
     assert!(s.rmse_mps <= bounds.rmse_mps, "{example}: {s:?}");
     assert!(s.max_abs_mps <= bounds.max_abs_mps, "{example}: {s:?}");
@@ -376,6 +396,11 @@ fn check_simulated(example: &str, bounds: &Bounds) {
         "{example}: valid share {share}: {s:?}"
     );
     assert_eq!(s.accel_fault, bounds.accel_fault, "{example}: {s:?}");
+    if bounds.accel_clips {
+        assert!(s.clipped > 0, "{example}: {s:?}");
+    } else {
+        assert_eq!((s.clipped, s.accel_timeouts), (0, 0), "{example}: {s:?}");
+    }
 }
 
 // Measured (seed of the scenario): RAV4 RMSE 0.021, max
@@ -388,6 +413,7 @@ const RAV4_BOUNDS: Bounds = Bounds {
     max_abs_mps: 0.15,
     valid_share: 0.85,
     accel_fault: false,
+    accel_clips: false,
 };
 
 #[test]
@@ -414,6 +440,7 @@ fn honda_civic_2016_tracks_the_simulated_stop() {
             max_abs_mps: 0.25,
             valid_share: 0.45,
             accel_fault: false,
+            accel_clips: true,
         },
     );
 }
@@ -427,13 +454,14 @@ fn vw_golf_mk7_tracks_the_simulated_stop() {
             max_abs_mps: 0.25,
             valid_share: 0.65,
             accel_fault: false,
+            accel_clips: false,
         },
     );
 }
 
 #[test]
 fn hyundai_kona_ev_2019_tracks_the_simulated_stop() {
-    // ESP12.LONG_ACCEL ends at ±10.23 m/s²: the stop's -10 m/s² with the sensor's noise
+    // ESP12.LONG_ACCEL ends at -10.23 / +10.24 m/s²: the stop's -10 m/s² with the sensor's noise
     // reaches it, and those samples are left out as the Civic's are.
     check_simulated(
         "hyundai-kona-ev-2019",
@@ -442,6 +470,7 @@ fn hyundai_kona_ev_2019_tracks_the_simulated_stop() {
             max_abs_mps: 0.10,
             valid_share: 0.65,
             accel_fault: false,
+            accel_clips: true,
         },
     );
 }

@@ -821,6 +821,9 @@ impl Pipeline {
                         // lags a brake onset: a Civic's ±5.1 m/s² sensor then left v̂ 0.26 m/s
                         // high, σ 0.25, against 0.18 with the hold.)
                         accel_clipped = true;
+                        let (scale, offset) = self.accel_mounting;
+                        self.speed_fusion
+                            .accel_at_full_scale((*value - offset) / scale);
                         self.counters.accel_full_scale += 1;
                         if let Some(suppressed) =
                             self.timing_log.allow(TimingEvent::AccelFullScale, now_us)
@@ -837,12 +840,14 @@ impl Pipeline {
                         // uses it.
                         let (scale, offset) = self.accel_mounting;
                         new_accel = Some((*value - offset) / scale);
-                    }
-                    if self.accel.accept(now_us) {
-                        if let Some(suppressed) =
-                            self.timing_log.allow(TimingEvent::AccelResume, now_us)
-                        {
-                            tracing::info!(log_time = %LogTime(now_us), suppressed, "longitudinal acceleration resumed");
+                        // Only a usable sample keeps the input fresh: a sensor stuck at a
+                        // rail times out (LongAccelTimeout) like a silent one.
+                        if self.accel.accept(now_us) {
+                            if let Some(suppressed) =
+                                self.timing_log.allow(TimingEvent::AccelResume, now_us)
+                            {
+                                tracing::info!(log_time = %LogTime(now_us), suppressed, "longitudinal acceleration resumed");
+                            }
                         }
                     }
                     accel_arrived = true;

@@ -22,7 +22,8 @@ impl Field {
         }
     }
 
-    /// A value whose low bits are `low` and whose high bits are `high`.
+    /// A value whose low bits are `low` and whose high bits are `high` (64 bits in all at
+    /// most: bits beyond are lost).
     pub const fn split(low: BitLayout, high: BitLayout) -> Self {
         Self {
             low,
@@ -56,7 +57,7 @@ impl Field {
         self.len() == 0
     }
 
-    /// All ones over the value's width.
+    /// All ones over the value's width (at most 64 bits).
     pub const fn mask(&self) -> u64 {
         let n = self.len();
         if n >= 64 { u64::MAX } else { (1u64 << n) - 1 }
@@ -76,7 +77,12 @@ impl Field {
     pub fn extract(&self, data: &[u8]) -> Option<u64> {
         let low = self.low.extract(data)?;
         match &self.high {
-            Some(h) => Some(low | h.extract(data)? << self.low.len()),
+            Some(h) => Some(
+                low | h
+                    .extract(data)?
+                    .checked_shl(u32::from(self.low.len()))
+                    .unwrap_or(0),
+            ),
             None => Some(low),
         }
     }
@@ -86,7 +92,10 @@ impl Field {
     pub fn insert(&self, raw: u64, data: &mut [u8]) -> Option<()> {
         self.low.insert(raw & self.low.mask(), data)?;
         match &self.high {
-            Some(h) => h.insert((raw >> self.low.len()) & h.mask(), data),
+            Some(h) => h.insert(
+                raw.checked_shr(u32::from(self.low.len())).unwrap_or(0) & h.mask(),
+                data,
+            ),
             None => Some(()),
         }
     }

@@ -12,7 +12,8 @@
 //! | `toyota` | 8-bit sum | none (optional) | id bytes, length |
 //! | `honda` | 4-bit nibble sum | optional (2 bits) | id nibbles, extended flag |
 //! | `vw-mqb` | AUTOSAR P2 with opendbc's per-message table | 4 bits | data-ID list |
-//! | `hyundai` | 4-bit nibble sum (TCS13, EMS16, SCC12); WHL_SPD11: 4-bit bit count, split | optional | — |
+//! | `hyundai` | 4-bit nibble sum (TCS13, EMS16, SCC12) | optional | — |
+//! | `hyundai` on WHL_SPD11 (0x386) | 4-bit bit count, split in two | 4 bits, split, required | — |
 //! | `hyundai-canfd` | CRC-16/XMODEM, 2 bytes LE, length xor | optional | id low, high byte |
 //! | `subaru` | 8-bit sum | optional | id bytes |
 //! | `none` | — (no `E2e` at all) | — | — |
@@ -91,6 +92,19 @@ impl E2e {
             profile: name,
             reason,
         };
+        // A split value's two signals must not share a bit either.
+        let parts_overlap = |f: &Field| {
+            f.high()
+                .is_some_and(|h| overlaps(&Field::single(*f.low()), &Field::single(*h)))
+        };
+        if parts_overlap(&cf) {
+            return Err(E2eConfigError::SplitOverlap {
+                signal: checksum.name(),
+            });
+        }
+        if let Some(c) = counter.filter(|c| parts_overlap(&c.field())) {
+            return Err(E2eConfigError::SplitOverlap { signal: c.name() });
+        }
         if cf.is_split() && bits != 4 {
             return Err(placement(format!(
                 "a {bits}-bit checksum must be one signal, not split in two"
@@ -156,7 +170,7 @@ impl E2e {
                 }
                 Some(cl)
             }
-            None if profile.kind().needs_counter() => {
+            None if profile.needs_counter() => {
                 return Err(E2eConfigError::CounterRequired { profile: name });
             }
             None => None,

@@ -194,7 +194,7 @@ impl ProfileKind {
                     .data_id_list
                     .or_else(|| vw_mqb_data_ids(id & 0x1FFF_FFFF)),
             },
-            Self::Hyundai if id & 0x1FFF_FFFF == HYUNDAI_WHL_SPD11 => Profile::HyundaiBitCount,
+            Self::Hyundai if id == HYUNDAI_WHL_SPD11 => Profile::HyundaiBitCount,
             Self::Hyundai => Profile::Hyundai {
                 covered: if id == HYUNDAI_TCS13 { 7 } else { 64 },
             },
@@ -273,10 +273,19 @@ impl Profile {
         }
     }
 
+    /// Whether frames must carry an alive counter: the kind's rule, and WHL_SPD11's bit
+    /// count, which leaves the counter's bits out (without one they would be counted).
+    pub const fn needs_counter(&self) -> bool {
+        self.kind().needs_counter() || matches!(self, Self::HyundaiBitCount)
+    }
+
     /// Required counter width in bits, if the profile fixes one (else 1..=8 is allowed).
     pub const fn counter_bits(&self) -> Option<u8> {
         match self {
-            Self::AutosarP1 { .. } | Self::AutosarP2 { .. } | Self::VwMqb { .. } => Some(4),
+            Self::AutosarP1 { .. }
+            | Self::AutosarP2 { .. }
+            | Self::VwMqb { .. }
+            | Self::HyundaiBitCount => Some(4),
             Self::AutosarP5 { .. } => Some(8),
             _ => None,
         }
@@ -298,8 +307,9 @@ impl Profile {
     }
 
     /// The checksum of `data` (`masked`: `data` with the checksum's bits zeroed, and the
-    /// counter's where [`Self::leaves_counter_out`], for the 4-bit profiles; `before`/`after`: the bytes around the checksum's, for the
-    /// others). `counter` is the frame's counter value (0 without one).
+    /// counter's where [`Self::leaves_counter_out`], for the 4-bit profiles;
+    /// `before`/`after`: the bytes around the checksum's, for the others). `counter` is the
+    /// frame's counter value (0 without one).
     #[inline]
     pub(crate) fn compute(&self, id: u32, frame: Frame<'_>, counter: u8) -> u16 {
         let Frame {

@@ -179,6 +179,11 @@ pub struct SpeedFusion {
     standstill_for_s: f64,
     /// The standstill has anchored v̂ = 0 and no wheel has turned since.
     at_rest: bool,
+    /// The accelerometer's reading when the rest began (or when it first read during it).
+    rest_accel_mps2: Option<f64>,
+    /// An acceleration sample at its sensor's full scale: |a| at least this, and when
+    /// (see [`Self::accel_at_full_scale`]).
+    clipped_accel_abs: Option<(f64, f64)>,
     /// The fastest current wheel, and the time step it was found at.
     fastest: Option<(f64, f64)>,
     /// When the standstill was last checked.
@@ -220,6 +225,8 @@ impl SpeedFusion {
             braked_seen: [false; 4],
             standstill_for_s: 0.0,
             at_rest: false,
+            rest_accel_mps2: None,
+            clipped_accel_abs: None,
             fastest: None,
             standstill_checked_s: 0.0,
             trend: Trend::default(),
@@ -529,6 +536,15 @@ impl SpeedFusion {
         self.estimate_from(&at)
     }
 
+    /// The next acceleration sample is at its sensor's full scale, `reading_mps2`: the true
+    /// acceleration is at least that large, so it is not integrated (the following
+    /// [`Self::predict`] gets `None` and holds the last value below full scale), but its
+    /// size still tells that the car is not at rest, and the slip a free wheel may carry.
+    pub fn accel_at_full_scale(&mut self, reading_mps2: f64) {
+        self.clipped_accel_abs =
+            Some((reading_mps2.abs(), self.time_s)).filter(|(a, _)| a.is_finite());
+    }
+
     /// Propagates by `dt_s` with a measured acceleration (None: no accelerometer).
     pub fn predict(&mut self, dt_s: f64, long_accel_mps2: Option<f64>) {
         let raw_dt = finite_dt(dt_s);
@@ -587,6 +603,7 @@ impl SpeedFusion {
         self.has_accel = accel.is_some();
         match accel {
             Some(a) => {
+                self.clipped_accel_abs = None;
                 // Learnt while the wheels roll free: an ABS modulates the deceleration itself.
                 if self
                     .wheels
@@ -630,7 +647,12 @@ impl SpeedFusion {
                 for wheel in &mut self.wheels {
                     wheel.restart_fit();
                 }
-                self.accel_abs_mps2 = 0.0;
+                // A clipped sample still bounds |a| from below: locked wheels in a hard
+                // stop on a saturated sensor are not a standstill.
+                self.accel_abs_mps2 = self
+                    .clipped_accel_abs
+                    .filter(|(_, t)| self.time_s - t <= s.accel_hold_s)
+                    .map_or(0.0, |(a, _)| a);
                 let held = self
                     .last_accel
                     .filter(|(_, t)| self.time_s - t <= s.accel_hold_s);
@@ -931,6 +953,22 @@ impl SpeedFusion {
         }
     }
 
+    /// Wheels read within [`FRESH_S`].
+    fn fresh_wheels(&self) -> usize {
+        self.wheels
+            .iter()
+            .filter(|w| w.last_time_s.is_some_and(|t| self.time_s - t <= FRESH_S))
+            .count()
+    }
+
+    /// The accelerometer's latest sample that was used (not at full scale, not isolated),
+    /// within the hold.
+    fn latest_accel(&self) -> Option<f64> {
+        self.last_accel
+            .filter(|(_, t)| self.time_s - t <= self.settings.accel_hold_s)
+            .map(|(a, _)| a)
+    }
+
     fn fastest_fresh_wheel(&self) -> f64 {
         self.wheels
             .iter()
@@ -945,21 +983,38 @@ impl SpeedFusion {
         let dt = (self.time_s - self.standstill_checked_s).max(0.0);
         self.standstill_checked_s = self.time_s;
         // Locked wheels in a slide read 0 too: to begin, the filter must find v = 0 plausible
-        // (within its gate), and the accelerometer must show no deceleration. Once at rest,
+        // (within its gate), and the accelerometer must read less than
+        // `standstill_max_accel_mps2` after its bias (a sample at full scale counts as at
+        // least its rail). Once at rest,
         // the car stays so while no wheel turns: it cannot start to move with every wheel
         // still (it would have to slide from rest), so an accelerometer reading a grade or
         // an offset the bias has not learnt does not end it. A real Kona EV parked on a
         // 9 % slope reads 0.91 m/s² once its ESP wakes; without this v̂ drifted 0.3 m/s,
         // flagged valid, before σ caught up.
+        // It lasts only with two witnesses: at least two wheels still reading (one wheel
+        // frozen at 0 is not enough), and the accelerometer, if it reads, within
+        // `standstill_max_accel_mps2` of what it read at rest (a grade reads the same all
+        // along; rolling away changes it).
         let plausible = self.filter.nis(0.0, STANDSTILL_VAR) <= s.nis_gate;
         let may_begin = self.accel_abs_mps2 < s.standstill_max_accel_mps2 && plausible;
-        let still = fastest_mps < s.standstill_speed_mps && (self.at_rest || may_begin);
+        let reading = self.latest_accel();
+        let accel_steady = match (self.rest_accel_mps2, reading) {
+            (Some(rest), Some(a)) => (a - rest).abs() < s.standstill_max_accel_mps2,
+            _ => true,
+        };
+        let may_last = self.at_rest && self.fresh_wheels() >= 2 && accel_steady;
+        let still = fastest_mps < s.standstill_speed_mps && (may_last || may_begin);
         self.standstill_for_s = if still {
             self.standstill_for_s + dt
         } else {
             0.0
         };
         self.at_rest = still && self.standstill_for_s >= s.standstill_s;
+        self.rest_accel_mps2 = if self.at_rest {
+            self.rest_accel_mps2.or(reading)
+        } else {
+            None
+        };
         if self.at_rest {
             self.filter.widen_speed(self.filter.speed().powi(2));
             self.filter
@@ -1427,30 +1482,79 @@ mod tests {
         assert!(e.valid, "a standstill is known: {e:?}");
     }
 
+    /// Two braked wheels at rest for `steps` steps of 20 ms, the accelerometer reading `a`.
+    fn parked(f: &mut SpeedFusion, steps: usize, a: Option<f64>, wheels: usize) {
+        for _ in 0..steps {
+            f.predict(0.02, a);
+            for w in 0..wheels {
+                f.update_wheel(w, 0.0, brake(900.0));
+            }
+        }
+    }
+
     #[test]
-    fn a_standstill_lasts_while_no_wheel_turns_whatever_the_accelerometer_reads() {
+    fn a_standstill_lasts_while_no_wheel_turns_whatever_a_steady_accelerometer_reads() {
         // Parked, the brake held, no accelerometer yet (a Kona EV's ESP still asleep): the
         // standstill anchors v̂ = 0. Then the accelerometer wakes reading a 9 % grade, more
-        // than the bias may hold: v̂ stays 0, valid, while every wheel reads 0.
+        // than the bias may hold: v̂ stays 0, valid, while the wheels read 0.
         let mut f = SpeedFusion::new(FusionSettings::default());
-        for _ in 0..50 {
-            f.predict(0.02, None);
-            f.update_wheel(0, 0.0, brake(900.0));
-        }
+        parked(&mut f, 50, None, 2);
         assert!(f.estimate().valid && f.estimate().speed_mps < 0.01);
         for _ in 0..250 {
-            f.predict(0.02, Some(0.91));
-            f.update_wheel(0, 0.0, brake(900.0));
+            parked(&mut f, 1, Some(0.91), 2);
             let e = f.estimate();
             assert!(e.speed_mps < 0.02, "{e:?}");
         }
         assert!(f.estimate().valid, "{:?}", f.estimate());
-        // Released and rolling away: the wheel turns, and the standstill ends.
+        // Released and rolling away: the wheels turn, and the standstill ends.
         for _ in 0..50 {
             f.predict(0.02, Some(0.91 + 1.0));
             f.update_wheel(0, 1.2 / 0.25, brake(0.0));
+            f.update_wheel(1, 1.2 / 0.25, brake(0.0));
         }
         assert!(f.estimate().speed_mps > 1.0, "{:?}", f.estimate());
+    }
+
+    #[test]
+    fn a_standstill_needs_two_wheels_and_a_steady_accelerometer_to_last() {
+        // One wheel alone may be frozen at 0: with only it reading, the grade the bias
+        // cannot hold ends the rest, and v̂ follows the accelerometer (its σ growing).
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        parked(&mut f, 50, None, 1);
+        assert!(f.estimate().speed_mps < 0.01);
+        parked(&mut f, 100, Some(0.91), 1);
+        assert!(f.estimate().speed_mps > 0.05, "{:?}", f.estimate());
+        // Two wheels at 0 while the accelerometer moves 1 m/s² from its reading at rest
+        // (the car rolls off down the grade, its wheel sensors not yet reading): the rest
+        // ends too.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        parked(&mut f, 50, Some(0.3), 2);
+        assert!(f.estimate().valid && f.estimate().speed_mps < 0.01);
+        parked(&mut f, 10, Some(1.3), 2);
+        assert!(f.estimate().speed_mps > 0.05, "{:?}", f.estimate());
+    }
+
+    #[test]
+    fn locked_wheels_on_a_clipped_accelerometer_are_not_a_standstill() {
+        // Cruising, then every wheel locks at 20 m/s while the accelerometer sits at its
+        // full scale (-5.1 m/s², a Civic's, in a -9 m/s² slide): its samples are not
+        // integrated, but their size still says the car is not at rest.
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        for _ in 0..300 {
+            f.predict(0.01, Some(0.0));
+            f.update_wheel(0, 80.0, brake(0.0));
+            f.update_wheel(1, 80.0, brake(0.0));
+        }
+        // 3 s of it: while the sensor reads at least 5.1 m/s², the car is not at rest,
+        // whatever the wheels' trend has brought v̂ down to.
+        for _ in 0..300 {
+            f.accel_at_full_scale(-5.1);
+            f.predict(0.01, None);
+            f.update_wheel(0, 0.0, brake(900.0));
+            f.update_wheel(1, 0.0, brake(900.0));
+            let e = f.estimate();
+            assert!(!(e.valid && e.speed_mps < 0.5), "{e:?}");
+        }
     }
 
     #[test]
