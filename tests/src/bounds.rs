@@ -92,7 +92,8 @@ pub const LIVE_REPLAY_TOLERANCE_MPS: f64 = SPEED_LSB_MPS / 2.0;
 
 /// Live estimates a replay cannot reproduce: the live daemon's 10 ms timer sends a set as
 /// soon as a wheel times out between frames. Each of the four wheels can time out twice in a
-/// run (never seen at start, and after the last frame), hence 8.
+/// run (never seen at start, and after the last frame), hence 8; [`crate::checks`] adds one
+/// for every gap longer than the wheel timeout in a wheel message's recorded frames.
 pub const MAX_LIVE_TIMER_SETS: usize = 8;
 
 #[cfg(test)]

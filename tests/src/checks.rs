@@ -601,10 +601,12 @@ pub fn live_vs_replay(
         compared += 1;
     }
     let live_extra = skipped + next_live.count();
-    if live_extra > bounds::MAX_LIVE_TIMER_SETS {
+    // Beyond the start and the end, a wheel also times out inside the run where its frames
+    // stop for longer than the timeout (a sender paused by a loaded machine): one set each.
+    let explained = bounds::MAX_LIVE_TIMER_SETS + timeout_gaps(recorded, &ws);
+    if live_extra > explained {
         return fail(format!(
-            "{live_extra} live estimates beyond the replay's ({compared} matched), more than the {} timer sets that wheel timeouts explain",
-            bounds::MAX_LIVE_TIMER_SETS
+            "{live_extra} live estimates beyond the replay's ({compared} matched), more than the {explained} timer sets that wheel timeouts explain"
         ));
     }
     Ok(Agreement {
@@ -612,6 +614,23 @@ pub fn live_vs_replay(
         max_diff_mps: max_diff,
         live_extra,
     })
+}
+
+/// Gaps longer than the wheel timeout between two frames of one wheel-speed message.
+fn timeout_gaps(recorded: &[Record], wheel_messages: &BTreeMap<u32, Vec<&'static str>>) -> usize {
+    let mut last: BTreeMap<u32, u64> = BTreeMap::new();
+    let mut gaps = 0;
+    for r in recorded
+        .iter()
+        .filter(|r| wheel_messages.contains_key(&r.frame.id()))
+    {
+        if let Some(prev) = last.insert(r.frame.id(), r.time_us) {
+            if r.time_us.saturating_sub(prev) > bounds::WHEEL_TIMEOUT_US {
+                gaps += 1;
+            }
+        }
+    }
+    gaps
 }
 
 /// The highest `RejectedFrames` count in the log's status frames (0 if there are none).

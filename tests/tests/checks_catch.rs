@@ -2,6 +2,7 @@
 //! repeated alive counter, a live estimate that differs from the replay's. Each case starts
 //! from a real run and breaks one thing.
 
+use e2e_tests::bounds;
 use e2e_tests::checks;
 use e2e_tests::logs::{Record, read_log};
 use e2e_tests::pipe;
@@ -121,6 +122,39 @@ fn live_and_replay_must_agree() {
         .unwrap();
     missed.remove(j);
     assert!(checks::live_vs_replay(&codec, &missed, &output).is_err());
+
+    // Nine live sets the replay has not, with no gap in the wheel frames to explain them.
+    let first = recorded
+        .iter()
+        .position(|r| r.frame.id() == speed_msg.id())
+        .unwrap();
+    let mut spurious = recorded.clone();
+    for _ in 0..=bounds::MAX_LIVE_TIMER_SETS {
+        spurious.insert(first, recorded[first]);
+    }
+    let err = checks::live_vs_replay(&codec, &spurious, &output).unwrap_err();
+    assert!(err.to_string().contains("timer sets"), "{err}");
+    // The same, after a gap longer than the wheel timeout in one wheel message's frames (a
+    // paused sender): one more set is explained.
+    let ws = checks::wheel_speed_messages(&codec);
+    let mut gapped = spurious.clone();
+    let g = gapped
+        .iter()
+        .position(|r| ws.contains_key(&r.frame.id()))
+        .unwrap();
+    let gapped_id = gapped[g].frame.id();
+    let shift = bounds::WHEEL_TIMEOUT_US + 1;
+    for r in gapped.iter_mut().skip(g + 1) {
+        r.time_us += shift;
+    }
+    let mut replay_shifted = output.clone();
+    let cut = gapped[g].time_us;
+    for r in replay_shifted.iter_mut().filter(|r| r.time_us > cut) {
+        r.time_us += shift;
+    }
+    let a = checks::live_vs_replay(&codec, &gapped, &replay_shifted)
+        .unwrap_or_else(|e| panic!("a gap in {gapped_id:#x} explains one set: {e}"));
+    assert_eq!(a.live_extra, bounds::MAX_LIVE_TIMER_SETS + 1);
 }
 
 #[test]

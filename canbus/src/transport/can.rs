@@ -178,13 +178,26 @@ impl FrameSource for CanBus {
     async fn recv(&mut self) -> Result<Option<Received>, BusError> {
         let mut buf = [0u8; CAN_MTU];
         let cmsg = &mut self.cmsg;
-        let (n, time, drops) = self
-            .socket
-            .async_io(Interest::READABLE, |s| {
-                receive(s.as_raw_fd(), &mut buf, cmsg.as_mut_slice())
-            })
-            .await
-            .map_err(|e| classify(e, "receive CAN frame", &self.interface))?;
+        // A frame already queued in the kernel is taken at once, whatever tokio's readiness
+        // says: after this process was paused (a loaded or virtual machine), the runtime
+        // may wake it for a timer before its IO driver has seen the frames that came in the
+        // pause, and a receive polled once (the daemon takes what is ready before a tick)
+        // would find none, so the tick timed out inputs whose frames were waiting, on time
+        // (a live VM run under full CPU load: the accelerometer timed out 50 ms after its
+        // last handled frame, with five more of its frames in the queue). The socket is
+        // non-blocking: an empty queue is `WouldBlock`, and the wait below takes over.
+        let received = match receive(self.socket.get_ref().as_raw_fd(), &mut buf, cmsg) {
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                self.socket
+                    .async_io(Interest::READABLE, |s| {
+                        receive(s.as_raw_fd(), &mut buf, cmsg.as_mut_slice())
+                    })
+                    .await
+            }
+            other => other,
+        };
+        let (n, time, drops) =
+            received.map_err(|e| classify(e, "receive CAN frame", &self.interface))?;
         if let Some(count) = drops {
             self.drops.observe(count);
         }

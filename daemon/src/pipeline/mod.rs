@@ -97,6 +97,18 @@ pub const COMPARISON_KINDS: [EstimatorKind; 3] = [
 /// more is a gap.
 const ACCEL_LAG_PERIODS: f64 = 1.5;
 
+/// How far past an input's deadline a tick waits before it times the input out, µs. A tick
+/// cannot see a frame the kernel has stamped but not yet delivered to this socket, which
+/// under load (a flood of foreign frames, a starved virtual machine) comes tens of
+/// milliseconds late; timed out then, the wheel settled again and its speed was invalid
+/// where a replay of the same frames, which decides at the next frame's own time, was not.
+/// A frame's time decides without this grace, live as in a replay; only a bus silent
+/// altogether is reported this much later than its inputs' timeouts. (Measured in the vcan
+/// VM with the host's two cores saturated and a flood of foreign frames: with 20 ms the
+/// live daemon still timed out 8 wheels the replay did not; with 50 ms one run of two
+/// agreed, the other, half a second behind its input, did not.)
+pub const TICK_TIMEOUT_GRACE_US: u64 = 50_000;
+
 /// Most mapped signals in one input message (4 speeds + 4 pressures + 1 acceleration fit).
 pub(crate) const MAX_INPUT_FIELDS: usize = 16;
 
@@ -580,16 +592,24 @@ impl Pipeline {
         }
     }
 
-    /// Advances time to `now` without a frame: marks stale inputs, and if a wheel went
-    /// stale sends the fused speed and status at once (stamped `now` by the caller).
+    /// Advances time to `now` without a frame: marks inputs stale whose deadline is
+    /// [`TICK_TIMEOUT_GRACE_US`] behind `now`, and if a wheel went stale sends the fused
+    /// speed and status at once (stamped `now` by the caller).
     pub fn on_tick(&mut self, now: Timestamp, out: &mut impl FnMut(Frame)) {
         let now_us = self.time.at(now.as_micros());
         if self.start_us.is_none() {
             return;
         }
+        let stale = self.check_timeouts(now_us.saturating_sub(TICK_TIMEOUT_GRACE_US));
+        // The set is extrapolated to the tick's time, but the clock stays the frames': a
+        // tick's `now` is a guess (the last frame's time plus the time since), which under
+        // load runs ahead of frames still on their way, and a frame's outputs extrapolated
+        // to it then differed from a replay's (σ 0.175 against 0.153 m/s, a live VM run
+        // with the CPU saturated).
+        let frames_clock_us = self.clock_us;
         self.clock_us = self.clock_us.max(now_us);
-        let stale = self.check_timeouts(now_us);
         self.emit_timeout_set(stale, out);
+        self.clock_us = frames_clock_us;
     }
 
     #[cold]

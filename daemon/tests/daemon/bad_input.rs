@@ -361,8 +361,12 @@ fn all_wheels_stale_sends_vehicle_speed_invalid_at_once() {
     let mut out = Vec::new();
     p.on_tick(Timestamp::from_micros(t + 40_000), &mut |f| out.push(f));
     assert!(out.is_empty());
-    // 60 ms: every wheel is stale; the timeout set goes out without any input frame.
-    p.on_tick(Timestamp::from_micros(t + 60_000), &mut |f| out.push(f));
+    // 90 ms: past the 50 ms timeout, but a tick waits 50 ms more (a frame stamped before
+    // the deadline may still be on its way to the socket under load).
+    p.on_tick(Timestamp::from_micros(t + 90_000), &mut |f| out.push(f));
+    assert!(out.is_empty());
+    // 101 ms: every wheel is stale; the timeout set goes out without any input frame.
+    p.on_tick(Timestamp::from_micros(t + 101_000), &mut |f| out.push(f));
     assert_eq!(ids(&out), [0x300, 0x304]);
     assert_eq!(last(&db, &out, "VehicleSpeedValid"), Some(0.0));
     assert_eq!(last(&db, &out, "VehicleSpeed"), None, "SNA");
@@ -380,14 +384,14 @@ fn all_wheels_stale_sends_vehicle_speed_invalid_at_once() {
     assert_eq!(last(&db, &out, "LongAccelTimeout"), Some(1.0));
     // Said once, not on every tick.
     let mut again = Vec::new();
-    p.on_tick(Timestamp::from_micros(t + 90_000), &mut |f| again.push(f));
+    p.on_tick(Timestamp::from_micros(t + 111_000), &mut |f| again.push(f));
     assert!(again.is_empty());
     // A speed frame alone: a valid wheel again, and a speed, but not a trusted one: after
-    // 100 ms with no input at all, and its brake pressure still unknown, the wheel only bounds
+    // 120 ms with no input at all, and its brake pressure still unknown, the wheel only bounds
     // the speed from below.
     let out = feed(
         &mut p,
-        t + 100_000,
+        t + 120_000,
         &ecu.frame(FRONT, &[("WheelSpeed_FL", 80.0), ("WheelSpeed_FR", 80.0)]),
     );
     assert_eq!(last(&db, &out, "WheelValid_FL"), Some(1.0));

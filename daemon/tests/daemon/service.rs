@@ -64,12 +64,13 @@ async fn runs_in_process_and_reports_a_timeout_on_its_own() {
         }
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
-    // The ECU goes silent. With no frame at all, the timer notices the wheels are stale.
+    // The ECU goes silent. With no frame at all, the timer notices the wheels are stale:
+    // 50 ms after the last frame, and 50 ms of grace for a frame still on its way.
     let started = Instant::now();
     let r = ecu_end.recv().await.unwrap().unwrap();
     let waited = started.elapsed();
     assert!(
-        waited >= Duration::from_millis(40) && waited <= Duration::from_millis(80),
+        waited >= Duration::from_millis(90) && waited <= Duration::from_millis(130),
         "{waited:?}"
     );
     assert_eq!(r.frame.id(), 0x300);
@@ -78,7 +79,7 @@ async fn runs_in_process_and_reports_a_timeout_on_its_own() {
     assert_eq!(values["VehicleSpeed"], None);
     // Stamped on the frames' time base: the last frame's time plus the silence.
     let since_last = r.timestamp.as_micros() - (T0 + 90_000);
-    assert!((50_000..=80_000).contains(&since_last), "{since_last}");
+    assert!((100_000..=130_000).contains(&since_last), "{since_last}");
     let status = ecu_end.recv().await.unwrap().unwrap();
     assert_eq!(decode(&db, &status.frame)["EstimatorMode"], Some(4.0));
 
