@@ -44,6 +44,30 @@ fn config(example: &str) -> PathBuf {
         .join("estimatord.toml")
 }
 
+/// `estimatord replay --config C --input I --output O [EXTRA…]`, which must succeed.
+fn replay(config: &Path, input: &Path, output: &Path, extra: &[&str], what: &str) -> Output {
+    let mut cmd = command("estimatord").unwrap();
+    cmd.args(["replay", "--config"])
+        .arg(config)
+        .arg("--input")
+        .arg(input)
+        .arg("--output")
+        .arg(output)
+        .args(extra);
+    run(cmd, what)
+}
+
+/// `estimatord check --config C [--input LOG] [EXTRA…]`'s stdout; it must succeed.
+fn check(config: &Path, input: Option<&Path>, extra: &[&str], what: &str) -> String {
+    let mut cmd = command("estimatord").unwrap();
+    cmd.args(["check", "--config"]).arg(config);
+    if let Some(log) = input {
+        cmd.arg("--input").arg(log);
+    }
+    cmd.args(extra);
+    String::from_utf8_lossy(&run(cmd, what).stdout).into_owned()
+}
+
 fn run(mut cmd: std::process::Command, what: &str) -> Output {
     let out = cmd
         .stdin(Stdio::null())
@@ -92,13 +116,12 @@ fn every_example_checks_ok_and_names_its_dbc_source() {
         .unwrap();
     for example in EXAMPLES {
         let config = config(example);
-        let mut cmd = command("estimatord").unwrap();
-        cmd.args(["check", "--config"]).arg(&config);
-        let out = run(
-            cmd,
+        let stdout = check(
+            &config,
+            None,
+            &[],
             &format!("estimatord check --config {}", config.display()),
         );
-        let stdout = String::from_utf8_lossy(&out.stdout);
         assert_eq!(
             stdout.lines().last(),
             Some("ok"),
@@ -170,15 +193,13 @@ fn simulate(example: &str) -> Score {
         .arg("--truth")
         .arg(&truth);
     run(sim, &format!("{example}: sim-bus run"));
-    let mut daemon = command("estimatord").unwrap();
-    daemon
-        .args(["replay", "--config"])
-        .arg(&config)
-        .arg("--input")
-        .arg(&input)
-        .arg("--output")
-        .arg(&output);
-    let out = run(daemon, &format!("{example}: estimatord replay"));
+    let out = replay(
+        &config,
+        &input,
+        &output,
+        &[],
+        &format!("{example}: estimatord replay"),
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
 
     // The car's frames as the simulator wrote them: the daemon accepts every one (checksums,
@@ -513,27 +534,18 @@ fn hyundai_kona_ev_2019_reads_the_real_cars_frames() {
     let output = dir.join("out.log");
 
     // Both buses carry every frame (the gateway's copy): unfiltered, the periods mix them.
-    let mut check = command("estimatord").unwrap();
-    check
-        .args(["check", "--config"])
-        .arg(&config)
-        .arg("--input")
-        .arg(&input);
-    let both =
-        String::from_utf8_lossy(&run(check, "check --input, both buses").stdout).into_owned();
+    let both = check(&config, Some(&input), &[], "check --input, both buses");
     assert!(
         both.contains("WHL_SPD11 is on 2 interfaces (can0, can1)"),
         "{both}"
     );
     // One bus: the periods the config declares.
-    let mut check = command("estimatord").unwrap();
-    check
-        .args(["check", "--config"])
-        .arg(&config)
-        .arg("--input")
-        .arg(&input)
-        .args(["--interface", "can0"]);
-    let one = String::from_utf8_lossy(&run(check, "check --input on can0").stdout).into_owned();
+    let one = check(
+        &config,
+        Some(&input),
+        &["--interface", "can0"],
+        "check --input on can0",
+    );
     for (message, ms) in [("ESP12", 10), ("WHL_SPD11", 20), ("TCS13", 20)] {
         assert!(
             one.contains(&format!("[message.{message}]\n  cycle_ms = {ms}\n")),
@@ -541,15 +553,13 @@ fn hyundai_kona_ev_2019_reads_the_real_cars_frames() {
         );
     }
 
-    let mut daemon = command("estimatord").unwrap();
-    daemon
-        .args(["replay", "--config"])
-        .arg(&config)
-        .arg("--input")
-        .arg(&input)
-        .args(["--interface", "can0", "--output"])
-        .arg(&output);
-    let out = run(daemon, "estimatord replay of the Kona EV");
+    let out = replay(
+        &config,
+        &input,
+        &output,
+        &["--interface", "can0"],
+        "estimatord replay of the Kona EV",
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     let summary = stderr.lines().rfind(|l| l.contains("frames in=")).unwrap();
     // 542 WHL_SPD11 + 339 TCS13 + 679 ESP12 frames on can0, as many on can1.
@@ -596,15 +606,13 @@ fn toyota_rav4_2017_replays_the_real_drive() {
     let input = data.join("rav4-2017-segment40.log");
     let dir = scratch_dir("examples-rav4-real").unwrap();
     let output = dir.join("out.log");
-    let mut daemon = command("estimatord").unwrap();
-    daemon
-        .args(["replay", "--config"])
-        .arg(&config)
-        .arg("--input")
-        .arg(&input)
-        .arg("--output")
-        .arg(&output);
-    let out = run(daemon, "estimatord replay of the comma2k19 drive");
+    let out = replay(
+        &config,
+        &input,
+        &output,
+        &[],
+        "estimatord replay of the comma2k19 drive",
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     let summary = stderr.lines().rfind(|l| l.contains("frames in=")).unwrap();
     assert!(

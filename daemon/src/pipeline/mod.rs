@@ -419,6 +419,11 @@ impl Pipeline {
     /// `VehicleSpeed`, `VehicleSpeedStdDev` and `VehicleSpeedValid` as they would be sent
     /// now; `None` while the speed is SNA (no valid wheel, or the filter not initialised).
     pub fn vehicle_speed(&self) -> Option<VehicleSpeedEstimate> {
+        self.vehicle_speed_at(self.clock_us)
+    }
+
+    /// [`Self::vehicle_speed`] extrapolated to `at_us` (the pipeline's time base).
+    fn vehicle_speed_at(&self, at_us: u64) -> Option<VehicleSpeedEstimate> {
         match self.fusion {
             Fusion::Kalman => {
                 // The filter stands at the last acceleration sample; a wheel frame of the same
@@ -433,7 +438,7 @@ impl Pipeline {
                 // hard braking and flagged valid: mc-5-0102 of `report montecarlo --realism`.)
                 let ahead_s = self
                     .fusion_us
-                    .map_or(0.0, |t| self.clock_us.saturating_sub(t) as f64 * 1e-6);
+                    .map_or(0.0, |t| at_us.saturating_sub(t) as f64 * 1e-6);
                 let e = if ahead_s > 0.0 {
                     self.speed_fusion.estimate_ahead(ahead_s, self.accel_mps2)
                 } else {
@@ -465,10 +470,11 @@ impl Pipeline {
         }
     }
 
-    /// Works out the vehicle speed once for the output frames about to be sent (the
-    /// extrapolation is not free, and every frame of one input must carry the same value).
-    fn refresh_vehicle_speed(&mut self) {
-        self.sent_speed = self.vehicle_speed();
+    /// Works out the vehicle speed at `at_us` once for the output frames about to be sent
+    /// (the extrapolation is not free, and every frame of one input must carry the same
+    /// value).
+    fn refresh_vehicle_speed(&mut self, at_us: u64) {
+        self.sent_speed = self.vehicle_speed_at(at_us);
     }
 
     /// Propagates the Kalman filter to `now_us` with the held acceleration.
@@ -548,7 +554,7 @@ impl Pipeline {
                 self.counters.bus_off += 1;
                 tracing::warn!(log_time = %LogTime(now_us), "CAN controller reports bus-off");
             }
-            self.emit_timeout_set(stale, out);
+            self.emit_timeout_set(stale, self.clock_us, out);
             return;
         }
         let dbc_id = if frame.is_extended() {
@@ -560,7 +566,7 @@ impl Pipeline {
             Ok(i) if frame.is_data() => i,
             _ => {
                 self.counters.ignored += 1;
-                self.emit_timeout_set(stale, out);
+                self.emit_timeout_set(stale, self.clock_us, out);
                 return;
             }
         };
@@ -580,7 +586,7 @@ impl Pipeline {
         }
         let triggers = self.inputs.get(index).map_or(0, |i| i.triggers.len());
         if triggers > 0 {
-            self.refresh_vehicle_speed();
+            self.refresh_vehicle_speed(self.clock_us);
             for t in 0..triggers {
                 let Some(&o) = self.inputs.get(index).and_then(|i| i.triggers.get(t)) else {
                     break;
@@ -588,7 +594,7 @@ impl Pipeline {
                 self.emit(o, out);
             }
         } else {
-            self.emit_timeout_set(stale, out);
+            self.emit_timeout_set(stale, self.clock_us, out);
         }
     }
 
@@ -606,10 +612,7 @@ impl Pipeline {
         // load runs ahead of frames still on their way, and a frame's outputs extrapolated
         // to it then differed from a replay's (σ 0.175 against 0.153 m/s, a live VM run
         // with the CPU saturated).
-        let frames_clock_us = self.clock_us;
-        self.clock_us = self.clock_us.max(now_us);
-        self.emit_timeout_set(stale, out);
-        self.clock_us = frames_clock_us;
+        self.emit_timeout_set(stale, self.clock_us.max(now_us), out);
     }
 
     #[cold]
@@ -625,9 +628,10 @@ impl Pipeline {
         }
     }
 
-    fn emit_timeout_set(&mut self, stale: bool, out: &mut impl FnMut(Frame)) {
+    /// If a wheel went stale, the fused speed (extrapolated to `at_us`) and the status.
+    fn emit_timeout_set(&mut self, stale: bool, at_us: u64, out: &mut impl FnMut(Frame)) {
         if stale {
-            self.refresh_vehicle_speed();
+            self.refresh_vehicle_speed(at_us);
             for t in 0..self.timeout_triggers.len() {
                 if let Some(&o) = self.timeout_triggers.get(t) {
                     self.emit(o, out);
@@ -830,6 +834,9 @@ impl Pipeline {
                     }
                 }
                 InputRole::LongAccel => {
+                    // A known mounting (backwards, tilted) is undone before anything uses it.
+                    let (scale, offset) = self.accel_mounting;
+                    let reading_mps2 = (*value - offset) / scale;
                     if signal.at_full_scale(*value / *to_si) {
                         // At the sensor's full scale the reading bounds the acceleration
                         // rather than measures it (a clipped sensor, or an ECU that parks the
@@ -841,9 +848,7 @@ impl Pipeline {
                         // lags a brake onset: a Civic's ±5.1 m/s² sensor then left v̂ 0.26 m/s
                         // high, σ 0.25, against 0.18 with the hold.)
                         accel_clipped = true;
-                        let (scale, offset) = self.accel_mounting;
-                        self.speed_fusion
-                            .accel_at_full_scale((*value - offset) / scale);
+                        self.speed_fusion.accel_at_full_scale(reading_mps2);
                         self.counters.accel_full_scale += 1;
                         if let Some(suppressed) =
                             self.timing_log.allow(TimingEvent::AccelFullScale, now_us)
@@ -856,10 +861,7 @@ impl Pipeline {
                             );
                         }
                     } else {
-                        // A known mounting (backwards, tilted) is undone before anything
-                        // uses it.
-                        let (scale, offset) = self.accel_mounting;
-                        new_accel = Some((*value - offset) / scale);
+                        new_accel = Some(reading_mps2);
                         // Only a usable sample keeps the input fresh: a sensor stuck at a
                         // rail times out (LongAccelTimeout) like a silent one.
                         if self.accel.accept(now_us) {

@@ -41,6 +41,11 @@ impl Field {
         self.high.as_ref()
     }
 
+    /// Its signals: the low part, then the high one if split.
+    pub fn parts(&self) -> impl Iterator<Item = &BitLayout> {
+        std::iter::once(&self.low).chain(self.high.as_ref())
+    }
+
     pub const fn is_split(&self) -> bool {
         self.high.is_some()
     }

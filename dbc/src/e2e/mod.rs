@@ -130,12 +130,7 @@ impl E2e {
                     "must be 16 bits, little-endian (Intel), in two whole bytes".into(),
                 ));
             }
-            4 if cf.len() != 4
-                || [Some(cf.low()), cf.high()]
-                    .into_iter()
-                    .flatten()
-                    .any(|p| p.byte_span().0 != p.byte_span().1) =>
-            {
+            4 if cf.len() != 4 || cf.parts().any(|p| p.byte_span().0 != p.byte_span().1) => {
                 return Err(placement(
                     "must be 4 bits in a single byte (or split: each part in one byte)".into(),
                 ));

@@ -953,12 +953,11 @@ impl SpeedFusion {
         }
     }
 
-    /// Wheels read within [`FRESH_S`].
-    fn fresh_wheels(&self) -> usize {
+    /// The wheels read within [`FRESH_S`].
+    fn fresh_wheels(&self) -> impl Iterator<Item = &WheelReader> {
         self.wheels
             .iter()
             .filter(|w| w.last_time_s.is_some_and(|t| self.time_s - t <= FRESH_S))
-            .count()
     }
 
     /// The accelerometer's latest sample that was used (not at full scale, not isolated),
@@ -970,9 +969,7 @@ impl SpeedFusion {
     }
 
     fn fastest_fresh_wheel(&self) -> f64 {
-        self.wheels
-            .iter()
-            .filter(|w| w.last_time_s.is_some_and(|t| self.time_s - t <= FRESH_S))
+        self.fresh_wheels()
             .filter_map(|w| w.last_speed_mps)
             .fold(0.0, f64::max)
     }
@@ -1002,7 +999,7 @@ impl SpeedFusion {
             (Some(rest), Some(a)) => (a - rest).abs() < s.standstill_max_accel_mps2,
             _ => true,
         };
-        let may_last = self.at_rest && self.fresh_wheels() >= 2 && accel_steady;
+        let may_last = self.at_rest && self.fresh_wheels().count() >= 2 && accel_steady;
         let still = fastest_mps < s.standstill_speed_mps && (may_last || may_begin);
         self.standstill_for_s = if still {
             self.standstill_for_s + dt
@@ -1482,7 +1479,7 @@ mod tests {
         assert!(e.valid, "a standstill is known: {e:?}");
     }
 
-    /// Two braked wheels at rest for `steps` steps of 20 ms, the accelerometer reading `a`.
+    /// `wheels` braked wheels at rest for `steps` steps of 20 ms, the accelerometer reading `a`.
     fn parked(f: &mut SpeedFusion, steps: usize, a: Option<f64>, wheels: usize) {
         for _ in 0..steps {
             f.predict(0.02, a);
