@@ -401,6 +401,13 @@ pub fn run_jobs(
         let handles: Vec<_> = (0..workers)
             .map(|_| {
                 scope.spawn(|| {
+                    // Counted when the worker ends, by a panic too: else the main thread would
+                    // wait for it until a signal.
+                    let _finished = WorkerDone {
+                        finished: &finished,
+                        workers,
+                        all_done: &all_done,
+                    };
                     let mut done = Vec::new();
                     loop {
                         let i = next.fetch_add(1, Ordering::Relaxed);
@@ -414,10 +421,6 @@ pub fn run_jobs(
                         }
                         drop(span);
                         done.push((i, result));
-                    }
-                    if finished.fetch_add(1, Ordering::AcqRel) + 1 == workers {
-                        // Stores a permit if the main thread is not waiting yet.
-                        all_done.notify_one();
                     }
                     done
                 })
@@ -450,9 +453,63 @@ pub fn run_jobs(
     Ok(results.into_iter().flatten().collect())
 }
 
+/// A replay worker's end, counted when it is dropped: the last worker to end, by returning or
+/// by a panic, wakes the main thread.
+struct WorkerDone<'a> {
+    finished: &'a AtomicUsize,
+    workers: usize,
+    all_done: &'a tokio::sync::Notify,
+}
+
+impl Drop for WorkerDone<'_> {
+    fn drop(&mut self) {
+        if self.finished.fetch_add(1, Ordering::AcqRel) + 1 == self.workers {
+            // Stores a permit if the main thread is not waiting yet.
+            self.all_done.notify_one();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_worker_that_panics_still_counts_as_ended() {
+        let finished = AtomicUsize::new(0);
+        let all_done = tokio::sync::Notify::new();
+        let workers = 2;
+        std::thread::scope(|scope| {
+            let ok = scope.spawn(|| {
+                let _done = WorkerDone {
+                    finished: &finished,
+                    workers,
+                    all_done: &all_done,
+                };
+            });
+            let panics = scope.spawn(|| {
+                let _done = WorkerDone {
+                    finished: &finished,
+                    workers,
+                    all_done: &all_done,
+                };
+                panic!("a worker's bug");
+            });
+            assert!(ok.join().is_ok());
+            assert!(panics.join().is_err());
+        });
+        assert_eq!(finished.load(Ordering::Acquire), workers);
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        // The permit the last one stored: `notified` returns at once.
+        rt.block_on(async {
+            tokio::time::timeout(std::time::Duration::from_secs(60), all_done.notified())
+                .await
+                .expect("the last worker's end wakes the main thread")
+        });
+    }
 
     #[test]
     fn finds_newlines_at_every_position() {
