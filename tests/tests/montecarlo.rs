@@ -2,7 +2,8 @@
 //! `estimatord design` for the stop's vehicle, `sim-bus run` on the generated scenario,
 //! `estimatord replay`, and the daemon's output frames scored against the truth.
 //!
-//! The stops come from `report::montecarlo::generate(12, index, realism)`; each test first
+//! The stops come from `report::montecarlo::generate(12, index, realism)` (the last two from
+//! other seeds: a held-out stop and one of `report faults`); each test first
 //! checks that the generator still draws the stop it was pinned for (family, friction class,
 //! wheel count), so a change to the generator shows here instead of silently testing
 //! something else.
@@ -18,8 +19,9 @@
 
 use e2e_tests::bins::binary;
 use e2e_tests::pipe::scratch_dir;
+use report::montecarlo::faults::SensorFault;
 use report::montecarlo::runner::{Tools, run_stop};
-use report::montecarlo::{Bounds, Family, RunResult, generate};
+use report::montecarlo::{Bounds, Family, RunResult, Stop, generate};
 
 const SEED: u64 = 12;
 
@@ -36,13 +38,8 @@ enum Held {
     Honesty,
 }
 
-fn check(
-    tag: &str,
-    (index, realism): (u64, bool),
-    (family, high_mu, wheels): (Family, bool, usize),
-    held: Held,
-) {
-    let stop = generate(SEED, index, realism);
+fn check(tag: &str, stop: Stop, (family, high_mu, wheels): (Family, bool, usize), held: Held) {
+    let index = stop.index;
     assert_eq!(
         (stop.family(), stop.high_mu(), stop.wheels.len()),
         (family, high_mu, wheels),
@@ -104,19 +101,29 @@ fn check(
 #[test]
 fn cruise_first_wet_asphalt_four_wheels() {
     let pinned = (Family::CruiseFirst, true, 4);
-    check("cruise-wet-asphalt", (0, false), pinned, Held::All);
+    check(
+        "cruise-wet-asphalt",
+        generate(SEED, 0, false),
+        pinned,
+        Held::All,
+    );
 }
 
 #[test]
 fn cruise_first_snow_two_wheels() {
     let pinned = (Family::CruiseFirst, false, 2);
-    check("cruise-snow", (5, false), pinned, Held::All);
+    check("cruise-snow", generate(SEED, 5, false), pinned, Held::All);
 }
 
 #[test]
 fn cruise_first_split_mu_low() {
     let pinned = (Family::CruiseFirst, false, 2);
-    check("cruise-split-mu", (8, false), pinned, Held::All);
+    check(
+        "cruise-split-mu",
+        generate(SEED, 8, false),
+        pinned,
+        Held::All,
+    );
 }
 
 /// Not met: the valid share (2.9 %) and accuracy (RMSE 1.04 m/s against the torque-based
@@ -126,7 +133,12 @@ fn cruise_first_split_mu_low() {
 #[test]
 fn cruise_first_without_accelerometer() {
     let pinned = (Family::CruiseFirst, true, 1);
-    check("cruise-no-accel", (10, false), pinned, Held::Honesty);
+    check(
+        "cruise-no-accel",
+        generate(SEED, 10, false),
+        pinned,
+        Held::Honesty,
+    );
 }
 
 /// Not met: the valid share (0 %) and the absolute RMSE bound (0.17 m/s against 0.05).
@@ -135,7 +147,12 @@ fn cruise_first_without_accelerometer() {
 #[test]
 fn cruise_first_dry_asphalt_with_realism() {
     let pinned = (Family::CruiseFirst, true, 4);
-    check("cruise-realism", (17, true), pinned, Held::BeatsBest);
+    check(
+        "cruise-realism",
+        generate(SEED, 17, true),
+        pinned,
+        Held::BeatsBest,
+    );
 }
 
 /// Not met: the valid share (7.5 %; RMSE 0.088). Braked from the first frame, no wheel ever rolls free
@@ -144,14 +161,24 @@ fn cruise_first_dry_asphalt_with_realism() {
 #[test]
 fn braked_at_start_wet_asphalt() {
     let pinned = (Family::BrakedAtStart, true, 2);
-    check("start-wet-asphalt", (2, false), pinned, Held::Accuracy);
+    check(
+        "start-wet-asphalt",
+        generate(SEED, 2, false),
+        pinned,
+        Held::Accuracy,
+    );
 }
 
 /// Not met: the valid share (19 %; RMSE 0.089), as for the wet-asphalt stop.
 #[test]
 fn braked_at_start_split_mu_four_wheels() {
     let pinned = (Family::BrakedAtStart, true, 4);
-    check("start-split-mu", (3, false), pinned, Held::Accuracy);
+    check(
+        "start-split-mu",
+        generate(SEED, 3, false),
+        pinned,
+        Held::Accuracy,
+    );
 }
 
 /// Not met: never valid, and RMSE 3.4 m/s against 0.82. On ice the deceleration is
@@ -160,5 +187,29 @@ fn braked_at_start_split_mu_four_wheels() {
 #[test]
 fn braked_at_start_ice() {
     let pinned = (Family::BrakedAtStart, false, 2);
-    check("start-ice", (9, false), pinned, Held::Honesty);
+    check("start-ice", generate(SEED, 9, false), pinned, Held::Honesty);
+}
+
+/// Held out (seed 7, `--realism`): a rear pair in a turn, the outer wheel 0.3 m/s above v.
+/// It was 0.68 m/s off while valid (3σ coverage 84 %) when a wheel's lower bound carried its
+/// noise alone: the outer wheel, not yet trusted, lifted v̂ and the bias with it before the
+/// stop. Not met: the RMSE bound (0.14 m/s against 0.05; the best comparison's is 0.31) with
+/// a grade, pitch under braking and logger gaps.
+#[test]
+fn held_out_rear_pair_in_a_turn_with_realism() {
+    let pinned = (Family::CruiseFirst, true, 2);
+    let stop = generate(7, 12, true);
+    check("held-out-turn", stop, pinned, Held::BeatsBest);
+}
+
+/// `report faults` (seed 1): one of three wheels stuck from the brake onset, on ice. It was
+/// 1.48 m/s off while valid: its lifts of v̂, broken by the ABS releasing its brake, were
+/// forgotten when it was found stuck, so nothing was undone in σ.
+#[test]
+fn stuck_wheel_on_ice_is_not_followed() {
+    let pinned = (Family::CruiseFirst, false, 3);
+    let stop = generate(1, 21, false)
+        .with_fault(SensorFault::WheelStuck)
+        .expect("a wheel to make stuck");
+    check("stuck-wheel-ice", stop, pinned, Held::Honesty);
 }

@@ -70,6 +70,10 @@ const BOUND_SIGMAS: f64 = 3.0;
 /// How long a wheel's reading or fix counts as current, s.
 const FRESH_S: f64 = 0.1;
 
+/// Memory of what a wheel's lower bounds lifted v̂ by, s (see [`Lifts`]): longer than a stuck
+/// wheel takes to be found (up to 1.2 s in `report faults`).
+const LIFT_MEMORY_S: f64 = 2.0;
+
 /// What the fusion knows of one wheel's brake.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Brake {
@@ -194,12 +198,45 @@ pub struct SpeedFusion {
     plausibility: Plausibility,
     /// The accelerometer's latest value and since when it has repeated it exactly.
     accel_repeat: Option<(f64, f64)>,
-    /// How far each wheel has lifted v̂ as a lower bound, in an unbroken run of lifts, m/s.
-    lifted_mps: [f64; 4],
+    /// Each wheel's unbroken run of lifts of v̂ as a lower bound.
+    lift_runs: [LiftRun; 4],
+    /// How far each wheel has lifted v̂ lately, runs broken or not.
+    lifts: [Lifts; 4],
     /// Each wheel's speed noise (rad/s) and the accelerometer's, learnt while they roll free;
     /// `settings` carries the largest, never below what was configured.
     wheel_noise: [NoiseTrack; 4],
     accel_noise: NoiseTrack,
+}
+
+/// An unbroken run of one wheel's lifts of v̂: their sum, and v̂'s σ before the first.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct LiftRun {
+    mps: f64,
+    start_std_mps: f64,
+}
+
+/// What one wheel's lower bounds lifted v̂ by lately, m/s, forgotten over `LIFT_MEMORY_S`:
+/// if the wheel is then found faulty, v̂ may be that much too high. An unbroken run of lifts
+/// is not enough: a stuck wheel on an ABS-modulated brake is a bound, then free, then a bound
+/// again, and its lifts before the break were forgotten (mc-1-0021 with a stuck wheel: 0.28
+/// m/s of lifts undone by nothing at its isolation, then 1.48 m/s off, flagged valid).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Lifts {
+    mps: f64,
+    at_s: f64,
+}
+
+impl Lifts {
+    fn recent_mps(&self, time_s: f64) -> f64 {
+        self.mps * (-(time_s - self.at_s).max(0.0) / LIFT_MEMORY_S).exp()
+    }
+
+    fn add(&mut self, time_s: f64, step_mps: f64) {
+        *self = Self {
+            mps: self.recent_mps(time_s) + step_mps,
+            at_s: time_s,
+        };
+    }
 }
 
 impl SpeedFusion {
@@ -235,7 +272,8 @@ impl SpeedFusion {
             wheel_noise: [NoiseTrack::new(settings.wheel_speed_std_radps); 4],
             accel_noise: NoiseTrack::new(settings.accel_noise_std_mps2),
             accel_repeat: None,
-            lifted_mps: [0.0; 4],
+            lift_runs: [LiftRun::default(); 4],
+            lifts: [Lifts::default(); 4],
         }
     }
 
@@ -755,8 +793,14 @@ impl SpeedFusion {
         if verdict.newly_isolated {
             // Its queued measurements go with it; what it did to v̂ as a lower bound is undone
             // in the variance (the value may be that much too high).
-            let lifted = self.lifted_mps.get(index).copied().unwrap_or(0.0);
+            let lifted = self
+                .lifts
+                .get(index)
+                .map_or(0.0, |l| l.recent_mps(self.time_s));
             self.filter.widen_speed(lifted * lifted);
+            if let Some(lifts) = self.lifts.get_mut(index) {
+                *lifts = Lifts::default();
+            }
             if lifted > 0.0 {
                 // Its lifts moved the bias too (the bound is a projection along the
                 // covariance): what the bias was learnt to be since is not known either.
@@ -858,16 +902,29 @@ impl SpeedFusion {
                 let lifted =
                     self.filter
                         .bound(m.speed_mps, m.variance_mps2, BOUND_SIGMAS, max_bias);
-                if let Some(run) = self.lifted_mps.get_mut(index) {
-                    *run = if lifted {
-                        *run + (self.filter.speed() - before.0).max(0.0)
-                    } else {
-                        0.0
+                let step = (self.filter.speed() - before.0).max(0.0);
+                if let (true, Some(lifts)) = (lifted, self.lifts.get_mut(index)) {
+                    lifts.add(self.time_s, step);
+                }
+                if let Some(run) = self.lift_runs.get_mut(index) {
+                    *run = match (lifted, run.mps > 0.0) {
+                        (false, _) => LiftRun::default(),
+                        (true, false) => LiftRun {
+                            mps: step,
+                            start_std_mps: before.1.sqrt(),
+                        },
+                        (true, true) => LiftRun {
+                            mps: run.mps + step,
+                            ..*run
+                        },
                     };
                     // One wheel holding v̂ up sample after sample, by more than v̂'s 3σ in all:
                     // v̂ falls below it faster than σ allows (the wheel is stuck or reads
                     // high, or the accelerometer overreads). Not to be trusted until it ends.
-                    if *run > BOUND_SIGMAS * before.1.sqrt() {
+                    // The σ is the one before the run: a large first lift widens v̂, and
+                    // against the widened σ the lifts that follow went unnoticed (a stuck
+                    // wheel on ice held v̂ 0.4 m/s high, flagged valid, before it was found).
+                    if run.mps > BOUND_SIGMAS * run.start_std_mps {
                         self.last_inconsistent_s = Some(self.time_s);
                     }
                 }
@@ -1393,6 +1450,44 @@ mod tests {
             (f.estimate().speed_mps - v).abs() < 0.01,
             "{} vs {v}",
             f.estimate().speed_mps
+        );
+    }
+
+    /// The outer wheel of a turn reads above v: braked lightly (no slip yet), it is still no
+    /// more than a free wheel's bound. Taken at its noise alone, it lifted v̂ and, through the
+    /// covariance, the bias, which then carried v̂ off through the stop (mc-7-0012 of
+    /// `--realism`: 0.68 m/s off, flagged valid). Checked to fail without the spread in the
+    /// bound.
+    #[test]
+    fn an_outer_wheel_braked_lightly_lifts_neither_speed_nor_bias() {
+        let r = 0.3;
+        let mut f = SpeedFusion::new(FusionSettings {
+            wheel_radius_m: r,
+            ..FusionSettings::default()
+        });
+        // ±0.25 m/s about v = 20 m/s, with a little noise (a wheel reading exactly constant
+        // is taken for a stuck sensor).
+        let wheel = |k: usize, offset: f64| (20.0 + offset + 0.02 * (1.7 * k as f64).sin()) / r;
+        for k in 0..600 {
+            f.predict(0.01, Some(live(0.0, k)));
+            f.update_wheel(0, wheel(k, 0.25), Brake::Released);
+            f.update_wheel(1, wheel(k + 7, -0.25), Brake::Released);
+        }
+        let before = f.estimate();
+        assert!((before.speed_mps - 20.0).abs() < 0.05, "{before:?}");
+        assert!(before.accel_bias_mps2.abs() < 0.05, "{before:?}");
+        for k in 600..630 {
+            f.predict(0.01, Some(live(0.0, k)));
+            f.update_wheel(0, wheel(k, 0.25), Brake::Applied);
+            f.update_wheel(1, wheel(k + 7, -0.25), Brake::Released);
+        }
+        // Only the inner wheel anchors v̂ now: it may lean to it, within σ, but not be lifted.
+        let e = f.estimate();
+        assert!(e.speed_mps < before.speed_mps + 0.02, "{e:?} vs {before:?}");
+        assert!((e.speed_mps - 20.0).abs() < 3.0 * e.speed_std_mps, "{e:?}");
+        assert!(
+            (e.accel_bias_mps2 - before.accel_bias_mps2).abs() < 0.03,
+            "{e:?} vs {before:?}"
         );
     }
 

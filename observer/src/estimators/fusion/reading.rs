@@ -190,7 +190,7 @@ impl WheelReader {
             match brake {
                 // Its brake not heard since the gap: a lower bound only, and nothing else
                 // learnt from it.
-                Brake::Unknown => return self.resuming_bound(ctx, speed_mps, noise_var),
+                Brake::Unknown => return self.resuming_bound(s, ctx, speed_mps, noise_var),
                 // Free before the gap and released after it: free now, unless a stab of the
                 // brake inside the gap left it still spinning up (accepted: the stab must
                 // begin and end inside the gap, and the spin-up is over within about 0.1 s of
@@ -330,13 +330,22 @@ impl WheelReader {
             self.rejected_since_s = None;
             self.applied_s = None;
             self.last_trusted = false;
-            Reading::LowerBound(measured)
+            Reading::LowerBound(Measured {
+                variance_mps2: bound_var(s, ctx, speed_mps, noise_var),
+                ..measured
+            })
         }
     }
 
     /// A resuming wheel's reading: `v ≥ R·ω`, and its time and speed for the freshness
     /// checks; its trend and queue wait for a known brake.
-    fn resuming_bound(&mut self, ctx: &Context, speed_mps: f64, noise_var: f64) -> Reading {
+    fn resuming_bound(
+        &mut self,
+        s: &FusionSettings,
+        ctx: &Context,
+        speed_mps: f64,
+        noise_var: f64,
+    ) -> Reading {
         self.last_time_s = Some(ctx.time_s);
         self.last_speed_mps = Some(speed_mps);
         self.last_integral_mps = ctx.integral_mps;
@@ -349,7 +358,10 @@ impl WheelReader {
         if let Some(resume) = &mut self.resume {
             resume.waiting = Some(measured);
         }
-        Reading::LowerBound(measured)
+        Reading::LowerBound(Measured {
+            variance_mps2: bound_var(s, ctx, speed_mps, noise_var),
+            ..measured
+        })
     }
 
     fn fit(
@@ -437,4 +449,14 @@ impl WheelReader {
         self.len -= 1;
         m
     }
+}
+
+/// The variance of a wheel's reading as a lower bound on v. Slip only lowers a wheel, but
+/// the outer wheel in a turn and a tyre whose radius is off read above v, as a free wheel
+/// does: the bound carries the free wheels' spread and rolling slip, not the sensor's noise
+/// alone. (With the noise alone, an outer rear wheel 0.3 m/s above v in a turn lifted v̂
+/// 0.13 m/s, and the bias with it by 0.22 m/s², which then carried v̂ 0.68 m/s off, flagged
+/// valid, through the stop: mc-7-0012 of `--realism`.)
+fn bound_var(s: &FusionSettings, ctx: &Context, speed_mps: f64, noise_var: f64) -> f64 {
+    noise_var + ctx.free_spread_var + (s.free_rolling_slip_std * speed_mps).powi(2)
 }
