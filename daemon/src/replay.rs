@@ -407,6 +407,7 @@ pub fn run_jobs(
                         finished: &finished,
                         workers,
                         all_done: &all_done,
+                        stop: &stop,
                     };
                     let mut done = Vec::new();
                     loop {
@@ -454,15 +455,20 @@ pub fn run_jobs(
 }
 
 /// A replay worker's end, counted when it is dropped: the last worker to end, by returning or
-/// by a panic, wakes the main thread.
+/// by a panic, wakes the main thread. A panic also stops the other workers at their next
+/// read: the replay ends with it instead of running every job left first.
 struct WorkerDone<'a> {
     finished: &'a AtomicUsize,
     workers: usize,
     all_done: &'a tokio::sync::Notify,
+    stop: &'a AtomicBool,
 }
 
 impl Drop for WorkerDone<'_> {
     fn drop(&mut self) {
+        if std::thread::panicking() {
+            self.stop.store(true, Ordering::Relaxed);
+        }
         if self.finished.fetch_add(1, Ordering::AcqRel) + 1 == self.workers {
             // Stores a permit if the main thread is not waiting yet.
             self.all_done.notify_one();
@@ -475,9 +481,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_worker_that_panics_still_counts_as_ended() {
+    fn a_worker_that_panics_still_counts_as_ended_and_stops_the_others() {
         let finished = AtomicUsize::new(0);
         let all_done = tokio::sync::Notify::new();
+        let stop = AtomicBool::new(false);
         let workers = 2;
         std::thread::scope(|scope| {
             let ok = scope.spawn(|| {
@@ -485,6 +492,7 @@ mod tests {
                     finished: &finished,
                     workers,
                     all_done: &all_done,
+                    stop: &stop,
                 };
             });
             let panics = scope.spawn(|| {
@@ -492,6 +500,7 @@ mod tests {
                     finished: &finished,
                     workers,
                     all_done: &all_done,
+                    stop: &stop,
                 };
                 panic!("a worker's bug");
             });
@@ -499,6 +508,10 @@ mod tests {
             assert!(panics.join().is_err());
         });
         assert_eq!(finished.load(Ordering::Acquire), workers);
+        assert!(
+            stop.load(Ordering::Relaxed),
+            "a panic stops the other workers"
+        );
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()

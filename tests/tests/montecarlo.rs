@@ -3,7 +3,7 @@
 //! `estimatord replay`, and the daemon's output frames scored against the truth.
 //!
 //! The stops come from `report::montecarlo::generate(12, index, realism)` (the last two from
-//! other seeds: a held-out stop and one of `report faults`); each test first
+//! other seeds: one found on a held-out seed, and one of `report faults`); each test first
 //! checks that the generator still draws the stop it was pinned for (family, friction class,
 //! wheel count), so a change to the generator shows here instead of silently testing
 //! something else.
@@ -190,16 +190,17 @@ fn braked_at_start_ice() {
     check("start-ice", generate(SEED, 9, false), pinned, Held::Honesty);
 }
 
-/// Held out (seed 7, `--realism`): a rear pair in a turn, the outer wheel 0.3 m/s above v.
+/// Found on seed 7 of `--realism` while it was held out (it has been looked at since): a rear
+/// pair in a turn, the outer wheel 0.3 m/s above v.
 /// It was 0.68 m/s off while valid (3σ coverage 84 %) when a wheel's lower bound carried its
 /// noise alone: the outer wheel, not yet trusted, lifted v̂ and the bias with it before the
 /// stop. Not met: the RMSE bound (0.14 m/s against 0.05; the best comparison's is 0.31) with
 /// a grade, pitch under braking and logger gaps.
 #[test]
-fn held_out_rear_pair_in_a_turn_with_realism() {
+fn rear_pair_in_a_turn_with_realism() {
     let pinned = (Family::CruiseFirst, true, 2);
     let stop = generate(7, 12, true);
-    check("held-out-turn", stop, pinned, Held::BeatsBest);
+    check("rear-pair-turn", stop, pinned, Held::BeatsBest);
 }
 
 /// `report faults` (seed 1): one of three wheels stuck from the brake onset, on ice. It was

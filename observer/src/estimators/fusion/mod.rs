@@ -70,10 +70,6 @@ const BOUND_SIGMAS: f64 = 3.0;
 /// How long a wheel's reading or fix counts as current, s.
 const FRESH_S: f64 = 0.1;
 
-/// Memory of what a wheel's lower bounds lifted v̂ by, s (see [`Lifts`]): longer than a stuck
-/// wheel takes to be found (up to 1.2 s in `report faults`).
-const LIFT_MEMORY_S: f64 = 2.0;
-
 /// What the fusion knows of one wheel's brake.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Brake {
@@ -200,8 +196,14 @@ pub struct SpeedFusion {
     accel_repeat: Option<(f64, f64)>,
     /// Each wheel's unbroken run of lifts of v̂ as a lower bound.
     lift_runs: [LiftRun; 4],
-    /// How far each wheel has lifted v̂ lately, runs broken or not.
-    lifts: [Lifts; 4],
+    /// How far each wheel's lower bounds have lifted v̂ since another wheel (or a standstill)
+    /// last anchored it, runs broken or not, m/s: if the wheel is then found faulty, v̂ may be
+    /// that much too high. An unbroken run is not enough: a stuck wheel on an ABS-modulated
+    /// brake is a bound, then free, then a bound again, and its lifts before the break were
+    /// forgotten (mc-1-0021 of `report faults`: 0.28 m/s of lifts undone by nothing at its
+    /// isolation, then 1.48 m/s off, flagged valid). Nothing else takes them out of v̂ but an
+    /// anchor by another sensor.
+    lifted_since_anchor_mps: [f64; 4],
     /// Each wheel's speed noise (rad/s) and the accelerometer's, learnt while they roll free;
     /// `settings` carries the largest, never below what was configured.
     wheel_noise: [NoiseTrack; 4],
@@ -213,30 +215,6 @@ pub struct SpeedFusion {
 struct LiftRun {
     mps: f64,
     start_std_mps: f64,
-}
-
-/// What one wheel's lower bounds lifted v̂ by lately, m/s, forgotten over `LIFT_MEMORY_S`:
-/// if the wheel is then found faulty, v̂ may be that much too high. An unbroken run of lifts
-/// is not enough: a stuck wheel on an ABS-modulated brake is a bound, then free, then a bound
-/// again, and its lifts before the break were forgotten (mc-1-0021 with a stuck wheel: 0.28
-/// m/s of lifts undone by nothing at its isolation, then 1.48 m/s off, flagged valid).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-struct Lifts {
-    mps: f64,
-    at_s: f64,
-}
-
-impl Lifts {
-    fn recent_mps(&self, time_s: f64) -> f64 {
-        self.mps * (-(time_s - self.at_s).max(0.0) / LIFT_MEMORY_S).exp()
-    }
-
-    fn add(&mut self, time_s: f64, step_mps: f64) {
-        *self = Self {
-            mps: self.recent_mps(time_s) + step_mps,
-            at_s: time_s,
-        };
-    }
 }
 
 impl SpeedFusion {
@@ -273,7 +251,7 @@ impl SpeedFusion {
             accel_noise: NoiseTrack::new(settings.accel_noise_std_mps2),
             accel_repeat: None,
             lift_runs: [LiftRun::default(); 4],
-            lifts: [Lifts::default(); 4],
+            lifted_since_anchor_mps: [0.0; 4],
         }
     }
 
@@ -287,6 +265,10 @@ impl SpeedFusion {
     pub fn forget_wheel(&mut self, index: usize) {
         if let Some(w) = self.wheels.get_mut(index) {
             *w = WheelReader::default();
+        }
+        // Its lifts are no longer a run; what they put into v̂ stays counted.
+        if let Some(run) = self.lift_runs.get_mut(index) {
+            *run = LiftRun::default();
         }
     }
 
@@ -794,13 +776,10 @@ impl SpeedFusion {
             // Its queued measurements go with it; what it did to v̂ as a lower bound is undone
             // in the variance (the value may be that much too high).
             let lifted = self
-                .lifts
-                .get(index)
-                .map_or(0.0, |l| l.recent_mps(self.time_s));
+                .lifted_since_anchor_mps
+                .get_mut(index)
+                .map_or(0.0, std::mem::take);
             self.filter.widen_speed(lifted * lifted);
-            if let Some(lifts) = self.lifts.get_mut(index) {
-                *lifts = Lifts::default();
-            }
             if lifted > 0.0 {
                 // Its lifts moved the bias too (the bound is a projection along the
                 // covariance): what the bias was learnt to be since is not known either.
@@ -815,7 +794,8 @@ impl SpeedFusion {
         }
         let speed_mps = verdict.speed_mps;
         let max_bias = self.settings.max_accel_bias_mps2;
-        // Only a free wheel's measurement (and the anchor it makes) needs the spread.
+        // Only free wheels show the spread; a braked wheel's bound takes the last one seen,
+        // capped (see `bound_spread_max`).
         if brake == Brake::Released {
             self.spread_var = self.free_spread_var();
         }
@@ -893,8 +873,12 @@ impl SpeedFusion {
                     // again. A wheel's own `unsettled` needs its trend's memory, which a logger
                     // that drops bursts clears at every gap: without this, v̂ drifted 0.3 m/s
                     // from free wheels, flagged valid, on the RAV4 drive with logger gaps.
+                    // The wheel's noise, not its bound's variance: the spread widens what the
+                    // wheel may read above v, not how far below v a free wheel may be.
                     let slip = self.settings.traction_slip_per_mps2 * self.accel_abs_mps2;
-                    let var = before.1 + m.variance_mps2 + (slip * m.speed_mps).powi(2);
+                    let var = before.1
+                        + self.settings.wheel_noise_var_mps2()
+                        + (slip * m.speed_mps).powi(2);
                     if before.0 - m.speed_mps > BOUND_SIGMAS * var.sqrt() && !self.outvoted(index) {
                         self.last_inconsistent_s = Some(self.time_s);
                     }
@@ -903,8 +887,8 @@ impl SpeedFusion {
                     self.filter
                         .bound(m.speed_mps, m.variance_mps2, BOUND_SIGMAS, max_bias);
                 let step = (self.filter.speed() - before.0).max(0.0);
-                if let (true, Some(lifts)) = (lifted, self.lifts.get_mut(index)) {
-                    lifts.add(self.time_s, step);
+                if let Some(total) = self.lifted_since_anchor_mps.get_mut(index) {
+                    *total += step;
                 }
                 if let Some(run) = self.lift_runs.get_mut(index) {
                     *run = match (lifted, run.mps > 0.0) {
@@ -924,7 +908,7 @@ impl SpeedFusion {
                     // The σ is the one before the run: a large first lift widens v̂, and
                     // against the widened σ the lifts that follow went unnoticed (a stuck
                     // wheel on ice held v̂ 0.4 m/s high, flagged valid, before it was found).
-                    if run.mps > BOUND_SIGMAS * run.start_std_mps {
+                    if run.mps > BOUND_SIGMAS * run.start_std_mps.min(before.1.sqrt()) {
                         self.last_inconsistent_s = Some(self.time_s);
                     }
                 }
@@ -968,12 +952,18 @@ impl SpeedFusion {
             .max(0.0);
         }
         if brake == Brake::Released {
-            self.anchored(speed_mps);
+            self.anchored(speed_mps, None);
         }
     }
 
-    /// A free wheel (or a standstill) anchored v̂ at `speed_mps`.
-    fn anchored(&mut self, speed_mps: f64) {
+    /// A free wheel (`by`, or a standstill: `None`) anchored v̂ at `speed_mps`.
+    fn anchored(&mut self, speed_mps: f64, by: Option<usize>) {
+        // Another sensor's measurement replaces what the wheels' lifts put into v̂.
+        for (i, lifted) in self.lifted_since_anchor_mps.iter_mut().enumerate() {
+            if by != Some(i) {
+                *lifted = 0.0;
+            }
+        }
         self.systematic_var =
             (self.settings.rolling_radius_std * speed_mps).powi(2) + self.spread_var;
         self.start_excess_var = 0.0;
@@ -1073,7 +1063,7 @@ impl SpeedFusion {
             self.filter.widen_speed(self.filter.speed().powi(2));
             self.filter
                 .update(0.0, STANDSTILL_VAR, f64::INFINITY, s.max_accel_bias_mps2);
-            self.anchored(0.0);
+            self.anchored(0.0, None);
         }
     }
 
@@ -1098,7 +1088,7 @@ impl SpeedFusion {
                 if let Some(w) = self.wheels.get_mut(index) {
                     w.applied_s = Some(m.time_s);
                 }
-                self.anchored(m.speed_mps);
+                self.anchored(m.speed_mps, Some(index));
             }
             // v̂ was bridged over the gap with σ growing; a free wheel far outside it says the
             // bridge was wrong: not to be trusted until the wheels settle it again.
@@ -1185,7 +1175,7 @@ impl SpeedFusion {
                     if stale_s <= 0.0 {
                         wheel.applied_s = Some(m.time_s);
                     }
-                    self.anchored(z);
+                    self.anchored(z, Some(index));
                 }
                 Gate::Rejected => {
                     let since = *wheel.rejected_since_s.get_or_insert(m.time_s);
@@ -1207,7 +1197,7 @@ impl SpeedFusion {
                         self.filter.widen_speed((z - self.filter.speed()).powi(2));
                         self.filter
                             .update(z, r, f64::INFINITY, s.max_accel_bias_mps2);
-                        self.anchored(z);
+                        self.anchored(z, Some(index));
                     }
                 }
             }
@@ -1489,6 +1479,56 @@ mod tests {
             (e.accel_bias_mps2 - before.accel_bias_mps2).abs() < 0.03,
             "{e:?} vs {before:?}"
         );
+        // A braked wheel well above everything the spread allows still lifts v̂: the bounds
+        // are widened, not switched off.
+        f.predict(0.01, Some(live(0.0, 630)));
+        f.update_wheel(0, wheel(630, 1.5), Brake::Applied);
+        let lifted = f.estimate();
+        assert!(lifted.speed_mps > e.speed_mps + 0.5, "{lifted:?} vs {e:?}");
+    }
+
+    /// What a wheel's bounds lifted v̂ by is counted across the breaks an ABS release makes in
+    /// its run, and forgotten only when another wheel anchors v̂ (white box: the count itself).
+    #[test]
+    fn a_wheels_lifts_are_counted_until_another_wheel_anchors() {
+        let r = 0.3;
+        let mut f = SpeedFusion::new(FusionSettings {
+            wheel_radius_m: r,
+            ..FusionSettings::default()
+        });
+        let wobble = |k: usize| 0.02 * (1.7 * k as f64).sin();
+        for k in 0..300 {
+            f.predict(0.01, Some(live(0.0, k)));
+            f.update_wheel(0, (20.0 + wobble(k)) / r, Brake::Released);
+            f.update_wheel(1, (20.0 + wobble(k + 5)) / r, Brake::Released);
+        }
+        // Both braked, the body slowing at 2 m/s²; wheel 0 reads 1 m/s high (stuck high, a
+        // wrong tyre), released for one sample in ten.
+        let mut v = 20.0;
+        for k in 300..360 {
+            v -= 0.02;
+            f.predict(0.01, Some(live(-2.0, k)));
+            let brake = if k % 10 == 0 {
+                Brake::Released
+            } else {
+                Brake::Applied
+            };
+            f.update_wheel(0, (v + 1.0 + wobble(k)) / r, brake);
+            f.update_wheel(1, (0.95 * v + wobble(k + 5)) / r, Brake::Applied);
+        }
+        let counted = f.lifted_since_anchor_mps[0];
+        assert!(counted > 0.5, "{counted}");
+        assert!(
+            f.lift_runs[0].mps < counted,
+            "the releases broke the run: {:?}",
+            f.lift_runs[0]
+        );
+        // Wheel 1 rolls free again and anchors v̂: wheel 0's lifts are out of it.
+        for k in 360..560 {
+            f.predict(0.01, Some(live(0.0, k)));
+            f.update_wheel(1, (v + wobble(k + 5)) / r, Brake::Released);
+        }
+        assert_eq!(f.lifted_since_anchor_mps[0], 0.0);
     }
 
     #[test]

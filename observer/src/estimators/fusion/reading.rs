@@ -453,10 +453,14 @@ impl WheelReader {
 
 /// The variance of a wheel's reading as a lower bound on v. Slip only lowers a wheel, but
 /// the outer wheel in a turn and a tyre whose radius is off read above v, as a free wheel
-/// does: the bound carries the free wheels' spread and rolling slip, not the sensor's noise
-/// alone. (With the noise alone, an outer rear wheel 0.3 m/s above v in a turn lifted v̂
-/// 0.13 m/s, and the bias with it by 0.22 m/s², which then carried v̂ 0.68 m/s off, flagged
-/// valid, through the stop: mc-7-0012 of `--realism`.)
+/// does: the bound carries the free wheels' spread (at most `bound_spread_max` of the
+/// reading) and rolling slip, not the sensor's noise alone. (With the noise alone, an outer
+/// rear wheel 0.3 m/s above v in a turn lifted v̂ 0.13 m/s, and the bias with it by 0.22
+/// m/s², which then carried v̂ 0.68 m/s off, flagged valid, through the stop: mc-7-0012 of
+/// `--realism`.)
 fn bound_var(s: &FusionSettings, ctx: &Context, speed_mps: f64, noise_var: f64) -> f64 {
-    noise_var + ctx.free_spread_var + (s.free_rolling_slip_std * speed_mps).powi(2)
+    let spread_var = ctx
+        .free_spread_var
+        .min((s.bound_spread_max * speed_mps).powi(2));
+    noise_var + spread_var + (s.free_rolling_slip_std * speed_mps).powi(2)
 }

@@ -34,6 +34,14 @@ pub struct FusionSettings {
     /// relative: cornering and its own radius move it off the body's speed, and with no other
     /// wheel to disagree with, nothing shows by how much.
     pub lone_wheel_spread: f64,
+    /// Most of the free wheels' spread a wheel's lower bound carries, 1σ, relative to its
+    /// reading (5 %: beyond a turn's outer wheel, a tyre whose radius is off, and a driven
+    /// wheel's traction slip). The spread is learnt from the wheels the brake reports
+    /// released, which an ABS's pressure dips include while they slip deeply: uncapped, it
+    /// could switch the bounds off. A tighter cap let the bounds lift v̂, and its bias, by a
+    /// driven wheel's slip: at 1 % two more Monte Carlo stops with realism were over 0.5 m/s
+    /// off while valid (mc-3-0290, mc-6-0268), at 2 % mc-2-0278 went from 0.66 to 1.08.
+    pub bound_spread_max: f64,
     /// Systematic error of the configured rolling radius, relative (tyre wear, pressure, load).
     /// It does not average out over samples, so it is carried apart from the filter.
     pub rolling_radius_std: f64,
@@ -127,6 +135,7 @@ impl Default for FusionSettings {
             traction_slip_per_mps2: 0.007,
             // Half the left–right difference in a 0.2 rad/s turn at 30 m/s (a 1.5 m track).
             lone_wheel_spread: 0.005,
+            bound_spread_max: 0.05,
             rolling_radius_std: 0.005,
             release_settle_s: 0.2,
             max_slip_rate_mps2: 0.3,
@@ -216,6 +225,7 @@ impl FusionSettings {
             ("free_rolling_slip_std", self.free_rolling_slip_std),
             ("traction_slip_per_mps2", self.traction_slip_per_mps2),
             ("lone_wheel_spread", self.lone_wheel_spread),
+            ("bound_spread_max", self.bound_spread_max),
             ("rolling_radius_std", self.rolling_radius_std),
             ("settle_timeout_s", self.settle_timeout_s),
             ("reanchor_after_s", self.reanchor_after_s),
