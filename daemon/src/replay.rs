@@ -486,22 +486,18 @@ mod tests {
         let all_done = tokio::sync::Notify::new();
         let stop = AtomicBool::new(false);
         let workers = 2;
+        let done = || WorkerDone {
+            finished: &finished,
+            workers,
+            all_done: &all_done,
+            stop: &stop,
+        };
         std::thread::scope(|scope| {
             let ok = scope.spawn(|| {
-                let _done = WorkerDone {
-                    finished: &finished,
-                    workers,
-                    all_done: &all_done,
-                    stop: &stop,
-                };
+                let _done = done();
             });
             let panics = scope.spawn(|| {
-                let _done = WorkerDone {
-                    finished: &finished,
-                    workers,
-                    all_done: &all_done,
-                    stop: &stop,
-                };
+                let _done = done();
                 panic!("a worker's bug");
             });
             assert!(ok.join().is_ok());

@@ -217,6 +217,24 @@ struct LiftRun {
     start_std_mps: f64,
 }
 
+impl LiftRun {
+    /// The run after a bound that lifted v̂ by `step` (`None`: did not lift, the run ends),
+    /// v̂'s σ being `std_mps` before it.
+    fn after(self, step: Option<f64>, std_mps: f64) -> Self {
+        match step {
+            None => Self::default(),
+            Some(step) if self.mps > 0.0 => Self {
+                mps: self.mps + step,
+                ..self
+            },
+            Some(step) => Self {
+                mps: step,
+                start_std_mps: std_mps,
+            },
+        }
+    }
+}
+
 impl SpeedFusion {
     /// A filter waiting for its first wheel measurement. The settings should have passed
     /// [`FusionSettings::validate`].
@@ -891,17 +909,7 @@ impl SpeedFusion {
                     *total += step;
                 }
                 if let Some(run) = self.lift_runs.get_mut(index) {
-                    *run = match (lifted, run.mps > 0.0) {
-                        (false, _) => LiftRun::default(),
-                        (true, false) => LiftRun {
-                            mps: step,
-                            start_std_mps: before.1.sqrt(),
-                        },
-                        (true, true) => LiftRun {
-                            mps: run.mps + step,
-                            ..*run
-                        },
-                    };
+                    *run = run.after(lifted.then_some(step), before.1.sqrt());
                     // One wheel holding v̂ up sample after sample, by more than v̂'s 3σ in all:
                     // v̂ falls below it faster than σ allows (the wheel is stuck or reads
                     // high, or the accelerometer overreads). Not to be trusted until it ends.
@@ -912,14 +920,11 @@ impl SpeedFusion {
                         self.last_inconsistent_s = Some(self.time_s);
                     }
                 }
-                if lifted {
-                    let step = self.filter.speed() - before.0;
-                    if step > BOUND_SIGMAS * before.1.sqrt() {
-                        // v̂ was wrong by more than it claimed: say so, and widen it by the
-                        // step, since the truth may be a whole slip above the bound.
-                        self.filter.widen_speed(step * step);
-                        self.last_inconsistent_s = Some(self.time_s);
-                    }
+                if lifted && step > BOUND_SIGMAS * before.1.sqrt() {
+                    // v̂ was wrong by more than it claimed: say so, and widen it by the step,
+                    // since the truth may be a whole slip above the bound.
+                    self.filter.widen_speed(step * step);
+                    self.last_inconsistent_s = Some(self.time_s);
                 }
             }
         }

@@ -330,10 +330,7 @@ impl WheelReader {
             self.rejected_since_s = None;
             self.applied_s = None;
             self.last_trusted = false;
-            Reading::LowerBound(Measured {
-                variance_mps2: bound_var(s, ctx, speed_mps, noise_var),
-                ..measured
-            })
+            lower_bound(s, ctx, measured)
         }
     }
 
@@ -358,10 +355,7 @@ impl WheelReader {
         if let Some(resume) = &mut self.resume {
             resume.waiting = Some(measured);
         }
-        Reading::LowerBound(Measured {
-            variance_mps2: bound_var(s, ctx, speed_mps, noise_var),
-            ..measured
-        })
+        lower_bound(s, ctx, measured)
     }
 
     fn fit(
@@ -451,16 +445,18 @@ impl WheelReader {
     }
 }
 
-/// The variance of a wheel's reading as a lower bound on v. Slip only lowers a wheel, but
+/// A wheel's reading (with its noise's variance) as a lower bound on v. Slip only lowers a wheel, but
 /// the outer wheel in a turn and a tyre whose radius is off read above v, as a free wheel
 /// does: the bound carries the free wheels' spread (at most `bound_spread_max` of the
 /// reading) and rolling slip, not the sensor's noise alone. (With the noise alone, an outer
 /// rear wheel 0.3 m/s above v in a turn lifted v̂ 0.13 m/s, and the bias with it by 0.22
 /// m/s², which then carried v̂ 0.68 m/s off, flagged valid, through the stop: mc-7-0012 of
 /// `--realism`.)
-fn bound_var(s: &FusionSettings, ctx: &Context, speed_mps: f64, noise_var: f64) -> f64 {
-    let spread_var = ctx
-        .free_spread_var
-        .min((s.bound_spread_max * speed_mps).powi(2));
-    noise_var + spread_var + (s.free_rolling_slip_std * speed_mps).powi(2)
+fn lower_bound(s: &FusionSettings, ctx: &Context, noisy: Measured) -> Reading {
+    let v = noisy.speed_mps;
+    let spread_var = ctx.free_spread_var.min((s.bound_spread_max * v).powi(2));
+    Reading::LowerBound(Measured {
+        variance_mps2: noisy.variance_mps2 + spread_var + (s.free_rolling_slip_std * v).powi(2),
+        ..noisy
+    })
 }
