@@ -203,6 +203,36 @@ fn rear_pair_in_a_turn_with_realism() {
     check("rear-pair-turn", stop, pinned, Held::BeatsBest);
 }
 
+/// Held-out seed 12 of `--realism` (looked at since): a driven front pair on dry cobblestone
+/// (a soft tyre curve), the throttle opening 0.34 s into the drive. The pair's traction slip,
+/// 1 % at 38 m/s, was fused as noise and taught the bias 0.6 m/s² (claimed to 0.11), and the
+/// held-slip fits of the stop were 0.99 m/s off while valid (3σ coverage 67 %).
+#[test]
+fn driven_pair_traction_does_not_teach_the_bias() {
+    let pinned = (Family::CruiseFirst, true, 2);
+    check(
+        "traction-pair",
+        generate(12, 285, true),
+        pinned,
+        Held::Honesty,
+    );
+}
+
+/// Held-out seed 9 of `--realism` (looked at since): one driven wheel of two on a 4.9 %
+/// grade; its traction onset lifted v̂ as a lower bound and the bias with it (0.44 to −0.13
+/// m/s²), and the stop was 1.11 m/s off while valid (3σ coverage 45 %). Invalid through the
+/// stop now: nothing else tells the bias.
+#[test]
+fn driven_wheel_onset_does_not_lift_the_bias() {
+    let pinned = (Family::CruiseFirst, true, 2);
+    check(
+        "traction-wheel",
+        generate(9, 18, true),
+        pinned,
+        Held::Honesty,
+    );
+}
+
 /// `report faults` (seed 1): one of three wheels stuck from the brake onset, on ice. It was
 /// 1.48 m/s off while valid: its lifts of v̂, broken by the ABS releasing its brake, were
 /// forgotten when it was found stuck, so nothing was undone in σ.

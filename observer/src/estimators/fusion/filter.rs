@@ -81,24 +81,28 @@ impl Filter {
         (z - self.x[0]).powi(2) / s.max(f64::MIN_POSITIVE)
     }
 
-    /// Fuses a measurement `z` of v with variance `r` if its NIS is within `gate`.
-    pub fn update(&mut self, z: f64, r: f64, gate: f64, max_bias: f64) -> Gate {
+    /// Fuses a measurement `z` of v with variance `r` if its NIS is within `gate`. The bias
+    /// takes `bias_gain` (0 to 1) of its optimal gain: less where the measurement's error may
+    /// be a step it shares with the samples around it (a drive change), which the optimal
+    /// gain would read as a bias. The covariance is that of the gain used (the Joseph form
+    /// holds for any gain), so it stays honest.
+    pub fn update(&mut self, z: f64, r: f64, gate: f64, max_bias: f64, bias_gain: f64) -> Gate {
         // A NaN innovation is no evidence either: it fails the gate.
         let within = self.nis(z, r) <= gate;
         if !within {
             return Gate::Rejected;
         }
-        self.apply(z, r, max_bias);
+        self.apply(z, r, max_bias, bias_gain.clamp(0.0, 1.0));
         Gate::Applied
     }
 
-    fn apply(&mut self, z: f64, r: f64, max_bias: f64) {
+    fn apply(&mut self, z: f64, r: f64, max_bias: f64, bias_gain: f64) {
         let s = self.p[(0, 0)] + r;
         if !(s.is_finite() && s > 0.0) {
             return;
         }
         let (p00, p01, p11) = (self.p[(0, 0)], self.p[(1, 0)], self.p[(1, 1)]);
-        let (k0, k1) = (p00 / s, p01 / s);
+        let (k0, k1) = (p00 / s, bias_gain * p01 / s);
         let innovation = z - self.x[0];
         self.x[0] += k0 * innovation;
         self.x[1] = (self.x[1] + k1 * innovation).clamp(-max_bias, max_bias);
@@ -116,15 +120,16 @@ impl Filter {
     /// (`z − k·√r`, the state moved along its covariance, so the bias moves with v), and its
     /// covariance is kept, since a bound says how slow the vehicle is not, never how fast it
     /// is. A bound v̂ already meets says nothing new: every braked sample bounds the same slip.
+    /// The bias moves by `bias_gain` (0 to 1) of its share, as in [`Self::update`].
     /// Returns whether it applied.
-    pub fn bound(&mut self, z: f64, r: f64, k: f64, max_bias: f64) -> bool {
+    pub fn bound(&mut self, z: f64, r: f64, k: f64, max_bias: f64, bias_gain: f64) -> bool {
         let floor = z - k * r.max(0.0).sqrt();
         let p_vv = self.p[(0, 0)];
         if !(floor > self.x[0] && p_vv.is_finite() && p_vv > 0.0) {
             return false;
         }
         let step = floor - self.x[0];
-        self.x[1] += self.p[(1, 0)] / p_vv * step;
+        self.x[1] += bias_gain.clamp(0.0, 1.0) * self.p[(1, 0)] / p_vv * step;
         self.x[1] = self.x[1].clamp(-max_bias, max_bias);
         self.x[0] = floor;
         true
@@ -152,10 +157,13 @@ mod tests {
     #[test]
     fn a_clearly_violated_bound_lifts_the_mean_and_a_met_one_does_nothing() {
         let mut f = Filter::new(20.0, 1.0, 0.01);
-        assert!(!f.bound(19.0, 0.01, 3.0, 1.0));
-        assert!(!f.bound(20.2, 0.01, 3.0, 1.0), "within the reading's noise");
+        assert!(!f.bound(19.0, 0.01, 3.0, 1.0, 1.0));
+        assert!(
+            !f.bound(20.2, 0.01, 3.0, 1.0, 1.0),
+            "within the reading's noise"
+        );
         assert_eq!(f.speed(), 20.0);
-        assert!(f.bound(22.0, 0.01, 3.0, 1.0));
+        assert!(f.bound(22.0, 0.01, 3.0, 1.0, 1.0));
         assert!((f.speed() - 21.7).abs() < 1e-9, "{}", f.speed());
         assert_eq!(f.speed_var(), 1.0, "a bound does not say how fast");
     }
@@ -163,9 +171,33 @@ mod tests {
     #[test]
     fn the_gate_rejects_an_outlier() {
         let mut f = Filter::new(20.0, 0.01, 0.01);
-        assert_eq!(f.update(25.0, 0.01, 16.0, 1.0), Gate::Rejected);
+        assert_eq!(f.update(25.0, 0.01, 16.0, 1.0, 1.0), Gate::Rejected);
         assert_eq!(f.speed(), 20.0);
-        assert_eq!(f.update(20.1, 0.01, 16.0, 1.0), Gate::Applied);
+        assert_eq!(f.update(20.1, 0.01, 16.0, 1.0, 1.0), Gate::Applied);
         assert!((f.speed() - 20.05).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_bias_gain_of_zero_moves_the_speed_alone_and_keeps_the_covariance_honest() {
+        let mut f = Filter::new(20.0, 0.04, 0.01);
+        f.p[(1, 0)] = 0.015;
+        f.p[(0, 1)] = 0.015;
+        let mut g = f;
+        let mut h = f;
+        assert_eq!(f.update(20.3, 0.04, 16.0, 1.0, 0.0), Gate::Applied);
+        assert_eq!(g.update(20.3, 0.04, 16.0, 1.0, 1.0), Gate::Applied);
+        assert_eq!(f.bias(), 0.0, "the bias is not taught");
+        assert!(g.bias() > 0.05, "with the full gain it is: {}", g.bias());
+        assert!(
+            (f.speed() - g.speed()).abs() < 1e-12,
+            "the speed's gain is the same"
+        );
+        // The bias's variance is not narrowed by a measurement it did not take.
+        assert!((f.bias_var() - 0.01).abs() < 1e-12, "{}", f.bias_var());
+        assert!(g.bias_var() < 0.01);
+        let det = f.p[(0, 0)] * f.p[(1, 1)] - f.p[(1, 0)] * f.p[(0, 1)];
+        assert!(det > 0.0 && (f.p[(1, 0)] - f.p[(0, 1)]).abs() < 1e-15);
+        assert!(h.bound(22.0, 0.01, 3.0, 1.0, 0.0));
+        assert_eq!(h.bias(), 0.0);
     }
 }

@@ -19,6 +19,9 @@
 //!   least-squares line of R·ω on the accelerometer's integral, with a variance that includes
 //!   the slope's uncertainty. It summarises all its samples, so it is fused with the filter's
 //!   prior at every output (gated), never stacked into the state.
+//! - [`drive`]: a change in the drive force (from the accelerometer, while no brake is on)
+//!   steps a driven wheel's slip, and every sample after shares the step: the bias takes a
+//!   smaller share of such a wheel's innovation, so that the step is not learnt as a bias.
 //! - Without an accelerometer the filter follows the fastest wheel's trend (the ABS reference
 //!   speed) and its variance grows like a persistent deceleration error, so it soon says it
 //!   does not know. Every wheel near 0 rad/s for `standstill_s`, with no deceleration, is a
@@ -34,6 +37,7 @@
 //! wheel rejected by the gate in the last `inconsistency_hold_s`: a slip controller may trust
 //! v̂ then, and must not otherwise.
 
+mod drive;
 mod filter;
 mod held_slip;
 mod noise;
@@ -48,6 +52,7 @@ pub use plausibility::{
 };
 pub use settings::{FusionSettings, FusionSettingsError};
 
+use drive::DriveChange;
 use filter::{Filter, Gate};
 use held_slip::HeldSlipFix;
 use noise::NoiseTrack;
@@ -208,6 +213,10 @@ pub struct SpeedFusion {
     /// `settings` carries the largest, never below what was configured.
     wheel_noise: [NoiseTrack; 4],
     accel_noise: NoiseTrack,
+    /// How much the drive force has just changed: the slip step a driven wheel may share.
+    drive: DriveChange,
+    /// When a wheel was last read braked.
+    last_applied_s: Option<f64>,
 }
 
 /// An unbroken run of one wheel's lifts of v̂: their sum, and v̂'s σ before the first.
@@ -267,6 +276,8 @@ impl SpeedFusion {
             plausibility: Plausibility::new(settings.plausibility),
             wheel_noise: [NoiseTrack::new(settings.wheel_speed_std_radps); 4],
             accel_noise: NoiseTrack::new(settings.accel_noise_std_mps2),
+            drive: DriveChange::default(),
+            last_applied_s: None,
             accel_repeat: None,
             lift_runs: [LiftRun::default(); 4],
             lifted_since_anchor_mps: [0.0; 4],
@@ -654,6 +665,15 @@ impl SpeedFusion {
                 }
                 self.settings.accel_noise_std_mps2 = self.accel_noise.std();
                 self.last_accel = Some((a, self.time_s));
+                // A brake's force (and its release) is no drive change.
+                if self
+                    .last_applied_s
+                    .is_some_and(|t| self.time_s - t < s.release_settle_s)
+                {
+                    self.drive.braked();
+                } else {
+                    self.drive.observe(dt, a, s.drive_change_tau_s);
+                }
                 // A sample that ends a gap (samples missed, or the bus silent) stands for the
                 // whole gap, over which the deceleration may have changed.
                 let missed_s = dt - s.accel_sample_period_s;
@@ -751,6 +771,7 @@ impl SpeedFusion {
             Brake::Released => self.brake_was_known = true,
             Brake::Applied => {
                 self.brake_was_known = true;
+                self.last_applied_s = Some(self.time_s);
                 if let Some(seen) = self.braked_seen.get_mut(index) {
                     *seen = true;
                 }
@@ -901,9 +922,15 @@ impl SpeedFusion {
                         self.last_inconsistent_s = Some(self.time_s);
                     }
                 }
-                let lifted =
-                    self.filter
-                        .bound(m.speed_mps, m.variance_mps2, BOUND_SIGMAS, max_bias);
+                // A drive force that just grew may put a driven wheel above v.
+                let bias_gain = self.drive_bias_gain(m.speed_mps, m.variance_mps2, true);
+                let lifted = self.filter.bound(
+                    m.speed_mps,
+                    m.variance_mps2,
+                    BOUND_SIGMAS,
+                    max_bias,
+                    bias_gain,
+                );
                 let step = (self.filter.speed() - before.0).max(0.0);
                 if let Some(total) = self.lifted_since_anchor_mps.get_mut(index) {
                     *total += step;
@@ -1066,8 +1093,13 @@ impl SpeedFusion {
         };
         if self.at_rest {
             self.filter.widen_speed(self.filter.speed().powi(2));
-            self.filter
-                .update(0.0, STANDSTILL_VAR, f64::INFINITY, s.max_accel_bias_mps2);
+            self.filter.update(
+                0.0,
+                STANDSTILL_VAR,
+                f64::INFINITY,
+                s.max_accel_bias_mps2,
+                1.0,
+            );
             self.anchored(0.0, None);
         }
     }
@@ -1083,12 +1115,12 @@ impl SpeedFusion {
             .count()
             .saturating_sub(1) as f64;
         let max_bias = self.settings.max_accel_bias_mps2;
-        match self.filter.update(
-            m.speed_mps,
-            m.variance_mps2 + others * common_var,
-            self.settings.nis_gate,
-            max_bias,
-        ) {
+        let r = m.variance_mps2 + others * common_var;
+        let bias_gain = self.drive_bias_gain(m.speed_mps, r, false);
+        match self
+            .filter
+            .update(m.speed_mps, r, self.settings.nis_gate, max_bias, bias_gain)
+        {
             Gate::Applied => {
                 if let Some(w) = self.wheels.get_mut(index) {
                     w.applied_s = Some(m.time_s);
@@ -1149,6 +1181,36 @@ impl SpeedFusion {
         agreeing >= 2 && agreeing > disagreeing
     }
 
+    /// The share of its optimal gain the bias may take from a wheel reading `speed_mps` with
+    /// variance `r`, given the slip step a drive change may have given it (only a grown drive
+    /// force, which puts a driven wheel above v, when `rising_only`: a lower bound).
+    ///
+    /// The step is the same in every sample of the change: fused as noise, the samples teach
+    /// it to the bias together, so to the bias it weighs `drive_step_samples` times. How far that moves the bias grows with how little the bias is
+    /// known (its gain): the count is scaled by the bias's variance against its prior. A bias
+    /// learnt over a drive is moved little by one step, and must go on learning through the
+    /// throttle changes a grade brings: on the RAV4 drive with logger gaps, a full count froze
+    /// it whenever the throttle moved, and v̂ was 0.06 m/s RMSE off through the gaps, not 0.05.
+    /// The speed takes the step (v̂ then reads the driven wheels' slip, as it does while the
+    /// drive holds): its gain is left alone.
+    fn drive_bias_gain(&self, speed_mps: f64, r: f64, rising_only: bool) -> f64 {
+        let s = &self.settings;
+        let change = self.drive.change_mps2();
+        let change = if rising_only {
+            change.max(0.0)
+        } else {
+            change.abs()
+        };
+        let step_var = (s.drive_slip_per_mps2 * change * speed_mps).powi(2);
+        let known = (self.filter.bias_var() / s.initial_bias_std_mps2.powi(2)).min(1.0);
+        let shared = s.drive_step_samples * known;
+        if step_var > 0.0 && r > 0.0 {
+            r / (r + shared * step_var)
+        } else {
+            1.0
+        }
+    }
+
     /// Fuses wheel `index`'s held measurements that have waited `trust_delay_s`.
     fn fuse_due(&mut self, index: usize) {
         let s = self.settings;
@@ -1167,7 +1229,10 @@ impl SpeedFusion {
                 // prediction as a certainty (0.4–0.7 m/s off, flagged valid, on a lossy log).
                 r += (s.accel_hold_std_mps2 * stale_s).powi(2);
             }
-            let gate = self.filter.update(z, r, s.nis_gate, s.max_accel_bias_mps2);
+            let bias_gain = self.drive_bias_gain(z, r, false);
+            let gate = self
+                .filter
+                .update(z, r, s.nis_gate, s.max_accel_bias_mps2, bias_gain);
             let outvoted = gate == Gate::Rejected && self.outvoted(index);
             let Some(wheel) = self.wheels.get_mut(index) else {
                 return;
@@ -1201,7 +1266,7 @@ impl SpeedFusion {
                         wheel.rejected_since_s = None;
                         self.filter.widen_speed((z - self.filter.speed()).powi(2));
                         self.filter
-                            .update(z, r, f64::INFINITY, s.max_accel_bias_mps2);
+                            .update(z, r, f64::INFINITY, s.max_accel_bias_mps2, bias_gain);
                         self.anchored(z, Some(index));
                     }
                 }

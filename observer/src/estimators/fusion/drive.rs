@@ -1,0 +1,91 @@
+//! How much the drive force has just changed, from the accelerometer: the slip a driven wheel
+//! may have gained or lost, which every trusted wheel on a driven axle shares.
+//!
+//! A tyre carries its force with slip, `λ ≈ F/(m·g·μ'(0))`. When the drive force changes
+//! (throttle, a gear change, engine braking), a driven wheel's reading steps by `v·Δλ` and
+//! holds there. Fused as independent noise, sample after sample, that step reads as the
+//! accelerometer's bias: a driven pair on cobblestone 1 % above v after the throttle came on
+//! taught the bias 0.6 m/s² in 0.2 s, claimed to 0.11, and the held-slip fits of the stop that
+//! followed were 1 m/s off while valid (held-out mc-12-0285 and mc-9-0018 of `--realism`).
+//!
+//! The change is the accelerometer's short average against its long one, measured only while
+//! no wheel is braked or spinning up from a brake: a brake's own force is no drive force, and
+//! its slip is the brake logic's to judge.
+
+/// Memory of the short average, s: long enough to average the sensor's noise, short next to
+/// a throttle change.
+const FAST_TAU_S: f64 = 0.05;
+
+/// The accelerometer's short and long averages while the car is driven (not braked).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct DriveChange {
+    /// `(fast, slow)` averages of the reading, m/s²; `None` while braked or before a sample.
+    averages: Option<(f64, f64)>,
+}
+
+impl DriveChange {
+    /// Takes a sample `accel_mps2`, `dt_s` after the last; `slow_tau_s` is the long memory.
+    pub fn observe(&mut self, dt_s: f64, accel_mps2: f64, slow_tau_s: f64) {
+        self.averages = Some(match self.averages {
+            None => (accel_mps2, accel_mps2),
+            Some((fast, slow)) => {
+                let blend = |avg: f64, tau: f64| {
+                    let keep = (-dt_s.max(0.0) / tau).exp();
+                    keep * avg + (1.0 - keep) * accel_mps2
+                };
+                (blend(fast, FAST_TAU_S), blend(slow, slow_tau_s))
+            }
+        });
+    }
+
+    /// A brake is on (or just came off): no drive change is measured until it is off.
+    pub fn braked(&mut self) {
+        self.averages = None;
+    }
+
+    /// How far the drive force has just changed, per unit mass, m/s² (signed: positive when
+    /// it grew, so that driven wheels now read higher than before).
+    pub fn change_mps2(&self) -> f64 {
+        self.averages.map_or(0.0, |(fast, slow)| fast - slow)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_step_in_the_drive_counts_until_the_long_average_catches_up() {
+        let tau = 0.3;
+        let mut d = DriveChange::default();
+        for _ in 0..300 {
+            d.observe(0.01, 0.2, tau);
+        }
+        assert!(d.change_mps2().abs() < 1e-9, "steady: {}", d.change_mps2());
+        for _ in 0..10 {
+            d.observe(0.01, 1.4, tau);
+        }
+        // 0.1 s after a 1.2 m/s² step: 1.2·(e^(−0.1/0.3) − e^(−0.1/0.05)) ≈ 0.70.
+        let just_after = d.change_mps2();
+        assert!((just_after - 0.70).abs() < 0.01, "{just_after}");
+        for _ in 0..200 {
+            d.observe(0.01, 1.4, tau);
+        }
+        assert!(d.change_mps2() < 0.01, "held: {}", d.change_mps2());
+        for _ in 0..10 {
+            d.observe(0.01, 0.2, tau);
+        }
+        assert!(d.change_mps2() < -0.6, "off again: {}", d.change_mps2());
+    }
+
+    #[test]
+    fn a_brake_is_no_drive_change() {
+        let mut d = DriveChange::default();
+        d.observe(0.01, 0.0, 1.0);
+        d.braked();
+        assert_eq!(d.change_mps2(), 0.0);
+        // Measured afresh from the first sample after the brake.
+        d.observe(0.01, -8.0, 1.0);
+        assert_eq!(d.change_mps2(), 0.0);
+    }
+}
