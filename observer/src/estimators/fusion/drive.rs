@@ -25,7 +25,12 @@ pub(super) struct DriveChange {
 
 impl DriveChange {
     /// Takes a sample `accel_mps2`, `dt_s` after the last; `slow_tau_s` is the long memory.
-    pub fn observe(&mut self, dt_s: f64, accel_mps2: f64, slow_tau_s: f64) {
+    /// The long average moves only while `absorbing` (a wheel was fused since the last
+    /// sample): a change counts until the wheels have had the memory's time to bring its
+    /// step into v̂. (With the memory running while no wheel was fused, a wheel left out during
+    /// the change, its gap to v̂ moving, was trusted again after it and taught its whole step
+    /// to the bias.)
+    pub fn observe(&mut self, dt_s: f64, accel_mps2: f64, slow_tau_s: f64, absorbing: bool) {
         self.averages = Some(match self.averages {
             None => (accel_mps2, accel_mps2),
             Some((fast, slow)) => {
@@ -33,7 +38,12 @@ impl DriveChange {
                     let keep = (-dt_s.max(0.0) / tau).exp();
                     keep * avg + (1.0 - keep) * accel_mps2
                 };
-                (blend(fast, FAST_TAU_S), blend(slow, slow_tau_s))
+                let slow = if absorbing {
+                    blend(slow, slow_tau_s)
+                } else {
+                    slow
+                };
+                (blend(fast, FAST_TAU_S), slow)
             }
         });
     }
@@ -59,33 +69,49 @@ mod tests {
         let tau = 0.3;
         let mut d = DriveChange::default();
         for _ in 0..300 {
-            d.observe(0.01, 0.2, tau);
+            d.observe(0.01, 0.2, tau, true);
         }
         assert!(d.change_mps2().abs() < 1e-9, "steady: {}", d.change_mps2());
         for _ in 0..10 {
-            d.observe(0.01, 1.4, tau);
+            d.observe(0.01, 1.4, tau, true);
         }
         // 0.1 s after a 1.2 m/s² step: 1.2·(e^(−0.1/0.3) − e^(−0.1/0.05)) ≈ 0.70.
         let just_after = d.change_mps2();
         assert!((just_after - 0.70).abs() < 0.01, "{just_after}");
         for _ in 0..200 {
-            d.observe(0.01, 1.4, tau);
+            d.observe(0.01, 1.4, tau, true);
         }
         assert!(d.change_mps2() < 0.01, "held: {}", d.change_mps2());
         for _ in 0..10 {
-            d.observe(0.01, 0.2, tau);
+            d.observe(0.01, 0.2, tau, true);
         }
         assert!(d.change_mps2() < -0.6, "off again: {}", d.change_mps2());
     }
 
     #[test]
+    fn a_change_counts_until_the_wheels_are_fused_again() {
+        let mut d = DriveChange::default();
+        for _ in 0..100 {
+            d.observe(0.01, 0.0, 0.3, true);
+        }
+        for _ in 0..200 {
+            d.observe(0.01, 1.0, 0.3, false);
+        }
+        assert!((d.change_mps2() - 1.0).abs() < 1e-6, "{}", d.change_mps2());
+        for _ in 0..200 {
+            d.observe(0.01, 1.0, 0.3, true);
+        }
+        assert!(d.change_mps2() < 0.01, "{}", d.change_mps2());
+    }
+
+    #[test]
     fn a_brake_is_no_drive_change() {
         let mut d = DriveChange::default();
-        d.observe(0.01, 0.0, 1.0);
+        d.observe(0.01, 0.0, 1.0, true);
         d.braked();
         assert_eq!(d.change_mps2(), 0.0);
         // Measured afresh from the first sample after the brake.
-        d.observe(0.01, -8.0, 1.0);
+        d.observe(0.01, -8.0, 1.0, true);
         assert_eq!(d.change_mps2(), 0.0);
     }
 }

@@ -215,6 +215,8 @@ pub struct SpeedFusion {
     accel_noise: NoiseTrack,
     /// How much the drive force has just changed: the slip step a driven wheel may share.
     drive: DriveChange,
+    /// A wheel was fused since the last accelerometer sample.
+    wheel_fused: bool,
     /// When a wheel was last read braked.
     last_applied_s: Option<f64>,
 }
@@ -277,6 +279,7 @@ impl SpeedFusion {
             wheel_noise: [NoiseTrack::new(settings.wheel_speed_std_radps); 4],
             accel_noise: NoiseTrack::new(settings.accel_noise_std_mps2),
             drive: DriveChange::default(),
+            wheel_fused: false,
             last_applied_s: None,
             accel_repeat: None,
             lift_runs: [LiftRun::default(); 4],
@@ -672,8 +675,10 @@ impl SpeedFusion {
                 {
                     self.drive.braked();
                 } else {
-                    self.drive.observe(dt, a, s.drive_change_tau_s);
+                    self.drive
+                        .observe(dt, a, s.drive_change_tau_s, self.wheel_fused);
                 }
+                self.wheel_fused = false;
                 // A sample that ends a gap (samples missed, or the bus silent) stands for the
                 // whole gap, over which the deceleration may have changed.
                 let missed_s = dt - s.accel_sample_period_s;
@@ -1125,6 +1130,7 @@ impl SpeedFusion {
                 if let Some(w) = self.wheels.get_mut(index) {
                     w.applied_s = Some(m.time_s);
                 }
+                self.wheel_fused = true;
                 self.anchored(m.speed_mps, Some(index));
             }
             // v̂ was bridged over the gap with σ growing; a free wheel far outside it says the
@@ -1245,6 +1251,7 @@ impl SpeedFusion {
                     if stale_s <= 0.0 {
                         wheel.applied_s = Some(m.time_s);
                     }
+                    self.wheel_fused = true;
                     self.anchored(z, Some(index));
                 }
                 Gate::Rejected => {
@@ -1555,6 +1562,45 @@ mod tests {
         f.update_wheel(0, wheel(630, 1.5), Brake::Applied);
         let lifted = f.estimate();
         assert!(lifted.speed_mps > e.speed_mps + 0.5, "{lifted:?} vs {e:?}");
+    }
+
+    /// A driven pair that gains traction slip as the throttle opens, early in a drive: the
+    /// step in both wheels is not the accelerometer's bias (held-out mc-12-0285 of
+    /// `--realism` learnt 0.6 m/s² of bias from it, claimed to 0.11 m/s²).
+    #[test]
+    fn a_driven_pairs_traction_step_does_not_teach_the_bias() {
+        let run = |settings: FusionSettings| {
+            let r = settings.wheel_radius_m;
+            let mut f = SpeedFusion::new(settings);
+            let (bias, mut v) = (0.2, 38.0);
+            let wobble = |k: usize| 0.02 * (1.7 * k as f64).sin();
+            for k in 0..150 {
+                // The throttle opens from 0.3 s over 0.15 s: the body accelerates at 0.3 m/s²,
+                // and the driven wheels carry 0.8 % traction slip (a soft tyre curve).
+                let on = ((k as f64 - 30.0) / 15.0).clamp(0.0, 1.0);
+                let (accel, slip) = (0.3 * on, 0.008 * on);
+                v += accel * 0.01;
+                f.predict(0.01, Some(live(accel + bias, k)));
+                for (i, phase) in [(0, 0), (1, 5)] {
+                    let speed = v * (1.0 + slip) + wobble(k + phase);
+                    f.update_wheel(i, speed / r, Brake::Released);
+                }
+            }
+            let e = f.estimate();
+            (e.accel_bias_mps2 - bias, f.filter.bias_var().sqrt())
+        };
+        let settings = FusionSettings {
+            wheel_radius_m: 0.3,
+            ..FusionSettings::default()
+        };
+        let (error, std) = run(settings);
+        assert!(error.abs() <= 3.0 * std, "bias {error:+.3} off, σ {std:.3}");
+        // Without the drive step's weight the same run is what the stop saw.
+        let (error, std) = run(FusionSettings {
+            drive_slip_per_mps2: 0.0,
+            ..settings
+        });
+        assert!(error.abs() > 3.0 * std, "bias {error:+.3} off, σ {std:.3}");
     }
 
     /// What a wheel's bounds lifted v̂ by is counted across the breaks an ABS release makes in
