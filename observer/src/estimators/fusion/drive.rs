@@ -6,15 +6,17 @@
 //! holds there. Fused as independent noise, sample after sample, that step reads as the
 //! accelerometer's bias: a driven pair on cobblestone 1 % above v after the throttle came on
 //! taught the bias 0.6 m/s² in 0.2 s, claimed to 0.11, and the held-slip fits of the stop that
-//! followed were 1 m/s off while valid (held-out mc-12-0285 and mc-9-0018 of `--realism`).
+//! followed were 1 m/s off while valid (held-out mc-12-0285 of `--realism`; mc-9-0018, one
+//! driven wheel of two, was 1.1 m/s off).
 //!
 //! The change is the accelerometer's short average against its long one, measured only while
-//! no wheel is braked or spinning up from a brake: a brake's own force is no drive force, and
-//! its slip is the brake logic's to judge.
+//! no wheel has read braked for `release_settle_s`: a brake's own force is no drive force, and
+//! its slip is the brake logic's to judge. Without a brake input (`Brake::Unknown`) a brake
+//! counts as a drive change, which only cuts what the wheels teach the bias.
 
 /// Memory of the short average, s: long enough to average the sensor's noise, short next to
-/// a throttle change.
-const FAST_TAU_S: f64 = 0.05;
+/// a throttle change. The long memory must be longer (see `FusionSettings::validate`).
+pub(super) const FAST_TAU_S: f64 = 0.05;
 
 /// The accelerometer's short and long averages while the car is driven (not braked).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -29,7 +31,8 @@ impl DriveChange {
     /// sample): a change counts until the wheels have had the memory's time to bring its
     /// step into v̂. (With the memory running while no wheel was fused, a wheel left out during
     /// the change, its gap to v̂ moving, was trusted again after it and taught its whole step
-    /// to the bias.)
+    /// to the bias.) With no wheel fused for long, the change is the whole change since the
+    /// last fusion, by design: the wheels have taken none of it in.
     pub fn observe(&mut self, dt_s: f64, accel_mps2: f64, slow_tau_s: f64, absorbing: bool) {
         self.averages = Some(match self.averages {
             None => (accel_mps2, accel_mps2),
@@ -48,8 +51,10 @@ impl DriveChange {
         });
     }
 
-    /// A brake is on (or just came off): no drive change is measured until it is off.
-    pub fn braked(&mut self) {
+    /// Nothing to measure a change from: a brake is on or has just come off (its force is
+    /// no drive force), or the accelerometer is not in use. Measured afresh from the next
+    /// sample.
+    pub fn restart(&mut self) {
         self.averages = None;
     }
 
@@ -108,7 +113,7 @@ mod tests {
     fn a_brake_is_no_drive_change() {
         let mut d = DriveChange::default();
         d.observe(0.01, 0.0, 1.0, true);
-        d.braked();
+        d.restart();
         assert_eq!(d.change_mps2(), 0.0);
         // Measured afresh from the first sample after the brake.
         d.observe(0.01, -8.0, 1.0, true);

@@ -200,4 +200,37 @@ mod tests {
         assert!(h.bound(22.0, 0.01, 3.0, 1.0, 0.0));
         assert_eq!(h.bias(), 0.0);
     }
+
+    proptest::proptest! {
+        /// For any bias gain, the update's covariance is the matrix form
+        /// (I − KH)P(I − KH)ᵀ + K r Kᵀ, symmetric and positive definite, and the bias's
+        /// variance never drops below what the optimal gain leaves.
+        #[test]
+        fn any_bias_gain_keeps_the_covariance_honest(
+            p00 in 0.001f64..10.0,
+            p11 in 0.001f64..1.0,
+            rho in -0.95f64..0.95,
+            r in 0.001f64..10.0,
+            g in 0.0f64..=1.0,
+        ) {
+            let p01 = rho * (p00 * p11).sqrt();
+            let mut f = Filter::new(20.0, p00, p11);
+            f.p[(0, 1)] = p01;
+            f.p[(1, 0)] = p01;
+            let mut optimal = f;
+            let prior = f.p;
+            f.update(20.1, r, f64::INFINITY, 10.0, g);
+            optimal.update(20.1, r, f64::INFINITY, 10.0, 1.0);
+            let s = p00 + r;
+            let k = nalgebra::Vector2::new(p00 / s, g * p01 / s);
+            let h = nalgebra::RowVector2::new(1.0, 0.0);
+            let a = nalgebra::Matrix2::identity() - k * h;
+            let expected = a * prior * a.transpose() + k * r * k.transpose();
+            proptest::prop_assert!((f.p - expected).abs().max() < 1e-9 * (1.0 + p00));
+            proptest::prop_assert!((f.p[(0, 1)] - f.p[(1, 0)]).abs() < 1e-12);
+            let det = f.p[(0, 0)] * f.p[(1, 1)] - f.p[(0, 1)] * f.p[(1, 0)];
+            proptest::prop_assert!(f.p[(0, 0)] > 0.0 && det > 0.0);
+            proptest::prop_assert!(f.bias_var() >= optimal.bias_var() - 1e-12);
+        }
+    }
 }

@@ -40,9 +40,10 @@ pub struct FusionSettings {
     /// the filter has had this long to take the wheels' new slip into v̂ (1 s cost the RAV4
     /// drive with logger gaps 0.01 m/s RMSE and bought the Monte Carlo stops little).
     pub drive_change_tau_s: f64,
-    /// How many wheel samples teach the bias one drive step together: it holds as long as the
-    /// drive does, so a second of one wheel's readings at 100 Hz (30, the samples of
-    /// `drive_change_tau_s`, left held-out mc-9-0018 1.1 m/s off while valid).
+    /// How many wheel samples teach the bias one drive step together: the step holds as long
+    /// as the drive does, so a second of one wheel's readings at 100 Hz. Counted as the 30
+    /// samples of `drive_change_tau_s` instead, it left held-out mc-9-0018 1.1 m/s off while
+    /// valid.
     pub drive_step_samples: f64,
     /// Spread assumed for a free wheel that rolls alone (one wheel, or the only unbraked one),
     /// relative: cornering and its own radius move it off the body's speed, and with no other
@@ -270,6 +271,13 @@ impl FusionSettings {
                     expected: "a finite number ≥ 0",
                 });
             }
+        }
+        if self.drive_change_tau_s <= super::drive::FAST_TAU_S {
+            return Err(FusionSettingsError {
+                name: "drive_change_tau_s",
+                value: self.drive_change_tau_s,
+                expected: "longer than the drive change's short memory, 0.05 s",
+            });
         }
         self.plausibility
             .validate()
