@@ -461,7 +461,9 @@ fn tracing_subscriber_capture() -> (
 /// The estimate is never wrong while valid, and valid again soon after each gap: a wheel
 /// that rolled free before a gap is trusted again once its brake is heard released after it
 /// (from its last reading before that brake frame). Valid 94.6–95.4 % of the wheel frames
-/// against an information limit of 95.7–96.3 %.
+/// against an information limit of 95.7–96.3 %; most of the shortfall is the start-up (the
+/// log begins at speed before any brake frame, and gaps come before a wheel has settled), and
+/// from the first valid estimate on (0.55–0.75 s in) it is valid 95.1–95.9 %.
 #[test]
 fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
     let log = std::fs::read_to_string(rav4_dir().join("rav4-2017-segment40.log")).unwrap();
@@ -529,6 +531,9 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
         // Wheel frames after a gap before the first brake frame after it: the estimator cannot
         // know then whether a brake came on inside the gap (an information limit).
         let (mut brake_heard, mut before_brake) = (true, 0u32);
+        // The start-up apart: the log begins at speed, the bias is not yet known, and gaps
+        // come before any wheel has been seen to settle.
+        let (mut first_valid_us, mut since_first_valid) = (None::<u64>, (0u32, 0u32));
         for (ts, f) in &frames {
             let at = ts.as_micros();
             while g < gaps.len() && gaps[g].1 < at {
@@ -561,22 +566,31 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
             if v.valid {
                 valid += 1;
                 worst = worst.max(error.abs());
+                first_valid_us.get_or_insert(at - start);
+            }
+            if first_valid_us.is_some() {
+                since_first_valid.0 += u32::from(v.valid);
+                since_first_valid.1 += 1;
             }
         }
         let share = f64::from(valid) / f64::from(scored);
         let rmse = (squares / f64::from(scored)).sqrt();
         let decel_rmse = (decel_squares / f64::from(decel_scored.max(1))).sqrt();
         let limit = 1.0 - f64::from(before_brake) / f64::from(scored);
+        let share_after_start = f64::from(since_first_valid.0) / f64::from(since_first_valid.1);
         println!(
             "seed {seed}: {kept} of {} frames kept, valid {:.1} %, RMSE {rmse:.3} m/s ({decel_rmse:.3} \
              over the {decel_scored} frames decelerating), max |error| while valid {worst:.3} m/s \
              (against the wheels' median of the full log); {:.1} % of \
              the wheel frames come after a gap before its first brake frame, so at most {:.1} % \
-             can be valid without believing a brake state held over a gap",
+             can be valid without believing a brake state held over a gap; first valid at \
+             {:.2} s, valid {:.1} % from then on",
             frames.len(),
             100.0 * share,
             100.0 * (1.0 - limit),
-            100.0 * limit
+            100.0 * limit,
+            first_valid_us.unwrap_or(u64::MAX) as f64 * 1e-6,
+            100.0 * share_after_start
         );
         assert!(kept < frames.len() * 6 / 10, "half the frames are lost");
         assert!(worst <= 0.25, "seed {seed}: {worst:.3} m/s off while valid");
@@ -592,6 +606,11 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
             share >= 0.94,
             "seed {seed}: valid only {:.1} %",
             100.0 * share
+        );
+        assert!(
+            first_valid_us.is_some_and(|t| t < 2_000_000) && share_after_start >= 0.95,
+            "seed {seed}: first valid at {first_valid_us:?} µs, valid {:.1} % from then on",
+            100.0 * share_after_start
         );
     }
 }
