@@ -14,7 +14,7 @@
 //!   v − ψ̇·y with y its lateral position ([`Wheel::lateral_position_m`], ISO 8855: positive to
 //!   the left, so a positive ψ̇ is a left turn and the left wheels are the inner, slower ones);
 //! - a road grade [`Plant::grade_rad`] (positive uphill) adds −g·sin θ to v';
-//! - the accelerometer ([`Plant::accelerometer_mps2`]) reads v' + g·sin(θ + pitch), with the
+//! - the accelerometer ([`Plant::accelerometer_mps2`]) reads v' + g·sin(θ − pitch), with the
 //!   body pitched nose-down by [`Plant::pitch_rad_per_mps2`] per m/s² of deceleration.
 //!
 //! Slip is taken relative to each wheel's own ground speed v_g with its own radius R:
@@ -177,9 +177,12 @@ impl Plant {
         self.vehicle.gravity_mps2 * self.grade_rad.sin()
     }
 
-    /// What a longitudinal accelerometer fixed to the body reads, m/s²: v' + g·sin(θ + pitch),
-    /// pitch = [`Self::pitch_rad_per_mps2`] · (−v'). Braking on a flat road (pitch > 0, nose
-    /// down) it reads less negative than v'. On a grade, gravity along the road is not an
+    /// What a longitudinal accelerometer fixed to the body reads, m/s²: v' + g·sin(θ − pitch),
+    /// pitch = [`Self::pitch_rad_per_mps2`] · (−v'). θ and the body's attitude are nose-up
+    /// positive, and the nose dives under braking: braking on a flat road (pitch > 0) the axis
+    /// points down the way the car goes and picks up gravity's reaction, so it reads more
+    /// negative than v' (as on a downhill). Until 2026-12-17 this read θ + pitch, the sign of a
+    /// nose rising under braking. On a grade, gravity along the road is not an
     /// acceleration it can feel: it reads the tyre forces alone (coasting, only the drag that
     /// spins the wheels down with the body). Equals v' by default.
     ///
@@ -190,7 +193,7 @@ impl Plant {
     pub fn accelerometer_mps2(&self) -> f64 {
         let accel = self.step_accel_mps2.unwrap_or_else(|| self.accel_mps2());
         let pitch_rad = self.pitch_rad_per_mps2 * -accel;
-        accel + self.vehicle.gravity_mps2 * (self.grade_rad + pitch_rad).sin()
+        accel + self.vehicle.gravity_mps2 * (self.grade_rad - pitch_rad).sin()
     }
 
     /// Advances by `dt_s` with per-wheel brake torque commands (missing entries mean no brake).
@@ -555,10 +558,10 @@ mod tests {
         let a = flat.accelerometer_mps2();
         assert!(a < -3.0, "braking: {a}");
         assert!((a - pitched.accel_mps2()).abs() < 0.05, "{a}");
-        let expected = a + 9.81 * (0.5f64.to_radians() * -a).sin();
+        let expected = a - 9.81 * (0.5f64.to_radians() * -a).sin();
         assert!((pitched.accelerometer_mps2() - expected).abs() < 1e-12);
-        // Nose down: less negative than v'.
-        assert!(pitched.accelerometer_mps2() > a);
+        // Nose down: more negative than v', like a downhill.
+        assert!(pitched.accelerometer_mps2() < a);
     }
 
     #[test]

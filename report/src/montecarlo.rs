@@ -27,9 +27,11 @@
 //!
 //! With `realism`: true rolling radius off the nominal by a normal 0.5 % (1σ, the daemon's default rolling_radius_std), clipped at ±1.5 %, track width 1.4–1.7 m, yaw
 //! rate ±0.2 rad/s, grade ±6 % (at most half the lowest peak μ, so every stop can stop),
-//! pitch 0–0.15 °/(m/s²), random frame gaps (0.5–4 Hz, up to 0.1–0.7 s), and in 60 % of the
-//! cruise-first runs a traction phase (one axle driven, 0.3–1.5 m/s², ending ≥ 0.5 s before the
-//! brake).
+//! pitch 0–0.15 °/(m/s²) nose-down under braking (the accelerometer over-reads a deceleration by
+//! up to 2.6 %), random frame gaps (0.5–4 Hz, up to 0.1–0.7 s), in 60 % of the cruise-first
+//! runs a traction phase (one axle driven, 0.3–1.5 m/s², ending ≥ 0.5 s before the brake), and
+//! an accelerometer scale error of a normal 0.4 % (1σ, the daemon's default accel_scale_std),
+//! clipped at ±1.2 %: either sign, so that an accelerometer that under-reads is drawn too.
 
 use std::fmt::Write as _;
 
@@ -233,6 +235,9 @@ pub struct Realism {
     pub gap_rate_hz: f64,
     /// … and longest gap, s.
     pub gap_max_duration_s: f64,
+    /// `[sensors] accel_scale`: the accelerometer's gain error (drawn last, so that adding it
+    /// left every other draw of a stop as it was).
+    pub accel_scale: f64,
 }
 
 /// One generated stop.
@@ -443,6 +448,11 @@ pub fn generate(seed: u64, index: u64, realism: bool) -> Stop {
             drive,
             gap_rate_hz: draw(&mut rng, 0.5, 4.0, 3),
             gap_max_duration_s: draw(&mut rng, 0.1, 0.7, 3),
+            accel_scale: round(
+                1.0 + (rng.sample::<f64, _>(rand_distr::StandardNormal) * 0.004)
+                    .clamp(-0.012, 0.012),
+                5,
+            ),
         }
     });
     Stop {
@@ -622,6 +632,12 @@ impl Stop {
         if let (Some(f), Some((key, value))) = (&self.fault, fault_key) {
             if f.wheel.is_none() {
                 let _ = writeln!(s, "{key} = {value:?}");
+            }
+        }
+        // An injected scale or sign fault replaces the drawn scale error.
+        if let Some(r) = &self.realism {
+            if fault_key.is_none_or(|(key, _)| key != "accel_scale") {
+                let _ = writeln!(s, "accel_scale = {:?}", r.accel_scale);
             }
         }
         if let Some(r) = &self.realism {
@@ -1242,6 +1258,8 @@ mod tests {
             let grade = motion["grade_percent"].as_float().unwrap();
             assert!(grade.abs() <= 6.0 && grade.abs() <= 50.0 * s.peak_mu() + 1e-9);
             assert!((0.0..=0.15).contains(&motion["pitch_deg_per_mps2"].as_float().unwrap()));
+            let scale = doc["sensors"]["accel_scale"].as_float().unwrap();
+            assert!((0.988..=1.012).contains(&scale), "{scale}");
             for (w, table) in s.wheels.iter().zip(doc["wheel"].as_array().unwrap()) {
                 let rr = table["rolling_radius_m"].as_float().unwrap();
                 assert!((rr / s.wheel_radius_m - 1.0).abs() <= 0.015 + 1e-4);
@@ -1274,6 +1292,13 @@ mod tests {
             all.iter()
                 .any(|s| s.realism.is_some_and(|r| r.drive.is_some()))
         );
+        // The scale error takes either sign: an accelerometer that under-reads is drawn too.
+        let scales: Vec<f64> = all
+            .iter()
+            .filter_map(|s| s.realism)
+            .map(|r| r.accel_scale)
+            .collect();
+        assert!(scales.iter().any(|&k| k < 0.998) && scales.iter().any(|&k| k > 1.002));
         // Realism draws after the plain keys: the quarter vehicle is the same stop.
         let plain = generate(7, 5, false);
         let real = generate(7, 5, true);

@@ -91,7 +91,7 @@
 //! |---|---|---|
 //! | `yaw_rate_radps` | `0.0` | yaw rate ψ̇, rad/s, positive turning left (ISO 8855). The left wheels (FL, RL) run on the ground at v − ψ̇·b/2, the right ones (FR, RR) at v + ψ̇·b/2; each wheel's ω and slip are relative to its own ground speed. The truth's `vehicle_speed_mps` stays the centre speed v. Limited to 2v/b, so the inner wheels never run backwards (at standstill the body does not turn); |ψ̇| ≤ 10 |
 //! | `grade_percent` | `0.0` | road grade, %, positive uphill (100·tan θ, within ±100): gravity along the road adds −g·sin θ to v' (the normal load stays M·g). Unbraked, the wheels' inertia shares the deceleration: v' = −g·sin θ · M/(M + J/R²) |
-//! | `pitch_deg_per_mps2` | `0.0` | body pitch per m/s² of deceleration, degrees (within ±10): pitch = this · (−v'), positive (nose down) while braking. Only the accelerometer sees it: it reads v' + g·sin(θ + pitch), so braking nose-down reads less negative than v'; on a grade it reads only the tyre forces (gravity along the road is not felt) |
+//! | `pitch_deg_per_mps2` | `0.0` | body pitch per m/s² of deceleration, degrees (within ±10): pitch = this · (−v'), positive (nose down) while braking. Only the accelerometer sees it: it reads v' + g·sin(θ − pitch), so braking nose-down reads more negative than v' (as on a downhill); on a grade it reads only the tyre forces (gravity along the road is not felt) |
 //!
 //! `[[road_change]]`: a wheel's road changes once, at a time or at a travelled distance.
 //!

@@ -1742,10 +1742,10 @@ road = "dry-asphalt"
             let decel = -x.truth.accel_mps2;
             if decel > 5.0 && x.truth.time_s > flat.controller.brake_start_s + 0.5 {
                 braking += 1;
-                // Nose down while braking: reads less negative, by ≈ g·sin(pitch).
-                let lift = G * (0.3f64.to_radians() * decel).sin();
-                let diff = read(y) - read(x);
-                assert!((diff - lift).abs() < 0.05, "{diff} vs {lift}");
+                // Nose down while braking: reads more negative, by ≈ g·sin(pitch).
+                let dive = G * (0.3f64.to_radians() * decel).sin();
+                let diff = read(x) - read(y);
+                assert!((diff - dive).abs() < 0.05, "{diff} vs {dive}");
             }
         }
         assert!(braking > 100);

@@ -107,6 +107,19 @@ fn check(tag: &str, stop: Stop, (family, high_mu, wheels): (Family, bool, usize)
     );
 }
 
+/// A realism stop's accelerometer as it was when the stop was pinned. Until 2026-12-17 the
+/// simulator had the pitch's sign reversed, so the accelerometer under-read a deceleration by
+/// up to 2.6 %, and it drew no scale error; these stops failed on such an accelerometer (v̂
+/// high, which a braked wheel's lower bound cannot catch) and are kept on it. A reversed
+/// pitch is the same reading: v' + g·sin(θ + |pitch|).
+fn as_pinned(mut stop: Stop) -> Stop {
+    if let Some(r) = stop.realism.as_mut() {
+        r.pitch_deg_per_mps2 = -r.pitch_deg_per_mps2;
+        r.accel_scale = 1.0;
+    }
+    stop
+}
+
 #[test]
 fn cruise_first_wet_asphalt_four_wheels() {
     let pinned = (Family::CruiseFirst, true, 4);
@@ -158,7 +171,7 @@ fn cruise_first_dry_asphalt_with_realism() {
     let pinned = (Family::CruiseFirst, true, 4);
     check(
         "cruise-realism",
-        generate(SEED, 17, true),
+        as_pinned(generate(SEED, 17, true)),
         pinned,
         Held::BeatsBest,
     );
@@ -208,7 +221,7 @@ fn braked_at_start_ice() {
 #[test]
 fn rear_pair_in_a_turn_with_realism() {
     let pinned = (Family::CruiseFirst, true, 2);
-    let stop = generate(7, 12, true);
+    let stop = as_pinned(generate(7, 12, true));
     check("rear-pair-turn", stop, pinned, Held::BeatsBest);
 }
 
@@ -221,7 +234,12 @@ fn rear_pair_in_a_turn_with_realism() {
 fn driven_pair_traction_does_not_teach_the_bias() {
     let pinned = (Family::CruiseFirst, true, 2);
     let held = Held::HonestValidAtLeastPercent(10);
-    check("traction-pair", generate(12, 285, true), pinned, held);
+    check(
+        "traction-pair",
+        as_pinned(generate(12, 285, true)),
+        pinned,
+        held,
+    );
 }
 
 /// Held-out seed 9 of `--realism` (looked at since): one driven wheel of two on a 4.9 %
@@ -234,7 +252,7 @@ fn driven_wheel_traction_does_not_teach_the_bias() {
     let pinned = (Family::CruiseFirst, true, 2);
     check(
         "traction-wheel",
-        generate(9, 18, true),
+        as_pinned(generate(9, 18, true)),
         pinned,
         Held::Honesty,
     );
@@ -248,7 +266,7 @@ fn driven_wheel_traction_does_not_teach_the_bias() {
 #[test]
 fn driven_pair_lifts_do_not_teach_the_bias() {
     let pinned = (Family::CruiseFirst, false, 2);
-    let stop = generate(11, 287, true);
+    let stop = as_pinned(generate(11, 287, true));
     check("traction-lifts", stop, pinned, Held::CoverageOnly);
 }
 

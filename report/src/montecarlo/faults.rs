@@ -1020,7 +1020,13 @@ mod tests {
                     name.and_then(|n| n.as_str().map(str::to_owned)),
                     Some(faulty.name())
                 );
-                assert_eq!(doc, plain, "{kind}");
+                // A scale or sign fault replaces the scale error realism drew.
+                let mut expected = plain.clone();
+                if key == "accel_scale" {
+                    let drawn = expected["sensors"].as_table_mut().unwrap().remove(key);
+                    assert!(drawn.is_some(), "realism draws a scale error");
+                }
+                assert_eq!(doc, expected, "{kind}");
                 let p = &parsed.sensors;
                 let w = parsed
                     .wheels
