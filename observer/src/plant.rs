@@ -181,7 +181,7 @@ impl Plant {
     /// pitch = [`Self::pitch_rad_per_mps2`] · (−v'). θ and the body's attitude are nose-up
     /// positive, and the nose dives under braking: braking on a flat road (pitch > 0) the axis
     /// points down the way the car goes and picks up gravity's reaction, so it reads more
-    /// negative than v' (as on a downhill). Until 2026-12-17 this read θ + pitch, the sign of a
+    /// negative than v' (as on a downhill). In 0.1.0 and before this read θ + pitch, the sign of a
     /// nose rising under braking. On a grade, gravity along the road is not an
     /// acceleration it can feel: it reads the tyre forces alone (coasting, only the drag that
     /// spins the wheels down with the body). Equals v' by default.

@@ -316,7 +316,7 @@ struct MontecarloArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Add the realism keys (true rolling radius, traction phase, track width, yaw, grade,
-    /// pitch, random frame gaps).
+    /// pitch, an accelerometer scale error, random frame gaps).
     #[arg(long)]
     realism: bool,
     /// Scratch directory: every run's scenario, config, gains, logs and truth.

@@ -42,6 +42,13 @@ enum Held {
     /// The 3σ coverage alone: a stop still over 0.5 m/s off while valid, but with a σ that
     /// says so.
     CoverageOnly,
+    /// A known miss of the two that always hold, held to no worse than it is: at most this
+    /// many mm/s off while valid, and at least this 3σ coverage in percent. It fails when the
+    /// stop gets worse; when it is fixed the stop goes to `Honesty`.
+    KnownMiss {
+        max_error_mm_s: u16,
+        coverage_percent: u8,
+    },
 }
 
 fn check(tag: &str, stop: Stop, (family, high_mu, wheels): (Family, bool, usize), held: Held) {
@@ -79,6 +86,23 @@ fn check(tag: &str, stop: Stop, (family, high_mu, wheels): (Family, bool, usize)
     );
     eprintln!("{numbers}");
     let bounds = Bounds::check(&stop, outcome);
+    if let Held::KnownMiss {
+        max_error_mm_s,
+        coverage_percent,
+    } = held
+    {
+        let error_ok = p
+            .max_abs_valid
+            .is_none_or(|e| e <= f64::from(max_error_mm_s) * 1e-3);
+        let coverage_ok = p
+            .coverage_3sigma()
+            .is_none_or(|c| c >= f64::from(coverage_percent) * 1e-2);
+        assert!(
+            error_ok && coverage_ok,
+            "{numbers}\nworse than the known miss it is pinned at"
+        );
+        return;
+    }
     let mut required = vec![(bounds.coverage, "3σ coverage ≥ 99 %")];
     if held != Held::CoverageOnly {
         required.push((bounds.max_error_valid, "max |error| while valid ≤ 0.5 m/s"));
@@ -107,11 +131,13 @@ fn check(tag: &str, stop: Stop, (family, high_mu, wheels): (Family, bool, usize)
     );
 }
 
-/// A realism stop's accelerometer as it was when the stop was pinned. Until 2026-12-17 the
+/// A realism stop's accelerometer as it was when the stop was pinned. In 0.1.0 and before the
 /// simulator had the pitch's sign reversed, so the accelerometer under-read a deceleration by
-/// up to 2.6 %, and it drew no scale error; these stops failed on such an accelerometer (v̂
-/// high, which a braked wheel's lower bound cannot catch) and are kept on it. A reversed
-/// pitch is the same reading: v' + g·sin(θ + |pitch|).
+/// up to 2.6 % (v̂ high, which a braked wheel's lower bound cannot catch), and it drew no scale
+/// error. The stops were found, and their fixes checked, on that accelerometer, and are kept on
+/// it as regressions for one that under-reads; the tests below that run them as generated
+/// hold them on the corrected one. A reversed pitch gives the old formula's reading,
+/// v' + g·sin(θ + pitch), bit for bit.
 fn as_pinned(mut stop: Stop) -> Stop {
     if let Some(r) = stop.realism.as_mut() {
         r.pitch_deg_per_mps2 = -r.pitch_deg_per_mps2;
@@ -163,7 +189,7 @@ fn cruise_first_without_accelerometer() {
     );
 }
 
-/// Not met: the valid share (0 %) and the absolute RMSE bound (0.17 m/s against 0.05).
+/// Not met: the valid share (0 %) and the absolute RMSE bound (0.15 m/s against 0.05).
 /// Random frame gaps of up to 0.7 s, a grade and pitch under braking widen σ past 0.3 m/s;
 /// the RMSE is 0.09 × the best comparison's.
 #[test]
@@ -268,6 +294,48 @@ fn driven_pair_lifts_do_not_teach_the_bias() {
     let pinned = (Family::CruiseFirst, false, 2);
     let stop = as_pinned(generate(11, 287, true));
     check("traction-lifts", stop, pinned, Held::CoverageOnly);
+}
+
+/// The realism stops above as generated, on the corrected accelerometer (it over-reads a
+/// deceleration by the body's pitch, as a diving body does, with a drawn scale error).
+#[test]
+fn pinned_realism_stops_hold_on_the_corrected_accelerometer() {
+    check(
+        "traction-pair-now",
+        generate(12, 285, true),
+        (Family::CruiseFirst, true, 2),
+        Held::Honesty,
+    );
+    check(
+        "traction-lifts-now",
+        generate(11, 287, true),
+        (Family::CruiseFirst, false, 2),
+        Held::Honesty,
+    );
+    check(
+        "rear-pair-turn-now",
+        generate(7, 12, true),
+        (Family::CruiseFirst, true, 2),
+        Held::Honesty,
+    );
+}
+
+/// mc-9-0018 as generated, on the corrected accelerometer: a known miss, 0.93 m/s off while
+/// valid at 86 % 3σ coverage (README, "The simulator's pitch had the wrong sign"). One
+/// driven wheel of two on a 4.9 % grade; its held-slip fits lean on a bias the drive taught,
+/// and the accelerometer over-reads the braking by 1.4 % against `accel_scale_std`'s 0.4 %.
+#[test]
+fn driven_wheel_on_an_over_reading_accelerometer_is_a_known_miss() {
+    let held = Held::KnownMiss {
+        max_error_mm_s: 950,
+        coverage_percent: 85,
+    };
+    check(
+        "traction-wheel-now",
+        generate(9, 18, true),
+        (Family::CruiseFirst, true, 2),
+        held,
+    );
 }
 
 /// `report faults` (seed 1): one of three wheels stuck from the brake onset, on ice. It was

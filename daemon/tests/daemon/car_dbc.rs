@@ -461,7 +461,7 @@ fn tracing_subscriber_capture() -> (
 /// The estimate is never wrong while valid, and valid again soon after each gap: a wheel
 /// that rolled free before a gap is trusted again once its brake is heard released after it
 /// (from its last reading before that brake frame). Valid 94.6–95.4 % of the wheel frames
-/// against an information limit of 95.7–96.3 %; most of the shortfall is the start-up (the
+/// against an information limit of 95.7–96.3 %; most of the shortfall from 95 % is the start-up (the
 /// log begins at speed before any brake frame, and gaps come before a wheel has settled), and
 /// from the first valid estimate on (0.55–0.75 s in) it is valid 95.1–95.9 %.
 #[test]
@@ -608,7 +608,7 @@ fn a_lossy_logger_makes_the_speed_invalid_not_wrong() {
             100.0 * share
         );
         assert!(
-            first_valid_us.is_some_and(|t| t < 2_000_000) && share_after_start >= 0.95,
+            first_valid_us.is_some_and(|t| t < 1_000_000) && share_after_start >= 0.95,
             "seed {seed}: first valid at {first_valid_us:?} µs, valid {:.1} % from then on",
             100.0 * share_after_start
         );
