@@ -338,7 +338,7 @@ struct MontecarloArgs {
     #[arg(long, default_value = "target/release/estimatord")]
     estimatord: PathBuf,
     /// Inject this sensor fault (issue 16; repeat for several): accel-reversed (accel_scale
-    /// −1), accel-scale (1.15), accel-stuck (frozen from the brake onset, 0.2 s if braked
+    /// −1), accel-scale (1.15), accel-under-reads (0.97), accel-stuck (frozen from the brake onset, 0.2 s if braked
     /// from the first frame), wheel-scale-low (speed_scale 0.9 on one wheel),
     /// wheel-scale-high (1.1), wheel-stuck (one wheel frozen from the brake onset). Every
     /// stop is then also run without the fault, and the output is the faults table instead
@@ -447,7 +447,7 @@ fn montecarlo(args: &MontecarloArgs) -> Result<()> {
 #[derive(Debug, clap::Args)]
 struct FaultsArgs {
     /// Only these fault kinds (repeatable; default all): accel-reversed, accel-scale,
-    /// accel-stuck, wheel-scale-low, wheel-scale-high, wheel-stuck.
+    /// accel-under-reads, accel-stuck, wheel-scale-low, wheel-scale-high, wheel-stuck.
     #[arg(long = "fault", value_name = "KIND")]
     faults: Vec<SensorFault>,
     /// Daemon config for the built-in scenarios (its gains must exist).

@@ -7,6 +7,7 @@
 //! |---|---|---|---|---|
 //! | `accel-reversed` | `[sensors] accel_scale` | −1.0 (mounted backwards) | t = 0 | A |
 //! | `accel-scale` | `[sensors] accel_scale` | 1.15 | t = 0 | A |
+//! | `accel-under-reads` | `[sensors] accel_scale` | 0.97 (v̂ falls too slowly braking) | t = 0 | A |
 //! | `accel-stuck` | `[sensors] accel_stuck_after_s` | T | T | T |
 //! | `wheel-scale-low` | `[[wheel]] speed_scale` | 0.9 (wrong tyre size) | t = 0 | t = 0 |
 //! | `wheel-scale-high` | `[[wheel]] speed_scale` | 1.1 | t = 0 | t = 0 |
@@ -49,6 +50,10 @@ pub enum SensorFault {
     AccelReversed,
     /// An accelerometer scale error: `accel_scale = 1.15`.
     AccelScale,
+    /// An accelerometer that under-reads by a few percent: `accel_scale = 0.97`. Braking, the
+    /// integral then falls too slowly and v̂ runs high, which no braked wheel's lower bound
+    /// can catch; too small to be isolated, it must be covered by σ.
+    AccelUnderReads,
     /// The accelerometer frozen from T on: `accel_stuck_after_s = T`.
     AccelStuck,
     /// One wheel reads 10 % slow: `speed_scale = 0.9`.
@@ -61,9 +66,10 @@ pub enum SensorFault {
 
 impl SensorFault {
     /// Every kind, in table order.
-    pub const ALL: [SensorFault; 6] = [
+    pub const ALL: [SensorFault; 7] = [
         SensorFault::AccelReversed,
         SensorFault::AccelScale,
+        SensorFault::AccelUnderReads,
         SensorFault::AccelStuck,
         SensorFault::WheelScaleLow,
         SensorFault::WheelScaleHigh,
@@ -75,6 +81,7 @@ impl SensorFault {
         match self {
             SensorFault::AccelReversed => "accel-reversed",
             SensorFault::AccelScale => "accel-scale",
+            SensorFault::AccelUnderReads => "accel-under-reads",
             SensorFault::AccelStuck => "accel-stuck",
             SensorFault::WheelScaleLow => "wheel-scale-low",
             SensorFault::WheelScaleHigh => "wheel-scale-high",
@@ -86,7 +93,10 @@ impl SensorFault {
     pub fn on_accel(self) -> bool {
         matches!(
             self,
-            SensorFault::AccelReversed | SensorFault::AccelScale | SensorFault::AccelStuck
+            SensorFault::AccelReversed
+                | SensorFault::AccelScale
+                | SensorFault::AccelUnderReads
+                | SensorFault::AccelStuck
         )
     }
 
@@ -100,6 +110,7 @@ impl SensorFault {
         match self {
             SensorFault::AccelReversed => Some(ACCEL_REVERSED_SCALE),
             SensorFault::AccelScale => Some(ACCEL_SCALE_ERROR),
+            SensorFault::AccelUnderReads => Some(ACCEL_UNDER_READ_SCALE),
             _ => None,
         }
     }
@@ -140,6 +151,8 @@ pub const STUCK_AT_START_S: f64 = 0.2;
 pub const ACCEL_REVERSED_SCALE: f64 = -1.0;
 /// `accel-scale`: `accel_scale`.
 pub const ACCEL_SCALE_ERROR: f64 = 1.15;
+/// `accel-under-reads`: `accel_scale`.
+pub const ACCEL_UNDER_READ_SCALE: f64 = 0.97;
 /// `wheel-scale-low`: `speed_scale`.
 pub const WHEEL_SCALE_LOW: f64 = 0.9;
 /// `wheel-scale-high`: `speed_scale`.
@@ -247,7 +260,7 @@ impl Injection {
         }
     }
 
-    /// When the fault shows in a run with `truth`: for `accel-reversed` and `accel-scale`
+    /// When the fault shows in a run with `truth`: for the accelerometer's scale and sign faults
     /// once the true acceleration makes the scale error big enough ([`accel_scale_onset`]),
     /// for every other kind when the sensor goes wrong ([`Injection::from_s`]).
     pub fn onset(&self, truth: &[TruthSample]) -> Onset {
@@ -266,6 +279,7 @@ impl Injection {
         match self.kind {
             SensorFault::AccelReversed => ("accel_scale", ACCEL_REVERSED_SCALE),
             SensorFault::AccelScale => ("accel_scale", ACCEL_SCALE_ERROR),
+            SensorFault::AccelUnderReads => ("accel_scale", ACCEL_UNDER_READ_SCALE),
             SensorFault::AccelStuck => ("accel_stuck_after_s", self.from_s),
             SensorFault::WheelScaleLow => ("speed_scale", WHEEL_SCALE_LOW),
             SensorFault::WheelScaleHigh => ("speed_scale", WHEEL_SCALE_HIGH),
@@ -734,7 +748,7 @@ pub fn fault_table(runs: &[FaultRun]) -> String {
          cannot say which one is wrong; with 1 there is nothing to compare). RMSE ratio = RMSE \
          / the same subject's RMSE without the fault. Onset = the brake start for the stuck \
          faults (0.2 s for stops braked from the first frame), t = 0 for the wheel-scale \
-         faults, and for accel-reversed and accel-scale the first truth sample with \
+         faults, and for the accelerometer's scale and sign faults the first truth sample with \
          |scale − 1| · |true acceleration| ≥ 0.5 m/s² (a scaled or reversed accelerometer \
          reads like a healthy one while the true acceleration is 0); not observable = runs \
          where that never happens, left out of the latency and of isolated in time. Latency \
@@ -1035,6 +1049,7 @@ mod tests {
                 match kind {
                     SensorFault::AccelReversed => assert_eq!(p.accel_scale, -1.0),
                     SensorFault::AccelScale => assert_eq!(p.accel_scale, 1.15),
+                    SensorFault::AccelUnderReads => assert_eq!(p.accel_scale, 0.97),
                     SensorFault::AccelStuck => {
                         assert_eq!(p.accel_stuck_after_s, Some(f.from_s));
                         let expected = if stop.brake_start_s > 0.0 {
@@ -1093,7 +1108,9 @@ mod tests {
                 // Only the fault differs from the built-in.
                 let mut expected = scenario.clone();
                 match kind {
-                    SensorFault::AccelReversed | SensorFault::AccelScale => {
+                    SensorFault::AccelReversed
+                    | SensorFault::AccelScale
+                    | SensorFault::AccelUnderReads => {
                         expected.sensors.accel_scale = value;
                     }
                     SensorFault::AccelStuck => expected.sensors.accel_stuck_after_s = Some(value),
