@@ -216,7 +216,7 @@ pub struct SpeedFusion {
     accel_noise: NoiseTrack,
     /// How much the drive force has just changed: the slip step a driven wheel may share.
     drive: DriveChange,
-    /// A wheel was fused since the last accelerometer sample.
+    /// A wheel was fused (anchored v̂) since the last accelerometer sample.
     wheel_fused: bool,
     /// When a wheel was last read braked.
     last_applied_s: Option<f64>,
@@ -1002,6 +1002,8 @@ impl SpeedFusion {
 
     /// A free wheel (`by`, or a standstill: `None`) anchored v̂ at `speed_mps`.
     fn anchored(&mut self, speed_mps: f64, by: Option<usize>) {
+        // A wheel's fusion brings the drive change's step into v̂ (see `DriveChange::observe`).
+        self.wheel_fused |= by.is_some();
         // Another sensor's measurement replaces what the wheels' lifts put into v̂.
         for (i, lifted) in self.lifted_since_anchor_mps.iter_mut().enumerate() {
             if by != Some(i) {
@@ -1137,7 +1139,6 @@ impl SpeedFusion {
                 if let Some(w) = self.wheels.get_mut(index) {
                     w.applied_s = Some(m.time_s);
                 }
-                self.wheel_fused = true;
                 self.anchored(m.speed_mps, Some(index));
             }
             // v̂ was bridged over the gap with σ growing; a free wheel far outside it says the
@@ -1260,7 +1261,6 @@ impl SpeedFusion {
                     if stale_s <= 0.0 {
                         wheel.applied_s = Some(m.time_s);
                     }
-                    self.wheel_fused = true;
                     self.anchored(z, Some(index));
                 }
                 Gate::Rejected => {
@@ -1281,7 +1281,6 @@ impl SpeedFusion {
                         // wheel, is wrong. Widen v̂ to the disagreement and take the wheel.
                         wheel.rejected_since_s = None;
                         self.filter.widen_speed((z - self.filter.speed()).powi(2));
-                        self.wheel_fused = true;
                         self.filter
                             .update(z, r, f64::INFINITY, s.max_accel_bias_mps2, bias_gain);
                         self.anchored(z, Some(index));

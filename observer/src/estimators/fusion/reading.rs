@@ -445,9 +445,9 @@ impl WheelReader {
     }
 }
 
-/// A wheel's reading (with its noise's variance) as a lower bound on v. Slip only lowers a wheel, but
-/// the outer wheel in a turn and a tyre whose radius is off read above v, as a free wheel
-/// does: the bound carries the free wheels' spread (at most `bound_spread_max` of the
+/// A wheel's reading (with its noise's variance) as a lower bound on v. Slip only lowers a
+/// wheel, but the outer wheel in a turn and a tyre whose radius is off read above v, as a free
+/// wheel does: the bound carries the free wheels' spread (at most `bound_spread_max` of the
 /// reading) and rolling slip, not the sensor's noise alone. (With the noise alone, an outer
 /// rear wheel 0.3 m/s above v in a turn lifted v̂ 0.13 m/s, and the bias with it by 0.22
 /// m/s², which then carried v̂ 0.68 m/s off, flagged valid, through the stop: mc-7-0012 of
