@@ -422,7 +422,14 @@ impl SpeedFusion {
                     (wide, wide_var)
                 }
             }
-            _ => (prior, prior_var),
+            // The fix and the filter disagree by more than either claims: one of them is
+            // wrong, and which cannot be told here. An accelerometer that under-reads by ε
+            // carries the integral ε·v₀ above the truth and the fix ε·v below it (the fit's
+            // slope absorbs the scale): on a 30 m/s stop at ε = 3 %, 0.9 m/s apart at the
+            // end, where each claimed 0.15. The speed stays the filter's, and its variance
+            // covers the distance, so the claim holds whichever is right.
+            Some(fix) => (prior, prior_var + (fix.speed_mps - prior).powi(2)),
+            None => (prior, prior_var),
         };
         // A held-slip fix narrows σ without the filter's check of the wheels' lower bound: a
         // wheel's current reading above the fused speed by more than its noise says the fix
@@ -1696,6 +1703,44 @@ mod tests {
             e.speed_std_mps
         );
         assert!(!e.valid || error <= 0.5);
+    }
+
+    /// An accelerometer that reads 3 % low carries the integral above the truth through an
+    /// ABS stop (ε·Δv) while the held-slip fit reads below it (ε·v): once they disagree by more
+    /// than either claims, the speed is no longer claimed (`report faults --fault
+    /// accel-under-reads`: 0.90 m/s off while valid on the built-in `four-wheel` before).
+    #[test]
+    fn a_fix_that_disputes_the_filter_widens_it() {
+        let mut f = SpeedFusion::new(FusionSettings::default());
+        let (mut v, dt, scale) = (30.0, 0.01, 0.97);
+        for k in 0..200 {
+            f.predict(dt, Some(live(0.0, k)));
+            f.update_wheel(0, v / 0.25, brake(0.0));
+        }
+        let mut worst_valid: f64 = 0.0;
+        for k in 0.. {
+            if v < 2.0 {
+                break;
+            }
+            v -= 9.0 * dt;
+            f.predict(dt, Some(live(scale * -9.0, k)));
+            f.update_wheel(0, 0.8 * v / 0.25, brake(900.0));
+            let e = f.estimate();
+            let error = (e.speed_mps - v).abs();
+            if e.valid {
+                worst_valid = worst_valid.max(error);
+                assert!(
+                    error <= 3.0 * e.speed_std_mps,
+                    "{error} against σ {}",
+                    e.speed_std_mps
+                );
+            }
+        }
+        // By the end the integral is ε·(v₀ − v) = 0.84 m/s high.
+        let e = f.estimate();
+        assert!((e.speed_mps - v).abs() > 0.7, "{} vs {v}", e.speed_mps);
+        assert!(!e.valid, "σ {}", e.speed_std_mps);
+        assert!(worst_valid < 0.5, "{worst_valid} m/s off while valid");
     }
 
     #[test]
