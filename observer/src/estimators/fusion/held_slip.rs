@@ -11,8 +11,10 @@
 //!   and a short fit, this is metres per second);
 //! - the accelerometer bias not yet known, `Δb`, which tilts the line so that the speed is off
 //!   by `Δb·v/|ā|`;
-//! - the accelerometer's scale error ε (or the body's pitch), which the slope absorbs but
-//!   which scales the speed by `1 + ε`.
+//!
+//! The accelerometer's scale error ε (or the body's pitch) is not in it: the slope absorbs ε,
+//! so the fix reads `(1 + ε)·v`, and the filter, which carries ε as a state, weighs it so
+//! (`Filter::judge_fix`).
 
 /// How many samples the fit takes between two solutions of its line.
 const SOLVE_EVERY: f64 = 4.0;
@@ -65,9 +67,6 @@ pub(super) struct FixTerms {
     pub min_spread_mps: f64,
     /// The accelerometer bias's variance now.
     pub bias_var: f64,
-    /// The accelerometer's scale uncertainty (or pitch), relative: it scales the fix by
-    /// `1 + ε`, an error of `ε·v`.
-    pub scale_std: f64,
     /// 1σ drift of the slip over the fit.
     pub wander: f64,
     /// Samples per independent residual.
@@ -177,8 +176,7 @@ impl HeldSlipFit {
         let slope_term = (mean_speed * inv_s).powi(2) * slope_var;
         let mean_decel = (a_now.abs() / span_s.max(1e-3)).max(0.1);
         let bias_term = terms.bias_var * (speed_mps / mean_decel).powi(2);
-        let scale_term = (terms.scale_std * speed_mps).powi(2);
-        let variance_mps2 = mean_var + slope_term + bias_term + scale_term;
+        let variance_mps2 = mean_var + slope_term + bias_term;
         (speed_mps.is_finite() && variance_mps2.is_finite()).then_some(HeldSlipFix {
             speed_mps,
             variance_mps2,
@@ -195,7 +193,6 @@ mod tests {
             min_span_s: 0.1,
             min_spread_mps: 0.3,
             bias_var: 0.0,
-            scale_std: 0.0,
             wander: 0.0,
             correlation_samples: 1.0,
         }

@@ -8,9 +8,10 @@
 //! metre per second, and a wrong road by 5–20 times their nominal error. This estimator uses
 //! neither torque magnitudes nor a friction model.
 //!
-//! - [`filter`]: a Kalman filter on `x = [v, b]`, body speed and accelerometer bias,
-//!   `v' = a_m − b`, b a slow random walk (it also absorbs road grade). Its bias variance also
-//!   grows with the deceleration itself (`accel_scale_std`: scale error, pitch under braking).
+//! - [`filter`]: a Kalman filter on `x = [v, b, k]`, body speed, accelerometer bias and
+//!   scale error, `v' = (a_m − b)(1 − k)`, b a slow random walk (it also absorbs road grade),
+//!   k constant (`accel_scale_std` its prior: scale error, pitch under braking). A scale
+//!   error moves v̂ by k·Δv over a stop, so σ grows with the speed lost since an anchor.
 //! - [`reading`]: what a wheel's reading means. An unbraked wheel that has settled (its gap to
 //!   v̂ no longer moving) rolls free: `R·ω` measures v (held back `trust_delay_s`, then fused
 //!   through the NIS gate). A braked wheel, or one whose brake is unknown, has slip ≥ 0: it
@@ -144,6 +145,16 @@ struct Ahead {
     last_inconsistent_s: Option<f64>,
 }
 
+/// `previous` moved towards `value` by an exponential average of memory `tau_s` over `dt`.
+fn smoothed(previous: f64, value: f64, dt: f64, tau_s: f64) -> f64 {
+    previous + (value - previous) * (1.0 - (-dt / tau_s).exp())
+}
+
+/// `value`'s part beyond ±`band` (0 within it).
+fn beyond(value: f64, band: f64) -> f64 {
+    value - value.clamp(-band, band)
+}
+
 /// A queued wheel measurement older than the trust delay by more than this many sensor
 /// periods was queued before a gap, and is not fused.
 const STALE_PERIODS: f64 = 2.0;
@@ -155,12 +166,12 @@ pub struct SpeedFusion {
     filter: Filter,
     initialised: bool,
     time_s: f64,
-    /// `∫(a − b̂) dt` since the start: v̂'s motion from the accelerometer alone.
+    /// `∫(a − b̂)(1 − k̂) dt` since the start: v̂'s motion from the accelerometer alone.
     integral_mps: f64,
-    /// |a − b̂| of the latest accelerometer sample; 0 without one.
+    /// |(a − b̂)(1 − k̂)| of the latest accelerometer sample; 0 without one.
     accel_abs_mps2: f64,
-    /// The largest |a − b̂| since a free wheel last anchored v̂.
-    max_accel_abs_mps2: f64,
+    /// (a − b̂)(1 − k̂) smoothed over `scale_input_tau_s`: what the scale error multiplies.
+    scale_input_mps2: f64,
     /// Whether the latest prediction had an accelerometer sample.
     has_accel: bool,
     /// The last accelerometer sample and when it came, held through short gaps.
@@ -253,12 +264,17 @@ impl SpeedFusion {
     pub fn new(settings: FusionSettings) -> Self {
         Self {
             settings,
-            filter: Filter::new(0.0, 1.0, settings.initial_bias_std_mps2.powi(2)),
+            filter: Filter::new(
+                0.0,
+                1.0,
+                settings.initial_bias_std_mps2.powi(2),
+                settings.accel_scale_std.powi(2),
+            ),
             initialised: false,
             time_s: 0.0,
             integral_mps: 0.0,
             accel_abs_mps2: 0.0,
-            max_accel_abs_mps2: 0.0,
+            scale_input_mps2: 0.0,
             has_accel: false,
             last_accel: None,
             systematic_var: 0.0,
@@ -409,9 +425,9 @@ impl SpeedFusion {
         let (prior, prior_var) = (filter.speed(), filter.speed_var());
         let mut fixed = false;
         let (speed, var) = match self.best_fix(at) {
-            Some(fix) if filter.nis(fix.speed_mps, fix.variance_mps2) <= s.nis_gate => {
+            Some(fix) if filter.judge_fix(fix.speed_mps, fix.variance_mps2).0 <= s.nis_gate => {
                 fixed = true;
-                let (wide, wide_var) = filter.fused_with(fix.speed_mps, fix.variance_mps2);
+                let (_, wide, wide_var) = filter.judge_fix(fix.speed_mps, fix.variance_mps2);
                 let onset_var = (prior_var - self.start_excess_var).max(1e-6);
                 let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + fix.variance_mps2);
                 if self.start_excess_var > 0.0 && onset_nis <= s.onset_gate {
@@ -567,20 +583,21 @@ impl SpeedFusion {
                     at.filter
                         .widen_speed((s.accel_hold_std_mps2 * missed_s).powi(2));
                 }
-                let corrected = a - at.filter.bias();
+                let corrected = at.filter.corrected(a);
                 at.integral_mps += corrected * dt;
                 let q_v = s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * dt;
                 let q_b = s.bias_walk_mps2_per_sqrt_s.powi(2) * dt;
-                at.filter.predict(dt, a, true, q_v, q_b);
-                // The bias's widening with |a| moves only the bias variance, which the
-                // estimate does not read.
+                let input = smoothed(self.scale_input_mps2, corrected, dt, s.scale_input_tau_s);
+                let input = beyond(input, s.scale_input_deadband_mps2);
+                at.filter.predict(dt, a, input, true, (q_v, q_b));
             }
             None => match last_accel.filter(|(_, t)| at.time_s - t <= s.accel_hold_s) {
                 Some((a, t)) => {
                     let age = at.time_s - t;
                     let q_v = s.accel_hold_std_mps2.powi(2) * (2.0 * age * dt + dt * dt);
-                    at.integral_mps += (a - at.filter.bias()) * dt;
-                    at.filter.predict(dt, a, true, q_v, 0.0);
+                    at.integral_mps += at.filter.corrected(a) * dt;
+                    let input = beyond(self.scale_input_mps2, s.scale_input_deadband_mps2);
+                    at.filter.predict(dt, a, input, true, (q_v, 0.0));
                 }
                 None => {
                     let unanchored_s = self.unanchored_s + dt;
@@ -589,7 +606,7 @@ impl SpeedFusion {
                         .trend
                         .slope()
                         .clamp(-s.max_decel_mps2, s.max_trend_accel_mps2);
-                    at.filter.predict(dt, slope, false, q_v, 0.0);
+                    at.filter.predict(dt, slope, 0.0, false, (q_v, 0.0));
                 }
             },
         }
@@ -630,6 +647,7 @@ impl SpeedFusion {
                 // was fitted or learnt on its integral (held slips, its bias) is not known.
                 self.filter.widen_speed(suspect_mps * suspect_mps);
                 self.filter.widen_bias(s.initial_bias_std_mps2.powi(2));
+                self.filter.widen_scale(s.accel_scale_std.powi(2));
                 self.last_inconsistent_s = Some(self.time_s);
                 self.last_accel = None;
                 self.drive.restart();
@@ -695,24 +713,19 @@ impl SpeedFusion {
                     self.filter
                         .widen_speed((s.accel_hold_std_mps2 * missed_s).powi(2));
                 }
-                let corrected = a - self.filter.bias();
+                let corrected = self.filter.corrected(a);
                 self.integral_mps += corrected * dt;
                 // Accelerometer noise integrated over dt: a white sequence of variance σ² at
                 // the sample period T has intensity σ²·T.
                 let q_v = s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * dt;
                 let q_b = s.bias_walk_mps2_per_sqrt_s.powi(2) * dt;
-                self.filter.predict(dt, a, true, q_v, q_b);
-                // A scale error or the body's pitch reads as a bias that grows with |a|.
+                // A scale error (or the body's pitch) is the filter's third state: it moves
+                // v̂ by k·Δv, and σ with it.
+                self.scale_input_mps2 =
+                    smoothed(self.scale_input_mps2, corrected, dt, s.scale_input_tau_s);
+                let input = beyond(self.scale_input_mps2, s.scale_input_deadband_mps2);
+                self.filter.predict(dt, a, input, true, (q_v, q_b));
                 self.accel_abs_mps2 = corrected.abs();
-                // Its variance is (scale·|a|)²; raised from (scale·max)², not by a sum of
-                // squared steps, which would understate it by the number of steps.
-                if self.accel_abs_mps2 > self.max_accel_abs_mps2 {
-                    let scale2 = s.accel_scale_std.powi(2);
-                    self.filter.widen_bias(
-                        scale2 * (self.accel_abs_mps2.powi(2) - self.max_accel_abs_mps2.powi(2)),
-                    );
-                    self.max_accel_abs_mps2 = self.accel_abs_mps2;
-                }
             }
             None => {
                 // The fits' integral has lost its accelerometer: they start again after it,
@@ -736,8 +749,9 @@ impl SpeedFusion {
                         // its error grows like σ_hold·age.
                         let age = self.time_s - t;
                         let q_v = s.accel_hold_std_mps2.powi(2) * (2.0 * age * dt + dt * dt);
-                        self.integral_mps += (a - self.filter.bias()) * dt;
-                        self.filter.predict(dt, a, true, q_v, 0.0);
+                        self.integral_mps += self.filter.corrected(a) * dt;
+                        let input = beyond(self.scale_input_mps2, s.scale_input_deadband_mps2);
+                        self.filter.predict(dt, a, input, true, (q_v, 0.0));
                     }
                     None => {
                         // The wheels' trend, with an error that persists: σ_v grows like σ·t.
@@ -751,7 +765,7 @@ impl SpeedFusion {
                             .trend
                             .slope()
                             .clamp(-s.max_decel_mps2, s.max_trend_accel_mps2);
-                        self.filter.predict(dt, slope, false, q_v, 0.0);
+                        self.filter.predict(dt, slope, 0.0, false, (q_v, 0.0));
                     }
                 }
             }
@@ -840,6 +854,8 @@ impl SpeedFusion {
                 // covariance): what the bias was learnt to be since is not known either.
                 self.filter
                     .widen_bias(self.settings.initial_bias_std_mps2.powi(2));
+                self.filter
+                    .widen_scale(self.settings.accel_scale_std.powi(2));
             }
             self.forget_wheel(index);
             self.last_inconsistent_s = Some(self.time_s);
@@ -992,7 +1008,9 @@ impl SpeedFusion {
             // its reading is only a lower bound, and v̂ starts on it knowing little.
             noise_var + (s.braked_start_slip_std * speed_mps).powi(2)
         };
-        self.filter = Filter::new(speed_mps, speed_var, s.initial_bias_std_mps2.powi(2));
+        self.filter = self
+            .filter
+            .restarted(speed_mps, speed_var, s.initial_bias_std_mps2.powi(2));
         self.initialised = true;
         // Even an unbraked first reading may be a wheel still spinning up: nothing is trusted
         // before the wheels have been seen to settle.
@@ -1020,7 +1038,6 @@ impl SpeedFusion {
         self.systematic_var =
             (self.settings.rolling_radius_std * speed_mps).powi(2) + self.spread_var;
         self.start_excess_var = 0.0;
-        self.max_accel_abs_mps2 = self.accel_abs_mps2;
         self.unanchored_s = 0.0;
     }
 
@@ -1705,14 +1722,12 @@ mod tests {
         assert!(!e.valid || error <= 0.5);
     }
 
-    /// An accelerometer that reads 3 % low carries the integral above the truth through an
-    /// ABS stop (ε·Δv) while the held-slip fit reads below it (ε·v): once they disagree by more
-    /// than either claims, the speed is no longer claimed (`report faults --fault
-    /// accel-under-reads`: 0.90 m/s off while valid on the built-in `four-wheel` before).
-    #[test]
-    fn a_fix_that_disputes_the_filter_widens_it() {
-        let mut f = SpeedFusion::new(FusionSettings::default());
-        let (mut v, dt, scale) = (30.0, 0.01, 0.97);
+    /// Cruises 2 s at 30 m/s, then brakes at 9 m/s² with the slip held at 20 %, on an
+    /// accelerometer that reads `scale` times the truth. Returns the worst error while valid
+    /// (asserting each within 3σ), and the last estimate's error and validity.
+    fn under_reading_stop(settings: FusionSettings, scale: f64) -> (f64, f64, bool) {
+        let mut f = SpeedFusion::new(settings);
+        let (mut v, dt) = (30.0, 0.01);
         for k in 0..200 {
             f.predict(dt, Some(live(0.0, k)));
             f.update_wheel(0, v / 0.25, brake(0.0));
@@ -1736,10 +1751,36 @@ mod tests {
                 );
             }
         }
-        // By the end the integral is ε·(v₀ − v) = 0.84 m/s high.
         let e = f.estimate();
-        assert!((e.speed_mps - v).abs() > 0.7, "{} vs {v}", e.speed_mps);
-        assert!(!e.valid, "σ {}", e.speed_std_mps);
+        (worst_valid, (e.speed_mps - v).abs(), e.valid)
+    }
+
+    /// An accelerometer that reads 3 % low carries the integral ε·Δv above the truth through
+    /// an ABS stop, while the held-slip fit reads ε·v below it: the scale error, a state of
+    /// the filter, moves them opposite ways, and together they tell it. (`report faults
+    /// --fault accel-under-reads`: 0.90 m/s off while valid on the built-in `four-wheel`
+    /// with the scale error as a widening of the bias.)
+    #[test]
+    fn a_fix_and_the_integral_tell_an_under_reading_accelerometer() {
+        let (worst_valid, last_error, last_valid) =
+            under_reading_stop(FusionSettings::default(), 0.97);
+        // The integral alone ends ε·(v₀ − v) = 0.84 m/s high.
+        assert!(last_error < 0.2, "{last_error}");
+        assert!(last_valid);
+        assert!(worst_valid < 0.3, "{worst_valid} m/s off while valid");
+    }
+
+    /// With a scale prior that rules the error out, the fix and the filter disagree by more
+    /// than either claims: the speed is no longer claimed, whichever is wrong.
+    #[test]
+    fn a_fix_that_disputes_the_filter_widens_it() {
+        let settings = FusionSettings {
+            accel_scale_std: 0.002,
+            ..FusionSettings::default()
+        };
+        let (worst_valid, last_error, last_valid) = under_reading_stop(settings, 0.97);
+        assert!(last_error > 0.7, "{last_error}");
+        assert!(!last_valid);
         assert!(worst_valid < 0.5, "{worst_valid} m/s off while valid");
     }
 

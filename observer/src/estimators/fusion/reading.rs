@@ -378,7 +378,6 @@ impl WheelReader {
             min_span_s: s.held_slip_min_span_s,
             min_spread_mps: s.held_slip_min_spread_mps,
             bias_var,
-            scale_std: s.accel_scale_std,
             wander: s.held_slip_wander,
             correlation_samples: s.held_slip_correlation_s / s.accel_sample_period_s,
         };

@@ -15,10 +15,19 @@ pub struct FusionSettings {
     pub bias_walk_mps2_per_sqrt_s: f64,
     /// Prior uncertainty of the accelerometer's bias (offset, mounting tilt and grade), m/s².
     pub initial_bias_std_mps2: f64,
-    /// Uncertainty of the accelerometer's reading that grows with the deceleration itself
-    /// (scale error, body pitch under braking), relative: a change of |a| by Δ adds
-    /// `(accel_scale_std · Δ)²` to the bias variance.
+    /// Prior 1σ of the accelerometer's scale error (and the body's pitch under braking, which
+    /// reads like one), relative: the filter's third state starts with it, so v̂'s σ grows
+    /// by `accel_scale_std · Δv` over a stop until a wheel or a held-slip fix tells it.
     pub accel_scale_std: f64,
+    /// Memory of the smoothed acceleration the scale error is taken to multiply, s. The raw
+    /// reading's noise would correlate with the next wheel's innovation and teach the scale
+    /// a false error (4 % a minute at 0.1 m/s² of noise, cruising).
+    pub scale_input_tau_s: f64,
+    /// Below this |acceleration|, m/s², the scale error is not told from the bias (the
+    /// smoothed acceleration less this is what it multiplies): a bias error e reads as an
+    /// acceleration e, and the filter would learn e² as a scale error, the same sign
+    /// whichever e's (6 % a minute, cruising with a 0.05 m/s² bias not yet learnt).
+    pub scale_input_deadband_mps2: f64,
     /// Largest accelerometer bias believed, m/s² (sensor offset plus a 5 % grade).
     pub max_accel_bias_mps2: f64,
     /// Largest plausible |acceleration| of the body, m/s²; a reading beyond it is not used.
@@ -142,7 +151,9 @@ impl Default for FusionSettings {
             accel_sample_period_s: 0.01,
             bias_walk_mps2_per_sqrt_s: 0.002,
             initial_bias_std_mps2: 0.5,
-            accel_scale_std: 0.004,
+            accel_scale_std: 0.03,
+            scale_input_tau_s: 0.1,
+            scale_input_deadband_mps2: 0.3,
             max_accel_bias_mps2: 0.8,
             max_plausible_accel_mps2: 20.0,
             wheel_speed_std_radps: 0.1,
@@ -236,11 +247,13 @@ impl FusionSettings {
             ("accel_hold_s", self.accel_hold_s),
             ("valid_max_stddev_mps", self.valid_max_stddev_mps),
             ("drive_change_tau_s", self.drive_change_tau_s),
+            ("scale_input_tau_s", self.scale_input_tau_s),
         ];
         let non_negative = [
             ("accel_noise_std_mps2", self.accel_noise_std_mps2),
             ("bias_walk_mps2_per_sqrt_s", self.bias_walk_mps2_per_sqrt_s),
             ("accel_scale_std", self.accel_scale_std),
+            ("scale_input_deadband_mps2", self.scale_input_deadband_mps2),
             ("free_rolling_slip_std", self.free_rolling_slip_std),
             ("traction_slip_per_mps2", self.traction_slip_per_mps2),
             ("drive_slip_per_mps2", self.drive_slip_per_mps2),
