@@ -151,7 +151,7 @@ impl Default for FusionSettings {
             accel_sample_period_s: 0.01,
             bias_walk_mps2_per_sqrt_s: 0.002,
             initial_bias_std_mps2: 0.5,
-            accel_scale_std: 0.03,
+            accel_scale_std: 0.02,
             scale_input_tau_s: 0.1,
             scale_input_deadband_mps2: 0.3,
             max_accel_bias_mps2: 0.8,
