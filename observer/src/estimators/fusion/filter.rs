@@ -70,6 +70,18 @@ impl Filter {
         self.p[(1, 1)].max(0.0)
     }
 
+    /// The scale error k, relative.
+    pub fn scale(&self) -> f64 {
+        self.x[2]
+    }
+
+    /// Moves the scale error by `dk` (what a sensor found faulty had moved it by is undone).
+    pub fn shift_scale(&mut self, dk: f64) {
+        if dk.is_finite() {
+            self.x[2] = (self.x[2] + dk).clamp(-MAX_SCALE_ERROR, MAX_SCALE_ERROR);
+        }
+    }
+
     pub fn scale_var(&self) -> f64 {
         self.p[(2, 2)].max(0.0)
     }

@@ -221,6 +221,11 @@ pub struct SpeedFusion {
     /// isolation, then 1.48 m/s off, flagged valid). Nothing else takes them out of v̂ but an
     /// anchor by another sensor.
     lifted_since_anchor_mps: [f64; 4],
+    /// How far each wheel's lifts moved the scale error's state since another sensor last
+    /// anchored v̂: undone at its isolation. A stuck wheel holding v̂ up through a stop reads as
+    /// an accelerometer that over-reads, and left in, that scale carried v̂ 1.5 m/s low after
+    /// it (the built-in `four-wheel` with `report faults --fault wheel-stuck`).
+    scale_lifted_since_anchor: [f64; 4],
     /// Each wheel's speed noise (rad/s) and the accelerometer's, learnt while they roll free;
     /// `settings` carries the largest, never below what was configured.
     wheel_noise: [NoiseTrack; 4],
@@ -301,6 +306,7 @@ impl SpeedFusion {
             accel_repeat: None,
             lift_runs: [LiftRun::default(); 4],
             lifted_since_anchor_mps: [0.0; 4],
+            scale_lifted_since_anchor: [0.0; 4],
         }
     }
 
@@ -857,6 +863,11 @@ impl SpeedFusion {
                 self.filter
                     .widen_scale(self.settings.accel_scale_std.powi(2));
             }
+            let scale_moved = self
+                .scale_lifted_since_anchor
+                .get_mut(index)
+                .map_or(0.0, std::mem::take);
+            self.filter.shift_scale(-scale_moved);
             self.forget_wheel(index);
             self.last_inconsistent_s = Some(self.time_s);
         }
@@ -959,6 +970,7 @@ impl SpeedFusion {
                 // `--realism` was 0.87 m/s off while valid, 3σ coverage 83 %; 0.58 and 100 %
                 // with it).
                 let bias_gain = self.drive_bias_gain(m.speed_mps, m.variance_mps2, true);
+                let scale_before = self.filter.scale();
                 let lifted = self.filter.bound(
                     m.speed_mps,
                     m.variance_mps2,
@@ -969,6 +981,9 @@ impl SpeedFusion {
                 let step = (self.filter.speed() - before.0).max(0.0);
                 if let Some(total) = self.lifted_since_anchor_mps.get_mut(index) {
                     *total += step;
+                }
+                if let Some(total) = self.scale_lifted_since_anchor.get_mut(index) {
+                    *total += self.filter.scale() - scale_before;
                 }
                 if let Some(run) = self.lift_runs.get_mut(index) {
                     *run = run.after(lifted.then_some(step), before.1.sqrt());
@@ -1030,9 +1045,15 @@ impl SpeedFusion {
         // A wheel's fusion brings the drive change's step into v̂ (see `DriveChange::observe`).
         self.wheel_fused |= by.is_some();
         // Another sensor's measurement replaces what the wheels' lifts put into v̂.
-        for (i, lifted) in self.lifted_since_anchor_mps.iter_mut().enumerate() {
+        for (i, (lifted, scale)) in self
+            .lifted_since_anchor_mps
+            .iter_mut()
+            .zip(&mut self.scale_lifted_since_anchor)
+            .enumerate()
+        {
             if by != Some(i) {
                 *lifted = 0.0;
+                *scale = 0.0;
             }
         }
         self.systematic_var =

@@ -327,6 +327,8 @@ mod tests {
     struct Run {
         /// Max |v̂ − v| while valid, m/s.
         max_valid_error: f64,
+        /// The filter's accelerometer scale error at the end (the truth's is 0).
+        scale_at_end: f64,
         /// First time the faults (any) were set, s.
         isolated_at: Option<f64>,
         faults_seen: SensorFaults,
@@ -414,6 +416,7 @@ mod tests {
         }
         Run {
             max_valid_error: worst,
+            scale_at_end: f.filter.scale(),
             isolated_at,
             faults_seen: seen,
             faults_at_end: f.faults(),
@@ -479,6 +482,8 @@ mod tests {
         let at = r.isolated_at.expect("isolated");
         assert!((2.0..2.5).contains(&at), "isolated at {at}");
         assert!(r.max_valid_error <= 0.5, "{}", r.max_valid_error);
+        // Its lifts read as an accelerometer that over-reads; undone at its isolation.
+        assert!(r.scale_at_end.abs() < 0.01, "scale {}", r.scale_at_end);
     }
 
     #[test]
