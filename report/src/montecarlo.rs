@@ -30,7 +30,7 @@
 //! pitch 0–0.15 °/(m/s²) nose-down under braking (the accelerometer over-reads a deceleration by
 //! up to 2.6 %), random frame gaps (0.5–4 Hz, up to 0.1–0.7 s), in 60 % of the cruise-first
 //! runs a traction phase (one axle driven, 0.3–1.5 m/s², ending ≥ 0.5 s before the brake), and
-//! an accelerometer scale error of a normal 0.4 % (1σ, the daemon's default accel_scale_std),
+//! an accelerometer scale error of a normal 0.4 % (1σ; the daemon's accel_scale_std is 2 %),
 //! clipped at ±1.2 %: either sign, so that an accelerometer that under-reads is drawn too.
 
 use std::fmt::Write as _;

@@ -27,6 +27,19 @@ pub(super) enum Gate {
     Rejected,
 }
 
+/// A held-slip fix as the filter sees it ([`Filter::judge_fix`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct FixJudgement {
+    /// Its normalised innovation squared.
+    pub nis: f64,
+    /// The posterior of v, were it fused.
+    pub speed_mps: f64,
+    pub speed_var: f64,
+    /// The fix's variance about v̂'s error: its own and that of its scale error (what the
+    /// innovation's variance holds beyond v̂'s).
+    pub fix_var: f64,
+}
+
 /// The filter's state and covariance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Filter {
@@ -47,11 +60,33 @@ impl Filter {
     /// Starts afresh at `speed_mps` (variance `speed_var`, a zero bias of variance
     /// `bias_var`), keeping what this filter knows of the scale error: the sensor is the same.
     pub fn restarted(&self, speed_mps: f64, speed_var: f64, bias_var: f64) -> Self {
-        let mut f = Self::new(speed_mps, speed_var, bias_var, self.scale_var());
-        if self.x[2].is_finite() {
-            f.x[2] = self.x[2];
-        }
+        let mut f = Self::new(speed_mps, speed_var, bias_var, self.p[(2, 2)]);
+        f.keep_scale_of(self);
         f
+    }
+
+    /// Takes `other`'s scale error and its variance (decorrelated from the rest), where both
+    /// are finite and the variance positive; else keeps its own.
+    pub fn keep_scale_of(&mut self, other: &Filter) {
+        let (k, var) = (other.x[2], other.p[(2, 2)]);
+        if k.is_finite() && var.is_finite() && var > 0.0 {
+            self.x[2] = k;
+            self.reset_scale_row(var);
+        }
+    }
+
+    /// Forgets what was learnt of the scale error: 0, with variance `var` and no correlation.
+    pub fn reset_scale(&mut self, var: f64) {
+        self.x[2] = 0.0;
+        self.reset_scale_row(var);
+    }
+
+    fn reset_scale_row(&mut self, var: f64) {
+        for i in 0..2 {
+            self.p[(i, 2)] = 0.0;
+            self.p[(2, i)] = 0.0;
+        }
+        self.p[(2, 2)] = var;
     }
 
     pub fn speed(&self) -> f64 {
@@ -82,6 +117,7 @@ impl Filter {
         }
     }
 
+    #[cfg(test)]
     pub fn scale_var(&self) -> f64 {
         self.p[(2, 2)].max(0.0)
     }
@@ -211,26 +247,31 @@ impl Filter {
         true
     }
 
-    /// A held-slip fix `z` of v (variance `r`, its own errors): its NIS, and the posterior of
-    /// v were it fused (without fusing it). The fit's slope absorbs the scale error the
-    /// integral carries, so the fix reads `(1 + δk)·v` for the error δk of the state's scale:
-    /// `z − v̂ = δv + v·δk`, H = [1, 0, v]. A scale error moves the integral and the fix
-    /// opposite ways, and this is what lets them tell it.
-    pub fn judge_fix(&self, z: f64, r: f64) -> (f64, f64, f64) {
-        let h = RowVector3::new(1.0, 0.0, z.max(0.0));
+    /// A held-slip fix `z` of v (variance `r`, its own errors), judged without fusing it
+    /// (it summarises all its samples, so it never enters the state). The fit's slope absorbs
+    /// the scale error the integral carries, so the fix reads `(1 + δk)·v` for the error δk
+    /// of the state's scale: `z − v̂ = δv + v·δk`, H = [1, 0, v̂]. A scale error moves the
+    /// integral and the fix opposite ways, and this is what lets them tell it.
+    pub fn judge_fix(&self, z: f64, r: f64) -> FixJudgement {
+        let h = RowVector3::new(1.0, 0.0, self.x[0].max(0.0));
         let ph = self.p * h.transpose();
         let s = (h * ph)[0] + r;
         let p = self.speed_var();
         if !(s.is_finite() && s > 0.0) {
-            return (f64::INFINITY, self.x[0], p);
+            return FixJudgement {
+                nis: f64::INFINITY,
+                speed_mps: self.x[0],
+                speed_var: p,
+                fix_var: f64::INFINITY,
+            };
         }
         let innovation = z - self.x[0];
-        let speed = self.x[0] + ph[0] / s * innovation;
-        (
-            innovation * innovation / s,
-            speed,
-            (p - ph[0] * ph[0] / s).max(0.0),
-        )
+        FixJudgement {
+            nis: innovation * innovation / s,
+            speed_mps: self.x[0] + ph[0] / s * innovation,
+            speed_var: (p - ph[0] * ph[0] / s).max(0.0),
+            fix_var: (s - p).max(r),
+        }
     }
 
     pub fn is_finite(&self) -> bool {
@@ -307,10 +348,14 @@ mod tests {
         // σ covers the scale's prior over the 24.25 m/s of reading integrated.
         assert!(f.speed_var().sqrt() >= sigma_k * 24.25 * 0.99);
         let fix = scale * v;
-        let (nis, speed, var) = f.judge_fix(fix, 0.01);
-        assert!(nis < 4.0, "{nis}");
-        assert!((speed - v).abs() < 0.1, "{speed} vs {v}");
-        assert!((speed - v).abs() <= 3.0 * var.sqrt());
+        let j = f.judge_fix(fix, 0.01);
+        assert!(j.nis < 4.0, "{}", j.nis);
+        assert!((j.speed_mps - v).abs() < 0.1, "{} vs {v}", j.speed_mps);
+        assert!((j.speed_mps - v).abs() <= 3.0 * j.speed_var.sqrt());
+        // A filter that knows nothing cannot judge: no NIS passes.
+        let mut lost = f;
+        lost.p[(0, 0)] = f64::NAN;
+        assert_eq!(lost.judge_fix(fix, 0.01).nis, f64::INFINITY);
     }
 
     proptest::proptest! {

@@ -1,7 +1,7 @@
 //! The held-slip fit: the speed from a braked wheel whose slip an ABS holds still.
 //!
-//! While the slip holds, `R·ω = (1 − λ)·(v₀ + A)`, with `A` the bias-corrected accelerometer
-//! integral since the fit began. A least-squares line of R·ω on A has slope `s = 1 − λ`, and
+//! While the slip holds, `R·ω = (1 − λ)·(v₀ + A)`, with `A` the accelerometer integral, corrected
+//! by the filter's bias and scale, since the fit began. A least-squares line of R·ω on A has slope `s = 1 − λ`, and
 //! the speed now is `z̄/s + (A − Ā)` (the line's mean point carried to now). Its variance is
 //! what the fit can honestly claim:
 //! - the scatter about the line, per independent sample (the ABS's cycle correlates the
@@ -10,7 +10,7 @@
 //!   tilt a drifting slip gives, `drift·v̄/ΔA`, which no sample count removes (at a small slip
 //!   and a short fit, this is metres per second);
 //! - the accelerometer bias not yet known, `Δb`, which tilts the line so that the speed is off
-//!   by `Δb·v/|ā|`;
+//!   by `Δb·v/|ā|`.
 //!
 //! The accelerometer's scale error ε (or the body's pitch) is not in it: the slope absorbs ε,
 //! so the fix reads `(1 + ε)·v`, and the filter, which carries ε as a state, weighs it so

@@ -370,7 +370,10 @@ impl SpeedFusion {
         let (plausibility, brake_was_known) = (self.plausibility, self.brake_was_known);
         let (wheel_noise, accel_noise) = (self.wheel_noise, self.accel_noise);
         let braked_seen = self.braked_seen;
+        // The sensor is the same: what was learnt of its scale is kept.
+        let before = self.filter;
         *self = Self::new(self.settings);
+        self.filter.keep_scale_of(&before);
         self.plausibility = plausibility;
         self.brake_was_known = brake_was_known;
         self.braked_seen = braked_seen;
@@ -431,13 +434,14 @@ impl SpeedFusion {
         let (prior, prior_var) = (filter.speed(), filter.speed_var());
         let mut fixed = false;
         let (speed, var) = match self.best_fix(at) {
-            Some(fix) if filter.judge_fix(fix.speed_mps, fix.variance_mps2).0 <= s.nis_gate => {
+            Some(fix) if filter.judge_fix(fix.speed_mps, fix.variance_mps2).nis <= s.nis_gate => {
                 fixed = true;
-                let (_, wide, wide_var) = filter.judge_fix(fix.speed_mps, fix.variance_mps2);
+                let judged = filter.judge_fix(fix.speed_mps, fix.variance_mps2);
+                let (wide, wide_var) = (judged.speed_mps, judged.speed_var);
                 let onset_var = (prior_var - self.start_excess_var).max(1e-6);
-                let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + fix.variance_mps2);
+                let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + judged.fix_var);
                 if self.start_excess_var > 0.0 && onset_nis <= s.onset_gate {
-                    let k = onset_var / (onset_var + fix.variance_mps2);
+                    let k = onset_var / (onset_var + judged.fix_var);
                     let onset = prior + k * (fix.speed_mps - prior);
                     (onset, wide_var + (onset - wide).powi(2))
                 } else {
@@ -653,7 +657,8 @@ impl SpeedFusion {
                 // was fitted or learnt on its integral (held slips, its bias) is not known.
                 self.filter.widen_speed(suspect_mps * suspect_mps);
                 self.filter.widen_bias(s.initial_bias_std_mps2.powi(2));
-                self.filter.widen_scale(s.accel_scale_std.powi(2));
+                self.filter.reset_scale(s.accel_scale_std.powi(2));
+                self.scale_input_mps2 = 0.0;
                 self.last_inconsistent_s = Some(self.time_s);
                 self.last_accel = None;
                 self.drive.restart();
@@ -681,6 +686,7 @@ impl SpeedFusion {
                 accel = None;
                 // Its last value is not to be held either.
                 self.last_accel = None;
+                self.scale_input_mps2 = 0.0;
             } else if self.plausibility.accel_reversed() {
                 accel = Some(-a);
             }
@@ -900,7 +906,7 @@ impl SpeedFusion {
                 .is_some_and(|(_, t)| self.time_s - t <= self.settings.accel_hold_s),
             last_accel_abs_mps2: self
                 .last_accel
-                .map_or(0.0, |(a, _)| (a - self.filter.bias()).abs()),
+                .map_or(0.0, |(a, _)| self.filter.corrected(a).abs()),
         };
         let bias_var = self.filter.bias_var();
         let Some(wheel) = self.wheels.get_mut(index) else {

@@ -46,9 +46,9 @@ pub(super) struct Context {
     pub time_s: f64,
     /// The filter's speed now.
     pub speed_mps: f64,
-    /// `∫(a − b̂) dt` now.
+    /// `∫(a − b̂)(1 − k̂) dt` now.
     pub integral_mps: f64,
-    /// |a − b̂| now, m/s² (0 without an accelerometer).
+    /// |(a − b̂)(1 − k̂)| now, m/s² (0 without an accelerometer).
     pub accel_abs_mps2: f64,
     /// Whether an accelerometer drives the integral (the held-slip fit needs one).
     pub has_accel: bool,
@@ -57,7 +57,7 @@ pub(super) struct Context {
     /// An accelerometer carries v̂: its latest sample, or one held within `accel_hold_s`
     /// through a gap (unlike `has_accel`, which is false while a gap's last value is held).
     pub accel_in_use: bool,
-    /// |a − b̂| of the latest accelerometer sample, held or not, m/s².
+    /// |(a − b̂)(1 − k̂)| of the latest accelerometer sample, held or not, m/s².
     pub last_accel_abs_mps2: f64,
 }
 

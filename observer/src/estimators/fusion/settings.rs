@@ -17,7 +17,9 @@ pub struct FusionSettings {
     pub initial_bias_std_mps2: f64,
     /// Prior 1σ of the accelerometer's scale error (and the body's pitch under braking, which
     /// reads like one), relative: the filter's third state starts with it, so v̂'s σ grows
-    /// by `accel_scale_std · Δv` over a stop until a wheel or a held-slip fix tells it.
+    /// by `accel_scale_std · Δv` over a stop. A free wheel while the speed changes teaches
+    /// the state; a held-slip fix narrows the estimate through it (it never enters the
+    /// state).
     pub accel_scale_std: f64,
     /// Memory of the smoothed acceleration the scale error is taken to multiply, s. The raw
     /// reading's noise would correlate with the next wheel's innovation and teach the scale
