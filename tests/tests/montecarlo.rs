@@ -255,7 +255,7 @@ fn rear_pair_in_a_turn_with_realism() {
 /// (a soft tyre curve), the throttle opening 0.34 s into the drive. The pair's traction slip,
 /// 1 % at 38 m/s, was fused as noise and taught the bias 0.6 m/s² (claimed to 0.11), and the
 /// held-slip fits of the stop were 0.99 m/s off while valid (3σ coverage 67 %). Valid 13 % of
-/// the braking with the drive change (26 % before, wrongly), 7.1 % since the accelerometer's
+/// the braking with the drive change (26 % before, wrongly), 7.3 % since the accelerometer's
 /// scale error (2 %, 1σ) is a state of the filter: σ grows by 2 % of the 38 m/s it loses, and
 /// its median is 0.29 m/s. At least 5 % is pinned.
 #[test]
@@ -289,9 +289,9 @@ fn driven_wheel_traction_does_not_teach_the_bias() {
 /// Held-out seed 11 of `--realism` (looked at since): a driven front pair on wet cobblestone.
 /// Not yet trusted at the throttle's opening, the pair lifted v̂ as lower bounds, and the
 /// bias with it: 0.92 m/s off while valid, 3σ coverage 47 %. With the drive change cutting
-/// the bias's share of those lifts it is 0.58 m/s off (0.50 with the scale error a state of
-/// the filter), over the 0.5 bound, but with a σ that covers it (100 %); without the cut on
-/// the bounds, 0.87 and 83 %.
+/// the bias's share of those lifts it was 0.58 m/s off, over the 0.5 bound, but with a σ that
+/// covers it (100 %); without the cut on the bounds, 0.87 and 83 %. With the scale error a
+/// state of the filter, 0.48 m/s.
 #[test]
 fn driven_pair_lifts_do_not_teach_the_bias() {
     let pinned = (Family::CruiseFirst, false, 2);
@@ -327,12 +327,12 @@ fn pinned_realism_stops_hold_on_the_corrected_accelerometer() {
 /// simulator's pitch had the wrong sign"). One driven wheel of two on a 4.9 % grade; its
 /// held-slip fits lean on a bias the drive taught, and the accelerometer over-reads the
 /// braking by 1.4 %. 0.93 m/s off while valid at 86 % 3σ coverage against an
-/// `accel_scale_std` of 0.4 % as a widening of the bias; 0.77 m/s at 100 % with the scale
+/// `accel_scale_std` of 0.4 % as a widening of the bias; 0.56 m/s at 100 % with the scale
 /// error a state of the filter, 2 % (1σ).
 #[test]
 fn driven_wheel_on_an_over_reading_accelerometer_is_a_known_miss() {
     let held = Held::KnownMiss {
-        max_error_mm_s: 800,
+        max_error_mm_s: 600,
         coverage_percent: 99,
     };
     check(
