@@ -433,10 +433,12 @@ impl SpeedFusion {
         let filter = &at.filter;
         let (prior, prior_var) = (filter.speed(), filter.speed_var());
         let mut fixed = false;
-        let (speed, var) = match self.best_fix(at) {
-            Some(fix) if filter.judge_fix(fix.speed_mps, fix.variance_mps2).nis <= s.nis_gate => {
+        let judged = self
+            .best_fix(at)
+            .map(|fix| (fix, filter.judge_fix(fix.speed_mps, fix.variance_mps2)));
+        let (speed, var) = match judged {
+            Some((fix, judged)) if judged.nis <= s.nis_gate => {
                 fixed = true;
-                let judged = filter.judge_fix(fix.speed_mps, fix.variance_mps2);
                 let (wide, wide_var) = (judged.speed_mps, judged.speed_var);
                 let onset_var = (prior_var - self.start_excess_var).max(1e-6);
                 let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + judged.fix_var);
@@ -454,7 +456,7 @@ impl SpeedFusion {
             // slope absorbs the scale): on a 30 m/s stop at ε = 3 %, 0.9 m/s apart at the
             // end, where each claimed 0.15. The speed stays the filter's, and its variance
             // covers the distance, so the claim holds whichever is right.
-            Some(fix) => (prior, prior_var + (fix.speed_mps - prior).powi(2)),
+            Some((fix, _)) => (prior, prior_var + (fix.speed_mps - prior).powi(2)),
             None => (prior, prior_var),
         };
         // A held-slip fix narrows σ without the filter's check of the wheels' lower bound: a
