@@ -369,6 +369,7 @@ mod tests {
             p22 in 0.0001f64..0.01,
             rho in -0.95f64..0.95,
             rho_k in -0.6f64..0.6,
+            rho_bk in -0.6f64..0.6,
             r in 0.001f64..10.0,
             g in 0.0f64..=1.0,
         ) {
@@ -379,6 +380,9 @@ mod tests {
             f.p[(1, 0)] = p01;
             f.p[(0, 2)] = p02;
             f.p[(2, 0)] = p02;
+            let p12 = rho_bk * (p11 * p22).sqrt();
+            f.p[(1, 2)] = p12;
+            f.p[(2, 1)] = p12;
             proptest::prop_assume!(f.p.cholesky().is_some());
             let mut optimal = f;
             let prior = f.p;
