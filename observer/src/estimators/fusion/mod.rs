@@ -139,6 +139,8 @@ impl Trend {
 #[derive(Debug, Clone, Copy)]
 struct Ahead {
     filter: Filter,
+    /// The accelerometer's noise as learnt up to this time (a prediction learns it too).
+    accel_noise_std_mps2: f64,
     time_s: f64,
     integral_mps: f64,
     has_accel: bool,
@@ -419,6 +421,7 @@ impl SpeedFusion {
     pub fn estimate(&self) -> FusionEstimate {
         self.estimate_from(&Ahead {
             filter: self.filter,
+            accel_noise_std_mps2: self.settings.accel_noise_std_mps2,
             time_s: self.time_s,
             integral_mps: self.integral_mps,
             has_accel: self.has_accel,
@@ -512,7 +515,7 @@ impl SpeedFusion {
                 // cross-checks), a braked one below it.
                 let var = noise_var
                     + (s.free_rolling_slip_std * carried).powi(2)
-                    + s.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s;
+                    + at.accel_noise_std_mps2.powi(2) * s.accel_sample_period_s * age_s;
                 Some(carried - BOUND_SIGMAS * var.sqrt())
             })
             .reduce(f64::max)
@@ -551,6 +554,7 @@ impl SpeedFusion {
         let dt = raw_dt.min(s.accel_hold_s);
         let mut at = Ahead {
             filter: self.filter,
+            accel_noise_std_mps2: s.accel_noise_std_mps2,
             time_s: self.time_s + dt,
             integral_mps: self.integral_mps,
             has_accel: self.has_accel,
@@ -590,6 +594,18 @@ impl SpeedFusion {
         at.has_accel = accel.is_some();
         match accel {
             Some(a) => {
+                // As `predict` learns the accelerometer's noise from this sample.
+                let mut noise = self.accel_noise;
+                if self
+                    .wheels
+                    .iter()
+                    .all(|w| w.last_time_s.is_none() || w.is_released())
+                {
+                    noise.observe(at.time_s, a);
+                } else {
+                    noise.break_run();
+                }
+                at.accel_noise_std_mps2 = noise.std();
                 let missed_s = dt - s.accel_sample_period_s;
                 if missed_s > 0.5 * s.accel_sample_period_s {
                     at.filter
