@@ -596,15 +596,7 @@ impl SpeedFusion {
             Some(a) => {
                 // As `predict` learns the accelerometer's noise from this sample.
                 let mut noise = self.accel_noise;
-                if self
-                    .wheels
-                    .iter()
-                    .all(|w| w.last_time_s.is_none() || w.is_released())
-                {
-                    noise.observe(at.time_s, a);
-                } else {
-                    noise.break_run();
-                }
+                self.learn_accel_noise(&mut noise, at.time_s, a);
                 at.accel_noise_std_mps2 = noise.std();
                 let missed_s = dt - s.accel_sample_period_s;
                 if missed_s > 0.5 * s.accel_sample_period_s {
@@ -639,6 +631,20 @@ impl SpeedFusion {
             },
         }
         self.estimate_from(&at)
+    }
+
+    /// Feeds the accelerometer sample `a` at `time_s` to `noise`: learnt only while every
+    /// wheel rolls free (an ABS modulates the deceleration itself).
+    fn learn_accel_noise(&self, noise: &mut NoiseTrack, time_s: f64, a: f64) {
+        if self
+            .wheels
+            .iter()
+            .all(|w| w.last_time_s.is_none() || w.is_released())
+        {
+            noise.observe(time_s, a);
+        } else {
+            noise.break_run();
+        }
     }
 
     /// The next acceleration sample is at its sensor's full scale, `reading_mps2`: the true
@@ -713,17 +719,10 @@ impl SpeedFusion {
         match accel {
             Some(a) => {
                 self.clipped_accel_abs = None;
-                // Learnt while the wheels roll free: an ABS modulates the deceleration itself.
-                if self
-                    .wheels
-                    .iter()
-                    .all(|w| w.last_time_s.is_none() || w.is_released())
-                {
-                    self.accel_noise.observe(self.time_s, a);
-                } else {
-                    self.accel_noise.break_run();
-                }
-                self.settings.accel_noise_std_mps2 = self.accel_noise.std();
+                let mut noise = self.accel_noise;
+                self.learn_accel_noise(&mut noise, self.time_s, a);
+                self.accel_noise = noise;
+                self.settings.accel_noise_std_mps2 = noise.std();
                 self.last_accel = Some((a, self.time_s));
                 // A brake's force (and its release) is no drive change.
                 if self
