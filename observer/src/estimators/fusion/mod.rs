@@ -1738,6 +1738,97 @@ mod tests {
         assert!(f.estimate().speed_mps > v0);
     }
 
+    /// Braked from the first frame on ice: every wheel held at 8 % slip at 0.5 m/s², and after
+    /// the first second wheel 1's pressure reading low enough that it reads released
+    /// `released` of every 40 samples, in one run. Returns the worst error while valid and whether any estimate's error went
+    /// beyond 3σ.
+    fn held_on_ice(settings: FusionSettings, released: usize) -> (f64, bool) {
+        let mut f = SpeedFusion::new(settings);
+        let (mut v, dt, r) = (27.0, 0.01, 0.3);
+        let (mut worst, mut uncovered) = (0.0f64, false);
+        for k in 0..2000 {
+            v -= 0.5 * dt;
+            f.predict(dt, Some(live(-0.5, k)));
+            for i in 0..4 {
+                let brake = if i == 1 && k >= 100 && k % 40 < released {
+                    Brake::Released
+                } else {
+                    Brake::Applied
+                };
+                f.update_wheel(i, 0.92 * v / r, brake);
+            }
+            let e = f.estimate();
+            let error = (e.speed_mps - v).abs();
+            if e.valid {
+                worst = worst.max(error);
+            }
+            uncovered |= error > 3.0 * e.speed_std_mps;
+        }
+        (worst, uncovered)
+    }
+
+    /// A wheel the brake holds at a steady slip while its pressure reads released looks like a
+    /// free wheel that settled: it never spins up. Without a spin-up after a long braking it
+    /// is not taken as free (mc-8-0272 of `--realism`: 2.17 m/s off while valid).
+    #[test]
+    fn a_wheel_held_at_slip_that_reads_released_is_not_a_free_wheel() {
+        let r = 0.3;
+        let settings = FusionSettings {
+            wheel_radius_m: r,
+            ..FusionSettings::default()
+        };
+        let (worst, uncovered) = held_on_ice(settings, 30);
+        assert!(worst <= 0.5 && !uncovered, "{worst} m/s off while valid");
+        // Without the rule the same wheel is taken as free, 8 % below the truth.
+        let unguarded = FusionSettings {
+            release_confirm_braked_s: 1e9,
+            ..settings
+        };
+        let (worst, _) = held_on_ice(unguarded, 30);
+        assert!(worst > 1.5, "the case must be one that fails: {worst}");
+    }
+
+    /// A wheel that does spin up after a long braking is a free wheel at once: the rule costs
+    /// a real release nothing. Braked at 20 % slip for 1 s, then released and back at v in
+    /// 0.1 s, the speed is valid and right 0.5 s later.
+    #[test]
+    fn a_wheel_that_spins_up_after_a_release_is_free() {
+        let r = 0.3;
+        let mut f = SpeedFusion::new(FusionSettings {
+            wheel_radius_m: r,
+            ..FusionSettings::default()
+        });
+        let (mut v, dt) = (25.0, 0.01);
+        for k in 0..200 {
+            f.predict(dt, Some(live(0.0, k)));
+            for i in 0..4 {
+                f.update_wheel(i, v / r, Brake::Released);
+            }
+        }
+        for k in 0..150 {
+            let braking = k < 100;
+            let a = if braking { -6.0 } else { 0.0 };
+            v += a * dt;
+            f.predict(dt, Some(live(a, k)));
+            let slip = if braking {
+                0.2
+            } else {
+                (0.2 - 0.02 * (k - 100) as f64).max(0.0)
+            };
+            for i in 0..4 {
+                let brake = if braking {
+                    Brake::Applied
+                } else {
+                    Brake::Released
+                };
+                f.update_wheel(i, (1.0 - slip) * v / r, brake);
+            }
+        }
+        let e = f.estimate();
+        assert!(e.valid && (e.speed_mps - v).abs() < 0.1, "{e:?} vs {v}");
+        assert!(f.wheels.iter().all(|w| !w.is_unconfirmed(&f.settings)));
+    }
+
     #[test]
     fn joined_mid_stop_a_held_slip_gives_the_speed() {
         // No unbraked sample at all: the first wheel speed already carries 20 % slip, so v̂

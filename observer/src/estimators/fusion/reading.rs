@@ -5,7 +5,7 @@
 
 use super::held_slip::{FixTerms, HeldSlipFit, HeldSlipFix};
 use super::trend::ExpSlope;
-use super::{Brake, FusionSettings, PENDING};
+use super::{BOUND_SIGMAS, Brake, FusionSettings, PENDING};
 
 /// A measurement of v taken from a wheel, with what is needed to carry it to a later time.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -80,6 +80,16 @@ pub(super) struct Resume {
     waiting: Option<Measured>,
 }
 
+/// A wheel's release of its brake, while it stays unbraked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Release {
+    /// The gap between `R·ω` and the accelerometer's integral (v̂ without one) at its first
+    /// unbraked reading, m/s.
+    gap_mps: f64,
+    /// The gap has since risen by more than the noise: the wheel spun up.
+    spun_up: bool,
+}
+
 /// One wheel's bookkeeping.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub(super) struct WheelReader {
@@ -117,6 +127,11 @@ pub(super) struct WheelReader {
     last_trusted: bool,
     /// Back from a gap and waiting for a known brake (see [`WheelReader::resume`]).
     resume: Option<Resume>,
+    /// Its current release, while unbraked since.
+    release: Option<Release>,
+    /// How long it has read braked since it was last seen free (spun up after a release, or
+    /// unbraked for `release_settle_s + settle_timeout_s`), s.
+    braked_since_free_s: f64,
 }
 
 impl WheelReader {
@@ -144,8 +159,15 @@ impl WheelReader {
                 last_time_s: self.last_time_s,
                 waiting: None,
             }),
+            braked_since_free_s: self.braked_since_free_s,
             ..Self::default()
         };
+    }
+
+    /// Braked for at least `release_confirm_braked_s` since it was last seen free, and not
+    /// seen free again yet.
+    pub fn is_unconfirmed(&self, s: &FusionSettings) -> bool {
+        self.braked_since_free_s >= s.release_confirm_braked_s
     }
 
     /// Unbraked for at least the settling time a spin-up takes (its last reading).
@@ -200,7 +222,9 @@ impl WheelReader {
                 // `accel_hold_std_mps2`. (Counting samples since the wheel resumed missed the
                 // one that came just before it, and held a 3 m/s² error against a fresh
                 // sample: σ 0.44 m/s at 19 m/s, the speed invalid after most gaps.)
-                Brake::Released if resume.free_before && ctx.accel_in_use => {
+                Brake::Released
+                    if resume.free_before && !self.is_unconfirmed(s) && ctx.accel_in_use =>
+                {
                     self.unbraked_for_s = s.release_settle_s + s.settle_timeout_s;
                     resumed_free = Some(resume.waiting);
                     if !ctx.has_accel {
@@ -241,8 +265,34 @@ impl WheelReader {
             self.len = 0;
             self.rejected_since_s = None;
             self.applied_s = None;
+            self.release = None;
+            self.braked_since_free_s += dt;
         } else {
+            // Against the accelerometer's motion, not v̂, which a fix may move meanwhile.
+            let gap_mps = speed_mps
+                - if ctx.has_accel {
+                    ctx.integral_mps
+                } else {
+                    ctx.speed_mps
+                };
+            let release = self.release.get_or_insert(Release {
+                gap_mps,
+                spun_up: false,
+            });
+            // Beyond two readings' noise and `spin_up_min_slip`: a rise, not noise, nor the
+            // slow drift of a held slip (`λ·|a|`). Looked for while a spin-up lasts, not after,
+            // when the integral's own drift would move the gap as much.
+            let rise_mps =
+                (BOUND_SIGMAS * (2.0 * noise_var).sqrt()).max(s.spin_up_min_slip * speed_mps);
+            if self.unbraked_for_s <= s.release_settle_s + s.slip_rate_tau_s
+                && gap_mps - release.gap_mps > rise_mps
+            {
+                release.spun_up = true;
+            }
             self.unbraked_for_s += dt;
+            if release.spun_up || self.unbraked_for_s >= s.release_settle_s + s.settle_timeout_s {
+                self.braked_since_free_s = 0.0;
+            }
             if self.unbraked_for_s >= s.release_settle_s {
                 self.stop_s = None;
                 self.held_slip = HeldSlipFit::default();
@@ -270,7 +320,13 @@ impl WheelReader {
             && self.unbraked_for_s >= s.release_settle_s
             && self.trend_age_s >= s.release_settle_s + s.slip_rate_tau_s
             && !settled;
-        if !braked && self.unbraked_for_s >= s.release_settle_s && (settled || free_for_long) {
+        // Released after a long brake and not seen to spin up, the brake may still hold it at a
+        // steady slip (see `release_confirm_braked_s`): a lower bound, as a braked wheel is.
+        if !braked
+            && self.unbraked_for_s >= s.release_settle_s
+            && (settled || free_for_long)
+            && !self.is_unconfirmed(s)
+        {
             // A driven or loaded tyre needs slip to carry its force: the more the body
             // accelerates, the less a free wheel is exactly free.
             let slip_std = s.free_rolling_slip_std + s.traction_slip_per_mps2 * traction_accel_mps2;

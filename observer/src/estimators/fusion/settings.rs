@@ -81,6 +81,18 @@ pub struct FusionSettings {
     /// A wheel unbraked for `release_settle_s` plus this long is trusted even if its gap to v̂
     /// still moves, s: a spin-up is over by then, so v̂ is what drifts.
     pub settle_timeout_s: f64,
+    /// A wheel that has read braked for this long, s, since it was last seen free must be seen
+    /// to spin up after its release (or stay unbraked for `release_settle_s +
+    /// settle_timeout_s`) before its reading counts as a free wheel's (until then it is a lower bound). A pressure that reads
+    /// low counts a wheel the brake still holds at a steady slip as released; such a wheel
+    /// never spins up, so it looks settled (on ice, where the ABS holds 8 % slip with
+    /// 25–38 N·m across the 30 N·m brake threshold, mc-8-0272 of `--realism` was 2.17 m/s
+    /// off while valid). A pressure's flicker while cruising adds up to far less.
+    pub release_confirm_braked_s: f64,
+    /// The least rise of a released wheel against the accelerometer's motion that counts as
+    /// its spin-up, relative to its speed: more than a held slip drifts (`λ·|a|` for the half
+    /// second it is looked for: 0.07 % of the speed on mc-8-0272's ice).
+    pub spin_up_min_slip: f64,
     /// How long a trusted wheel measurement is held back before it is fused, s. At most
     /// [`super::PENDING`] sensor periods; 0 fuses at once.
     pub trust_delay_s: f64,
@@ -172,6 +184,8 @@ impl Default for FusionSettings {
             max_slip_rate_mps2: 0.3,
             slip_rate_tau_s: 0.3,
             settle_timeout_s: 1.0,
+            release_confirm_braked_s: 0.5,
+            spin_up_min_slip: 0.01,
             trust_delay_s: 0.03,
             nis_gate: 16.0,
             reanchor_after_s: 0.1,
@@ -264,6 +278,8 @@ impl FusionSettings {
             ("bound_spread_max", self.bound_spread_max),
             ("rolling_radius_std", self.rolling_radius_std),
             ("settle_timeout_s", self.settle_timeout_s),
+            ("release_confirm_braked_s", self.release_confirm_braked_s),
+            ("spin_up_min_slip", self.spin_up_min_slip),
             ("reanchor_after_s", self.reanchor_after_s),
             ("held_slip_settle_s", self.held_slip_settle_s),
             ("held_slip_wander", self.held_slip_wander),
