@@ -1738,19 +1738,19 @@ mod tests {
         assert!(f.estimate().speed_mps > v0);
     }
 
-    /// Braked from the first frame on ice: every wheel held at 8 % slip at 0.5 m/s², and after
-    /// the first second wheel 1's pressure reading low enough that it reads released
-    /// `released` of every 40 samples, in one run. Returns the worst error while valid and whether any estimate's error went
-    /// beyond 3σ.
-    fn held_on_ice(settings: FusionSettings, released: usize) -> (f64, bool) {
+    /// Braked from the first frame on ice: every wheel held at 8 % slip at 0.5 m/s². After the
+    /// first second, wheel 1's pressure reads low: it reads released for 30 of every 40
+    /// samples, in one run. The accelerometer's sample `dropped` is missing. Returns the worst
+    /// error while valid and whether any estimate's error went beyond 3σ.
+    fn held_on_ice(settings: FusionSettings, dropped: Option<usize>) -> (f64, bool) {
         let mut f = SpeedFusion::new(settings);
         let (mut v, dt, r) = (27.0, 0.01, 0.3);
         let (mut worst, mut uncovered) = (0.0f64, false);
         for k in 0..2000 {
             v -= 0.5 * dt;
-            f.predict(dt, Some(live(-0.5, k)));
+            f.predict(dt, (dropped != Some(k)).then(|| live(-0.5, k)));
             for i in 0..4 {
-                let brake = if i == 1 && k >= 100 && k % 40 < released {
+                let brake = if i == 1 && k >= 100 && k % 40 < 30 {
                     Brake::Released
                 } else {
                     Brake::Applied
@@ -1777,20 +1777,28 @@ mod tests {
             wheel_radius_m: r,
             ..FusionSettings::default()
         };
-        let (worst, uncovered) = held_on_ice(settings, 30);
-        assert!(worst <= 0.5 && !uncovered, "{worst} m/s off while valid");
+        // Also with an accelerometer sample missing at a release (its first released reading,
+        // and later), when the spin-up's reference changes from the integral to v̂ and back.
+        for dropped in [None, Some(120), Some(1000)] {
+            let (worst, uncovered) = held_on_ice(settings, dropped);
+            assert!(
+                worst <= 0.5 && !uncovered,
+                "{worst} m/s off while valid, sample {dropped:?} dropped"
+            );
+        }
         // Without the rule the same wheel is taken as free, 8 % below the truth.
         let unguarded = FusionSettings {
             release_confirm_braked_s: 1e9,
             ..settings
         };
-        let (worst, _) = held_on_ice(unguarded, 30);
+        let (worst, _) = held_on_ice(unguarded, None);
         assert!(worst > 1.5, "the case must be one that fails: {worst}");
     }
 
-    /// A wheel that does spin up after a long braking is a free wheel at once: the rule costs
-    /// a real release nothing. Braked at 20 % slip for 1 s, then released and back at v in
-    /// 0.1 s, the speed is valid and right 0.5 s later.
+    /// A wheel that does spin up after a long braking is a free wheel as soon as it settles:
+    /// the rule costs a real release nothing. Braked at 20 % slip for 1 s, then released and
+    /// back at v in 0.1 s: the speed is valid and right 0.5 s later, and every wheel's
+    /// spin-up was seen (a rise of 0.02 of its speed a sample, twice `spin_up_min_slip`).
     #[test]
     fn a_wheel_that_spins_up_after_a_release_is_free() {
         let r = 0.3;
@@ -1826,6 +1834,35 @@ mod tests {
         }
         let e = f.estimate();
         assert!(e.valid && (e.speed_mps - v).abs() < 0.1, "{e:?} vs {v}");
+        assert!(f.wheels.iter().all(WheelReader::has_spun_up));
+    }
+
+    /// A pressure that flickers across the threshold for one sample a second while cruising
+    /// never adds up to a braking that needs a spin-up: after 100 s every wheel is still free
+    /// and the speed valid (the cascade of mc-2-0178, where every wheel waited for a spin-up
+    /// that never came).
+    #[test]
+    fn a_pressure_that_flickers_while_cruising_leaves_the_wheels_free() {
+        let r = 0.3;
+        let mut f = SpeedFusion::new(FusionSettings {
+            wheel_radius_m: r,
+            ..FusionSettings::default()
+        });
+        let v = 20.0;
+        for k in 0..10_000 {
+            f.predict(0.01, Some(live(0.0, k)));
+            for i in 0..4 {
+                // Each wheel flickers once a second, at its own time.
+                let brake = if (k + 25 * i) % 100 == 0 {
+                    Brake::Applied
+                } else {
+                    Brake::Released
+                };
+                f.update_wheel(i, v / r, brake);
+            }
+        }
+        let e = f.estimate();
+        assert!(e.valid && (e.speed_mps - v).abs() < 0.1, "{e:?}");
         assert!(f.wheels.iter().all(|w| !w.is_unconfirmed(&f.settings)));
     }
 

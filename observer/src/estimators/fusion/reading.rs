@@ -83,9 +83,11 @@ pub(super) struct Resume {
 /// A wheel's release of its brake, while it stays unbraked.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Release {
-    /// The gap between `R·ω` and the accelerometer's integral (v̂ without one) at its first
-    /// unbraked reading, m/s.
+    /// The gap between `R·ω` and the reference at its first unbraked reading (or when the
+    /// reference last changed), m/s.
     gap_mps: f64,
+    /// The reference is the accelerometer's integral (else v̂: no accelerometer in use).
+    against_integral: bool,
     /// The gap has since risen by more than the noise: the wheel spun up.
     spun_up: bool,
 }
@@ -170,6 +172,12 @@ impl WheelReader {
         self.braked_since_free_s >= s.release_confirm_braked_s
     }
 
+    /// Whether its current release has shown a spin-up.
+    #[cfg(test)]
+    pub fn has_spun_up(&self) -> bool {
+        self.release.is_some_and(|r| r.spun_up)
+    }
+
     /// Unbraked for at least the settling time a spin-up takes (its last reading).
     pub fn is_past_spin_up(&self, s: &FusionSettings) -> bool {
         self.resume.is_none() && self.unbraked_for_s >= s.release_settle_s
@@ -222,9 +230,7 @@ impl WheelReader {
                 // `accel_hold_std_mps2`. (Counting samples since the wheel resumed missed the
                 // one that came just before it, and held a 3 m/s² error against a fresh
                 // sample: σ 0.44 m/s at 19 m/s, the speed invalid after most gaps.)
-                Brake::Released
-                    if resume.free_before && !self.is_unconfirmed(s) && ctx.accel_in_use =>
-                {
+                Brake::Released if resume.free_before && ctx.accel_in_use => {
                     self.unbraked_for_s = s.release_settle_s + s.settle_timeout_s;
                     resumed_free = Some(resume.waiting);
                     if !ctx.has_accel {
@@ -266,19 +272,29 @@ impl WheelReader {
             self.rejected_since_s = None;
             self.applied_s = None;
             self.release = None;
+            // An unknown brake counts: the wheel may be braked.
             self.braked_since_free_s += dt;
         } else {
-            // Against the accelerometer's motion, not v̂, which a fix may move meanwhile.
+            // Against the accelerometer's motion (held through a gap), not v̂, which a fix may
+            // move meanwhile; against v̂ only without an accelerometer.
+            let against_integral = ctx.accel_in_use;
             let gap_mps = speed_mps
-                - if ctx.has_accel {
+                - if against_integral {
                     ctx.integral_mps
                 } else {
                     ctx.speed_mps
                 };
             let release = self.release.get_or_insert(Release {
                 gap_mps,
+                against_integral,
                 spun_up: false,
             });
+            if release.against_integral != against_integral {
+                // The two references differ by the integral's start: a new baseline (a dropped
+                // accelerometer sample otherwise read as a spin-up of the whole speed).
+                release.gap_mps = gap_mps;
+                release.against_integral = against_integral;
+            }
             // Beyond two readings' noise and `spin_up_min_slip`: a rise, not noise, nor the
             // slow drift of a held slip (`λ·|a|`). Looked for while a spin-up lasts, not after,
             // when the integral's own drift would move the gap as much.
@@ -290,7 +306,11 @@ impl WheelReader {
                 release.spun_up = true;
             }
             self.unbraked_for_s += dt;
-            if release.spun_up || self.unbraked_for_s >= s.release_settle_s + s.settle_timeout_s {
+            // Braking that is a small share of the time never adds up (a pressure's flicker
+            // while cruising); a held wheel that reads released a share of the time does.
+            self.braked_since_free_s =
+                (self.braked_since_free_s - s.release_confirm_forget_rate * dt).max(0.0);
+            if self.unbraked_for_s >= s.release_settle_s + s.settle_timeout_s {
                 self.braked_since_free_s = 0.0;
             }
             if self.unbraked_for_s >= s.release_settle_s {
@@ -322,10 +342,11 @@ impl WheelReader {
             && !settled;
         // Released after a long brake and not seen to spin up, the brake may still hold it at a
         // steady slip (see `release_confirm_braked_s`): a lower bound, as a braked wheel is.
+        let spun_up = self.release.is_some_and(|r| r.spun_up);
         if !braked
             && self.unbraked_for_s >= s.release_settle_s
             && (settled || free_for_long)
-            && !self.is_unconfirmed(s)
+            && (spun_up || !self.is_unconfirmed(s))
         {
             // A driven or loaded tyre needs slip to carry its force: the more the body
             // accelerates, the less a free wheel is exactly free.
@@ -335,6 +356,11 @@ impl WheelReader {
                 ..measured
             };
             self.last_trusted = true;
+            // Spun up and settled: free. (A rise alone is not enough: an ABS's release phase
+            // rises part of the way and brakes again.)
+            if spun_up {
+                self.braked_since_free_s = 0.0;
+            }
             let traction_slip = s.traction_slip_per_mps2 * traction_accel_mps2;
             match resumed_free {
                 // Confirmed free by the brake frame after it: as trusted as a queued reading

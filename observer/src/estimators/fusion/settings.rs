@@ -81,17 +81,23 @@ pub struct FusionSettings {
     /// A wheel unbraked for `release_settle_s` plus this long is trusted even if its gap to v̂
     /// still moves, s: a spin-up is over by then, so v̂ is what drifts.
     pub settle_timeout_s: f64,
-    /// A wheel that has read braked for this long, s, since it was last seen free must be seen
-    /// to spin up after its release (or stay unbraked for `release_settle_s +
-    /// settle_timeout_s`) before its reading counts as a free wheel's (until then it is a lower bound). A pressure that reads
-    /// low counts a wheel the brake still holds at a steady slip as released; such a wheel
-    /// never spins up, so it looks settled (on ice, where the ABS holds 8 % slip with
-    /// 25–38 N·m across the 30 N·m brake threshold, mc-8-0272 of `--realism` was 2.17 m/s
-    /// off while valid). A pressure's flicker while cruising adds up to far less.
+    /// A wheel that has read braked (or brake-unknown) for this long, s, since it was last
+    /// seen free (spun up after a release and settled, or unbraked for `release_settle_s +
+    /// settle_timeout_s`) must be seen to spin up after its release before its reading counts
+    /// as a free wheel's; until then it is a lower bound. A pressure that reads low counts a
+    /// wheel the brake still holds at a steady slip as released; such a wheel never spins up,
+    /// so it looks settled (on ice, where the ABS holds 8 % slip with 25–38 N·m across the
+    /// 30 N·m brake threshold, mc-8-0272 of `--realism` was 2.17 m/s off while valid).
     pub release_confirm_braked_s: f64,
+    /// How fast the braked time above is forgotten while the wheel reads released, s per s:
+    /// braking a share of the time below about `rate / (1 + rate)` never adds up (a pressure
+    /// that flickers across the threshold while cruising), a held wheel that reads released
+    /// most of the time still does (a quarter of mc-8-0272's samples read braked).
+    pub release_confirm_forget_rate: f64,
     /// The least rise of a released wheel against the accelerometer's motion that counts as
-    /// its spin-up, relative to its speed: more than a held slip drifts (`λ·|a|` for the half
-    /// second it is looked for: 0.07 % of the speed on mc-8-0272's ice).
+    /// its spin-up, relative to its speed. A held slip drifts by `λ·|a|·t` over the half second
+    /// it is looked for: 0.07 % of the speed on mc-8-0272's ice, but more than 1 % braking
+    /// hard on a dry road, where the brake torque is far above the braked threshold.
     pub spin_up_min_slip: f64,
     /// How long a trusted wheel measurement is held back before it is fused, s. At most
     /// [`super::PENDING`] sensor periods; 0 fuses at once.
@@ -185,6 +191,7 @@ impl Default for FusionSettings {
             slip_rate_tau_s: 0.3,
             settle_timeout_s: 1.0,
             release_confirm_braked_s: 0.5,
+            release_confirm_forget_rate: 0.1,
             spin_up_min_slip: 0.01,
             trust_delay_s: 0.03,
             nis_gate: 16.0,
@@ -264,6 +271,7 @@ impl FusionSettings {
             ("valid_max_stddev_mps", self.valid_max_stddev_mps),
             ("drive_change_tau_s", self.drive_change_tau_s),
             ("scale_input_tau_s", self.scale_input_tau_s),
+            ("release_confirm_braked_s", self.release_confirm_braked_s),
         ];
         let non_negative = [
             ("accel_noise_std_mps2", self.accel_noise_std_mps2),
@@ -278,7 +286,10 @@ impl FusionSettings {
             ("bound_spread_max", self.bound_spread_max),
             ("rolling_radius_std", self.rolling_radius_std),
             ("settle_timeout_s", self.settle_timeout_s),
-            ("release_confirm_braked_s", self.release_confirm_braked_s),
+            (
+                "release_confirm_forget_rate",
+                self.release_confirm_forget_rate,
+            ),
             ("spin_up_min_slip", self.spin_up_min_slip),
             ("reanchor_after_s", self.reanchor_after_s),
             ("held_slip_settle_s", self.held_slip_settle_s),
