@@ -593,6 +593,11 @@ fn check_command(args: &CheckArgs) -> Result<(), CliError> {
         let timings = crate::timing::measure(&setup.mapping, &body, interfaces)
             .map_err(|e| CliError::Usage(format!("--input {}: {e}", log.display())))?;
         text.push_str(&crate::timing::report(&timings));
+        if let Some(calibration) = crate::calibration::measure(&setup, &body, interfaces)
+            .map_err(|e| CliError::Usage(format!("--input {}: {e}", log.display())))?
+        {
+            text.push_str(&crate::calibration::report(&calibration));
+        }
     }
     let warnings = setup.warnings();
     if warnings.is_empty() {

@@ -16,6 +16,7 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)
 )]
 
+pub mod calibration;
 pub mod cli;
 pub mod config;
 pub mod logging;

@@ -396,6 +396,17 @@ impl Pipeline {
         &self.counters
     }
 
+    /// The accelerometer's scale as the filter's cross-check regresses it against the free
+    /// wheels' derivative over its memory (`accel_cal_tau_s`), if the drive so far shows one.
+    pub fn accel_scale(&self) -> Option<observer::estimators::ScaleEstimate> {
+        self.speed_fusion.accel_scale()
+    }
+
+    /// The accelerometer's fault, while the cross-checks leave it out (or read it turned).
+    pub fn accel_fault(&self) -> Option<observer::estimators::AccelFault> {
+        self.speed_fusion.faults().accel
+    }
+
     /// The primary estimator.
     pub fn primary(&self) -> EstimatorKind {
         self.primary
