@@ -1740,9 +1740,11 @@ mod tests {
 
     /// Braked from the first frame on ice: every wheel held at 8 % slip at 0.5 m/s². After the
     /// first second, wheel 1's pressure reads low: it reads released for 30 of every 40
-    /// samples, in one run. The accelerometer's sample `dropped` is missing. Returns the worst
-    /// error while valid and whether any estimate's error went beyond 3σ.
-    fn held_on_ice(settings: FusionSettings, dropped: Option<usize>) -> (f64, bool) {
+    /// samples, in one run. With a `dip`, the run at 10 s lasts 1 s and its slip dips by `dip`
+    /// at its start (an ABS's partial release: most at the fifth sample, back at the tenth). The accelerometer's
+    /// sample `dropped` is missing. Returns the worst error while valid and whether any
+    /// estimate's error went beyond 3σ.
+    fn held_on_ice(settings: FusionSettings, dropped: Option<usize>, dip: f64) -> (f64, bool) {
         let mut f = SpeedFusion::new(settings);
         let (mut v, dt, r) = (27.0, 0.01, 0.3);
         let (mut worst, mut uncovered) = (0.0f64, false);
@@ -1750,12 +1752,20 @@ mod tests {
             v -= 0.5 * dt;
             f.predict(dt, (dropped != Some(k)).then(|| live(-0.5, k)));
             for i in 0..4 {
-                let brake = if i == 1 && k >= 100 && k % 40 < 30 {
+                let released =
+                    i == 1 && k >= 100 && (k % 40 < 30 || (dip > 0.0 && (1000..1100).contains(&k)));
+                let brake = if released {
                     Brake::Released
                 } else {
                     Brake::Applied
                 };
-                f.update_wheel(i, 0.92 * v / r, brake);
+                let into = (k % 40) as f64;
+                let slip = if released && (1000..1010).contains(&k) {
+                    0.08 - dip * (1.0 - (into - 5.0).abs() / 5.0).max(0.0)
+                } else {
+                    0.08
+                };
+                f.update_wheel(i, (1.0 - slip) * v / r, brake);
             }
             let e = f.estimate();
             let error = (e.speed_mps - v).abs();
@@ -1779,11 +1789,18 @@ mod tests {
         };
         // Also with an accelerometer sample missing at a release (its first released reading,
         // and later), when the spin-up's reference changes from the integral to v̂ and back.
-        for dropped in [None, Some(120), Some(1000)] {
-            let (worst, uncovered) = held_on_ice(settings, dropped);
+        // And with an ABS's partial release at the start of each released run, 8 % to 6 %
+        // and back: a rise, but not the held slip's.
+        for (dropped, dip) in [
+            (None, 0.0),
+            (Some(120), 0.0),
+            (Some(1000), 0.0),
+            (None, 0.02),
+        ] {
+            let (worst, uncovered) = held_on_ice(settings, dropped, dip);
             assert!(
                 worst <= 0.5 && !uncovered,
-                "{worst} m/s off while valid, sample {dropped:?} dropped"
+                "{worst} m/s off while valid, sample {dropped:?} dropped, dip {dip}"
             );
         }
         // Without the rule the same wheel is taken as free, 8 % below the truth.
@@ -1791,7 +1808,7 @@ mod tests {
             release_confirm_braked_s: 1e9,
             ..settings
         };
-        let (worst, _) = held_on_ice(unguarded, None);
+        let (worst, _) = held_on_ice(unguarded, None, 0.0);
         assert!(worst > 1.5, "the case must be one that fails: {worst}");
     }
 

@@ -88,8 +88,18 @@ struct Release {
     gap_mps: f64,
     /// The reference is the accelerometer's integral (else v̂: no accelerometer in use).
     against_integral: bool,
-    /// The gap has since risen by more than the noise: the wheel spun up.
-    spun_up: bool,
+    /// The gap rose by more than the noise while a spin-up lasts, ...
+    rose: bool,
+    /// ... and is still that far up at the latest reading (an ABS's partial release rises
+    /// and falls back as the brake holds the wheel again).
+    risen: bool,
+}
+
+impl Release {
+    /// The wheel spun up: its gap rose, and stays up.
+    fn spun_up(&self) -> bool {
+        self.rose && self.risen
+    }
 }
 
 /// One wheel's bookkeeping.
@@ -175,7 +185,7 @@ impl WheelReader {
     /// Whether its current release has shown a spin-up.
     #[cfg(test)]
     pub fn has_spun_up(&self) -> bool {
-        self.release.is_some_and(|r| r.spun_up)
+        self.release.is_some_and(|r| r.spun_up())
     }
 
     /// Unbraked for at least the settling time a spin-up takes (its last reading).
@@ -287,7 +297,8 @@ impl WheelReader {
             let release = self.release.get_or_insert(Release {
                 gap_mps,
                 against_integral,
-                spun_up: false,
+                rose: false,
+                risen: false,
             });
             if release.against_integral != against_integral {
                 // The two references differ by the integral's start: a new baseline (a dropped
@@ -297,13 +308,14 @@ impl WheelReader {
             }
             // Beyond two readings' noise and `spin_up_min_slip`: a rise, not noise, nor the
             // slow drift of a held slip (`λ·|a|`). Looked for while a spin-up lasts, not after,
-            // when the integral's own drift would move the gap as much.
+            // when the integral's own drift would move the gap as much; and it must stay up:
+            // an ABS's partial release rises and falls back (a wheel at 8 % that rose to 6 %
+            // and read released for 1 s, held at 8 % again, was 1.7 m/s off while valid).
             let rise_mps =
                 (BOUND_SIGMAS * (2.0 * noise_var).sqrt()).max(s.spin_up_min_slip * speed_mps);
-            if self.unbraked_for_s <= s.release_settle_s + s.slip_rate_tau_s
-                && gap_mps - release.gap_mps > rise_mps
-            {
-                release.spun_up = true;
+            release.risen = gap_mps - release.gap_mps > rise_mps;
+            if self.unbraked_for_s <= s.release_settle_s + s.slip_rate_tau_s && release.risen {
+                release.rose = true;
             }
             self.unbraked_for_s += dt;
             // Braking that is a small share of the time never adds up (a pressure's flicker
@@ -342,7 +354,7 @@ impl WheelReader {
             && !settled;
         // Released after a long brake and not seen to spin up, the brake may still hold it at a
         // steady slip (see `release_confirm_braked_s`): a lower bound, as a braked wheel is.
-        let spun_up = self.release.is_some_and(|r| r.spun_up);
+        let spun_up = self.release.is_some_and(|r| r.spun_up());
         if !braked
             && self.unbraked_for_s >= s.release_settle_s
             && (settled || free_for_long)
