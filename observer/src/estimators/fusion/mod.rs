@@ -924,6 +924,7 @@ impl SpeedFusion {
             last_accel_abs_mps2: self
                 .last_accel
                 .map_or(0.0, |(a, _)| self.filter.corrected(a).abs()),
+            last_applied_s: self.last_applied_s,
         };
         let bias_var = self.filter.bias_var();
         let Some(wheel) = self.wheels.get_mut(index) else {

@@ -59,6 +59,8 @@ pub(super) struct Context {
     pub accel_in_use: bool,
     /// |(a − b̂)(1 − k̂)| of the latest accelerometer sample, held or not, m/s².
     pub last_accel_abs_mps2: f64,
+    /// When some wheel's brake was last heard applied.
+    pub last_applied_s: Option<f64>,
 }
 
 /// A wheel back from a gap in its readings, before its first reading with a known brake.
@@ -240,7 +242,18 @@ impl WheelReader {
                 // `accel_hold_std_mps2`. (Counting samples since the wheel resumed missed the
                 // one that came just before it, and held a 3 m/s² error against a fresh
                 // sample: σ 0.44 m/s at 19 m/s, the speed invalid after most gaps.)
-                Brake::Released if resume.free_before && ctx.accel_in_use => {
+                // Not if some wheel's brake has been heard applied since its last reading
+                // before the gap: a brake came on meanwhile, and on ice a wheel the ABS
+                // released inside the gap spins up for longer than 0.1 s (held-out
+                // mc-21-0193 of `--realism`: a 0.4 s gap over the onset, the ice side's
+                // wheels fused as free at 11 % slip, 3.05 m/s off while valid).
+                Brake::Released
+                    if resume.free_before
+                        && ctx.accel_in_use
+                        && !ctx
+                            .last_applied_s
+                            .is_some_and(|t| resume.last_time_s.is_none_or(|last| t > last)) =>
+                {
                     self.unbraked_for_s = s.release_settle_s + s.settle_timeout_s;
                     resumed_free = Some(resume.waiting);
                     if !ctx.has_accel {
