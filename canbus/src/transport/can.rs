@@ -30,6 +30,12 @@ const CAN_RTR_FLAG: u32 = 0x4000_0000;
 /// `sizeof(struct can_frame)`: a classic frame as `read`/`recvmsg` deliver it
 /// (`can_id` at 0, `len` at 4, `data` at 8..16).
 const CAN_MTU: usize = 16;
+/// The socket's receive queue asked for, bytes (the kernel doubles it for its bookkeeping):
+/// about 1,400 frames, 3 s of a four-wheel car's inputs. The default (rmem_default, about 300
+/// frames) overflowed when the daemon was starved of CPU for 0.6 s (a loaded host running the
+/// vcan tests in a qemu VM: 273 input frames lost under a flood of foreign ids). Granted as
+/// asked with CAP_NET_ADMIN (SO_RCVBUFFORCE); otherwise capped at `net.core.rmem_max`.
+const RECEIVE_BUFFER_BYTES: libc::c_int = 512 * 1024;
 const CAN_ID_AT: usize = 0;
 const CAN_LEN_AT: usize = 4;
 const CAN_DATA_AT: usize = 8;
@@ -79,6 +85,16 @@ impl CanBus {
         socket
             .set_socket_option_int(libc::SOL_SOCKET, libc::SO_RXQ_OVFL, 1)
             .map_err(|e| classify(e, "enable SO_RXQ_OVFL", interface))?;
+        // Without the capability FORCE is refused; the plain request is then capped by the
+        // kernel, never refused.
+        if socket
+            .set_socket_option_int(libc::SOL_SOCKET, libc::SO_RCVBUFFORCE, RECEIVE_BUFFER_BYTES)
+            .is_err()
+        {
+            socket
+                .set_socket_option_int(libc::SOL_SOCKET, libc::SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+                .map_err(|e| classify(e, "set SO_RCVBUF", interface))?;
+        }
         // `register`, the replacement tokio suggests, is `unsafe` (forbidden here) for a promise
         // this type keeps anyway: the socket owns its fd, and `as_raw_fd` always returns it.
         // socketcan's own tokio socket is built the same way.

@@ -912,6 +912,18 @@ impl Pipeline {
         let (hold_us, braked_torque_nm, switch) =
             (self.brake_hold_us, self.braked_torque_nm, self.switch);
         let trust_delay_us = self.trust_delay_us;
+        // A brake heard applied on any wheel is told to the fusion before it reads this
+        // frame's wheels: a wheel back from a gap is then not taken as free at once, whichever
+        // wheel is read first (a gap over the brake onset: the ice side's wheel, released by
+        // the ABS inside it, was read before the braked side's and fused as free at 27 % slip).
+        if n_speeds > 0
+            && self.wheels.iter().any(|wheel| {
+                brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm)
+                    == Brake::Applied
+            })
+        {
+            self.speed_fusion.brake_applied();
+        }
         for (w, omega) in speeds.iter().flatten() {
             if let Some(wheel) = self.wheels.get_mut(*w) {
                 if wheel.speed.timed_out {

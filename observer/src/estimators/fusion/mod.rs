@@ -317,6 +317,13 @@ impl SpeedFusion {
         &self.settings
     }
 
+    /// Some wheel's brake is heard applied now, before this cycle's wheels are read: a wheel
+    /// back from a gap is then not taken as free at once (see [`SpeedFusion::update_wheel`]),
+    /// whichever wheel is read first.
+    pub fn brake_applied(&mut self) {
+        self.last_applied_s = Some(self.time_s);
+    }
+
     /// Forgets wheel `index`'s history (its speed timed out): on resume it settles again
     /// before it is trusted.
     pub fn forget_wheel(&mut self, index: usize) {
