@@ -323,6 +323,28 @@ fn pinned_realism_stops_hold_on_the_corrected_accelerometer() {
     );
 }
 
+/// Held-out realism stops of seeds 17, 20 and 21, run first on this release: cruise first,
+/// split-μ with one side on ice, a logger gap over the brake onset. The ABS let the ice side's
+/// wheels go inside the gap while they still slipped 11–27 %; back from it they read released
+/// and were trusted as free at once, 1.58, 2.64 and 3.05 m/s off while valid. A wheel back from
+/// a gap is now not free at once once a brake has been heard applied since its last reading
+/// before it (the daemon tells the fusion before it reads a frame's wheels).
+#[test]
+fn a_gap_over_a_split_mu_onset_is_held_honest() {
+    for (tag, seed, index) in [
+        ("gap-onset-17", 17, 277),
+        ("gap-onset-20", 20, 133),
+        ("gap-onset-21", 21, 193),
+    ] {
+        check(
+            tag,
+            generate(seed, index, true),
+            (Family::CruiseFirst, false, 4),
+            Held::Honesty,
+        );
+    }
+}
+
 /// mc-9-0018 as generated, on the corrected accelerometer: a known miss (README, "The
 /// simulator's pitch had the wrong sign"). One driven wheel of two on a 4.9 % grade; its
 /// held-slip fits lean on a bias the drive taught, and the accelerometer over-reads the
