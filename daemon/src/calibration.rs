@@ -10,11 +10,10 @@
 
 use std::fmt::Write as _;
 
-use canbus::candump::parse_line;
 use observer::estimators::{AccelFault, ScaleEstimate};
 
 use crate::setup::Setup;
-use crate::timing::TimingError;
+use crate::timing::{TimingError, records};
 
 /// A measured scale this many of its σ from 1 is reported as off.
 const OFF_SIGMAS: f64 = 3.0;
@@ -52,20 +51,8 @@ pub fn measure(
         first_fault: None,
     };
     let mut start_us = None;
-    for (i, line) in log.lines().enumerate() {
-        let record = match parse_line(line.as_bytes()) {
-            Ok(r) => r,
-            Err(canbus::CandumpError::Empty) => continue,
-            Err(source) => {
-                return Err(TimingError::Malformed {
-                    line: i + 1,
-                    source,
-                });
-            }
-        };
-        if !interfaces.is_empty() && !interfaces.iter().any(|n| n == record.interface) {
-            continue;
-        }
+    for record in records(log, interfaces) {
+        let record = record?;
         let at_us = record.timestamp.as_micros();
         let since_s = at_us.saturating_sub(*start_us.get_or_insert(at_us)) as f64 * 1e-6;
         pipeline.on_frame(record.timestamp, &record.frame, &mut |_| {});
@@ -168,6 +155,16 @@ mod tests {
         }
     }
 
+    fn rav4_example() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/toyota-rav4-2017/estimatord.toml")
+    }
+
+    fn rav4_log() -> String {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR"));
+        std::fs::read_to_string(dir.join("../tests/data/comma2k19/rav4-2017-segment40.log"))
+            .expect("the log")
+    }
+
     fn calibration(scale: Option<ScaleEstimate>, fault: Option<AccelFault>) -> AccelCalibration {
         AccelCalibration {
             configured_scale: 1.0,
@@ -211,12 +208,8 @@ mod tests {
     /// drive shows a scale, positive as configured, and no fault.
     #[test]
     fn the_rav4_drive_shows_its_accelerometers_scale() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let setup = Setup::load(&dir.join("../examples/toyota-rav4-2017/estimatord.toml"))
-            .expect("the example loads");
-        let log =
-            std::fs::read_to_string(dir.join("../tests/data/comma2k19/rav4-2017-segment40.log"))
-                .expect("the log");
+        let setup = Setup::load(&rav4_example()).expect("the example loads");
+        let log = rav4_log();
         let c = measure(&setup, &log, &[])
             .expect("a clean log")
             .expect("an accelerometer is mapped");
@@ -230,16 +223,13 @@ mod tests {
     /// the report says so, with the scale measured on the reading turned round.
     #[test]
     fn the_rav4_drive_as_its_dbc_says_reads_backwards() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let path = dir.join("../examples/toyota-rav4-2017/estimatord.toml");
+        let path = rav4_example();
         let text = std::fs::read_to_string(&path).expect("the example");
         assert!(text.contains("\nscale = -1.0\n"));
         let config = crate::Config::from_toml_str(&text.replace("\nscale = -1.0\n", "\n"), &path)
             .expect("the example without its scale");
         let setup = Setup::from_config(config).expect("it loads");
-        let log =
-            std::fs::read_to_string(dir.join("../tests/data/comma2k19/rav4-2017-segment40.log"))
-                .expect("the log");
+        let log = rav4_log();
         let c = measure(&setup, &log, &[])
             .expect("a clean log")
             .expect("mapped");
@@ -259,9 +249,7 @@ mod tests {
 
     #[test]
     fn a_malformed_line_is_an_error_naming_it() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let setup = Setup::load(&dir.join("../examples/toyota-rav4-2017/estimatord.toml"))
-            .expect("the example loads");
+        let setup = Setup::load(&rav4_example()).expect("the example loads");
         let err = measure(&setup, "(1.000000) can0 0AA#00\nnot a line\n", &[]).unwrap_err();
         assert!(err.to_string().starts_with("line 2"), "{err}");
     }

@@ -9,7 +9,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::time::Duration;
 
-use canbus::candump::parse_line;
+use canbus::candump::{LogRecord, parse_line};
 
 use crate::mapping::{InputRole, Mapping, PeriodSource};
 
@@ -73,6 +73,26 @@ pub enum TimingError {
     },
 }
 
+/// The records of `log` (candump -L text) read on `interfaces` (empty: all), blank lines
+/// skipped; a malformed line is an error naming it. Shared by the `check --input` measurements.
+pub fn records<'a>(
+    log: &'a str,
+    interfaces: &'a [String],
+) -> impl Iterator<Item = Result<LogRecord<'a>, TimingError>> + 'a {
+    log.lines()
+        .enumerate()
+        .filter_map(move |(i, line)| match parse_line(line.as_bytes()) {
+            Ok(record) => (interfaces.is_empty()
+                || interfaces.iter().any(|n| n == record.interface))
+            .then_some(Ok(record)),
+            Err(canbus::CandumpError::Empty) => None,
+            Err(source) => Some(Err(TimingError::Malformed {
+                line: i + 1,
+                source,
+            })),
+        })
+}
+
 /// Measures every input message of `mapping` on `log` (candump -L text), reading only
 /// lines of `interfaces` (empty: all).
 pub fn measure(
@@ -85,20 +105,8 @@ pub fn measure(
         .iter()
         .map(|p| (p.message.id(), Default::default()))
         .collect();
-    for (i, line) in log.lines().enumerate() {
-        let record = match parse_line(line.as_bytes()) {
-            Ok(r) => r,
-            Err(canbus::CandumpError::Empty) => continue,
-            Err(source) => {
-                return Err(TimingError::Malformed {
-                    line: i + 1,
-                    source,
-                });
-            }
-        };
-        if !interfaces.is_empty() && !interfaces.iter().any(|n| n == record.interface) {
-            continue;
-        }
+    for record in records(log, interfaces) {
+        let record = record?;
         let frame = &record.frame;
         let id = if frame.is_extended() {
             frame.id() | 0x8000_0000

@@ -912,16 +912,18 @@ impl Pipeline {
         let (hold_us, braked_torque_nm, switch) =
             (self.brake_hold_us, self.braked_torque_nm, self.switch);
         let trust_delay_us = self.trust_delay_us;
-        // A brake heard applied on any wheel is told to the fusion before it reads this
+        // Each wheel's brake, once per frame (a wheel's own gap handling below does not move
+        // it). One heard applied on any wheel is told to the fusion before it reads this
         // frame's wheels: a wheel back from a gap is then not taken as free at once, whichever
         // wheel is read first (a gap over the brake onset: the ice side's wheel, released by
         // the ABS inside it, was read before the braked side's and fused as free at 27 % slip).
-        if n_speeds > 0
-            && self.wheels.iter().any(|wheel| {
+        let brakes: [Brake; 4] = std::array::from_fn(|i| match self.wheels.get(i) {
+            Some(wheel) if n_speeds > 0 => {
                 brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm)
-                    == Brake::Applied
-            })
-        {
+            }
+            _ => Brake::Unknown,
+        });
+        if brakes.contains(&Brake::Applied) {
             self.speed_fusion.brake_applied();
         }
         for (w, omega) in speeds.iter().flatten() {
@@ -956,8 +958,7 @@ impl Pipeline {
                         );
                     }
                 }
-                let mut brake =
-                    brake_state(wheel, switch.as_ref(), now_us, hold_us, braked_torque_nm);
+                let mut brake = brakes.get(*w).copied().unwrap_or(Brake::Unknown);
                 if let Some(resumed_us) = wheel.resumed_us {
                     if brake_heard_since(wheel, switch.as_ref(), resumed_us) {
                         wheel.resumed_us = None;
