@@ -345,6 +345,28 @@ fn a_gap_over_a_split_mu_onset_is_held_honest() {
     }
 }
 
+/// Held-out stops of seeds 18 and 19 without realism: split-μ, braked from the first frame, so
+/// no wheel ever rolls free and the held-slip fits are all there is. At the end of the stop
+/// the ABS lets the low-μ side's slip creep (12 % to 25 % on mc-19-0032's snow); that wheel's
+/// fix was the tightest and 0.51–0.67 m/s off while valid. Another wheel's fix disputes it
+/// beyond what the two fits' own variances allow, and the dispute is now in σ
+/// (`HeldSlipFix::tightest`).
+#[test]
+fn a_creeping_slip_on_split_mu_is_held_honest() {
+    for (tag, seed, index) in [
+        ("creep-19-143", 19, 143),
+        ("creep-19-32", 19, 32),
+        ("creep-18-47", 18, 47),
+    ] {
+        check(
+            tag,
+            generate(seed, index, false),
+            (Family::BrakedAtStart, false, 4),
+            Held::Honesty,
+        );
+    }
+}
+
 /// mc-9-0018 as generated, on the corrected accelerometer: a known miss (README, "The
 /// simulator's pitch had the wrong sign"). One driven wheel of two on a 4.9 % grade; its
 /// held-slip fits lean on a bias the drive taught, and the accelerometer over-reads the

@@ -10,7 +10,9 @@
 //!   tilt a drifting slip gives, `drift·v̄/ΔA`, which no sample count removes (at a small slip
 //!   and a short fit, this is metres per second);
 //! - the accelerometer bias not yet known, `Δb`, which tilts the line so that the speed is off
-//!   by `Δb·v/|ā|`.
+//!   by `Δb·v/|ā|`. Every wheel's fit shares it: [`HeldSlipFix::common_variance_mps2`] keeps
+//!   it apart, so that two wheels' fixes can be compared on what is their own
+//!   ([`HeldSlipFix::tightest`]).
 //!
 //! The accelerometer's scale error ε (or the body's pitch) is not in it: the slope absorbs ε,
 //! so the fix reads `(1 + ε)·v`, and the filter, which carries ε as a state, weighs it so
@@ -56,6 +58,42 @@ pub(super) struct HeldSlipFix {
     pub speed_mps: f64,
     /// Its variance, m²/s².
     pub variance_mps2: f64,
+    /// The part of it every wheel's fix shares (the accelerometer bias's), m²/s².
+    pub common_variance_mps2: f64,
+}
+
+impl HeldSlipFix {
+    /// The tightest of several wheels' fixes of the same moment, its variance widened by
+    /// what any other's disputes it: the square of their difference beyond `gate` times the
+    /// variance that is their own (less the bias's, which they share). Two slips cannot both
+    /// be held where their fixes disagree by more than the fits allow; which one is not cannot
+    /// be told, so the fix used covers the other. On snow an ABS let one wheel's slip creep
+    /// from 12 % to 25 % over a stop, and that wheel's fix, 0.55 m/s low at 2.4 m/s with σ
+    /// 0.23, was the tighter (its bias term scales with the lower speed it reads), while a dry
+    /// wheel's, 0.42 m/s above it, was 0.13 off: mc-19-0032 of the Monte Carlo, valid 0.55 m/s
+    /// off before.
+    pub(super) fn tightest(fixes: &[Option<Self>], gate: f64) -> Option<Self> {
+        let best = fixes
+            .iter()
+            .flatten()
+            .min_by(|a, b| a.variance_mps2.total_cmp(&b.variance_mps2))?;
+        let dispute = fixes
+            .iter()
+            .flatten()
+            .map(|other| {
+                (other.speed_mps - best.speed_mps).powi(2)
+                    - gate * (other.own_variance_mps2() + best.own_variance_mps2())
+            })
+            .fold(0.0, f64::max);
+        Some(Self {
+            variance_mps2: best.variance_mps2 + dispute,
+            ..*best
+        })
+    }
+
+    fn own_variance_mps2(&self) -> f64 {
+        (self.variance_mps2 - self.common_variance_mps2).max(0.0)
+    }
 }
 
 /// What the fix's variance is built from, beyond the fit's own data.
@@ -180,6 +218,7 @@ impl HeldSlipFit {
         (speed_mps.is_finite() && variance_mps2.is_finite()).then_some(HeldSlipFix {
             speed_mps,
             variance_mps2,
+            common_variance_mps2: bias_term,
         })
     }
 }
@@ -256,5 +295,41 @@ mod tests {
             "error {error} against σ {}",
             covered.variance_mps2.sqrt()
         );
+    }
+
+    fn fix(speed_mps: f64, std_mps: f64, common_std_mps: f64) -> Option<HeldSlipFix> {
+        Some(HeldSlipFix {
+            speed_mps,
+            variance_mps2: std_mps * std_mps,
+            common_variance_mps2: common_std_mps * common_std_mps,
+        })
+    }
+
+    #[test]
+    fn fixes_that_agree_leave_the_tightest_as_it_is() {
+        let fixes = [
+            fix(10.0, 0.3, 0.2),
+            None,
+            fix(10.1, 0.4, 0.2),
+            fix(9.9, 0.5, 0.1),
+        ];
+        assert_eq!(HeldSlipFix::tightest(&fixes, 2.0), fixes[0]);
+        assert_eq!(HeldSlipFix::tightest(&[None, None], 2.0), None);
+    }
+
+    #[test]
+    fn a_disputed_fix_covers_the_other() {
+        // mc-19-0032 at 3.61 s: a snow wheel's fix 1.885 (σ 0.231, of it 0.216 the bias's)
+        // and a dry wheel's 2.302 (σ 0.267, 0.263 the bias's); the truth 2.43. Their
+        // difference is within their whole σ but far beyond what is their own.
+        let fixes = [fix(1.885, 0.231, 0.216), fix(2.302, 0.267, 0.263)];
+        let used = HeldSlipFix::tightest(&fixes, 2.0).expect("a fix");
+        assert_eq!(used.speed_mps, 1.885);
+        let sigma = used.variance_mps2.sqrt();
+        assert!(sigma > 0.3, "no longer valid: σ {sigma}");
+        assert!((2.43 - used.speed_mps).abs() <= 3.0 * sigma);
+        // The same two as honest neighbours, their own σ wide enough: no dispute.
+        let fixes = [fix(1.885, 0.3, 0.1), fix(2.302, 0.35, 0.1)];
+        assert_eq!(HeldSlipFix::tightest(&fixes, 2.0), fixes[0]);
     }
 }

@@ -528,20 +528,21 @@ impl SpeedFusion {
             .reduce(f64::max)
     }
 
-    /// The tightest held-slip fix among the wheels, carried to `at`'s time and integral.
+    /// The tightest fresh held-slip fix among the wheels, carried to `at`'s time and
+    /// integral, widened by any other wheel's that disputes it ([`HeldSlipFix::tightest`]).
     fn best_fix(&self, at: &Ahead) -> Option<HeldSlipFix> {
         if !at.has_accel {
             return None;
         }
-        self.wheels
-            .iter()
-            .filter(|w| w.fix_time_s.is_some_and(|t| at.time_s - t <= FRESH_S))
-            .filter_map(|w| w.fix)
-            .map(|(fix, integral)| HeldSlipFix {
-                speed_mps: fix.speed_mps + (at.integral_mps - integral),
-                ..fix
-            })
-            .min_by(|a, b| a.variance_mps2.total_cmp(&b.variance_mps2))
+        let fixes = self.wheels.each_ref().map(|w| {
+            w.fix
+                .filter(|_| w.fix_time_s.is_some_and(|t| at.time_s - t <= FRESH_S))
+                .map(|(fix, integral)| HeldSlipFix {
+                    speed_mps: fix.speed_mps + (at.integral_mps - integral),
+                    ..fix
+                })
+        });
+        HeldSlipFix::tightest(&fixes, self.settings.fix_dispute_gate)
     }
 
     /// The estimate `dt_s` ahead with acceleration `long_accel_mps2`, as

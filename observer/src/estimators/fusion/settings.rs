@@ -121,6 +121,13 @@ pub struct FusionSettings {
     /// the speed's value (9 is 3σ). Keeping it wrongly costs accuracy, never honesty: the σ
     /// covers both answers.
     pub onset_gate: f64,
+    /// Two wheels' held-slip fixes dispute each other by the square of their difference
+    /// beyond this many times the variance that is their own (less the accelerometer bias's,
+    /// which they share), and the fix used carries the dispute in its variance. Two honest
+    /// fixes differ by about √1 of that on average; at 2 the three held-out split-μ stops that
+    /// were 0.51–0.67 m/s off while valid were held honest, and no stop of the 4,800 of seeds
+    /// 1–16 lost validity (valid ≥ 90 % on 1,759 before and after, without realism).
+    pub fix_dispute_gate: f64,
     /// Held-slip fit: time after brake onset before a braked wheel's samples enter the fit, s
     /// (the slip is still rising).
     pub held_slip_settle_s: f64,
@@ -200,6 +207,7 @@ impl Default for FusionSettings {
             braked_start_slip_std: 0.1,
             onset_slip_std: 0.01,
             onset_gate: 9.0,
+            fix_dispute_gate: 2.0,
             held_slip_settle_s: 0.05,
             held_slip_min_span_s: 0.1,
             held_slip_min_spread_mps: 0.3,
@@ -254,6 +262,7 @@ impl FusionSettings {
             ("braked_start_slip_std", self.braked_start_slip_std),
             ("onset_slip_std", self.onset_slip_std),
             ("onset_gate", self.onset_gate),
+            ("fix_dispute_gate", self.fix_dispute_gate),
             ("held_slip_min_span_s", self.held_slip_min_span_s),
             ("held_slip_min_spread_mps", self.held_slip_min_spread_mps),
             ("wheel_decel_std_mps2", self.wheel_decel_std_mps2),
