@@ -112,8 +112,8 @@ fn bench(c: &mut Criterion) {
     let Ok(he) = hm.e2e_profile(Profile::Honda, Some("COUNTER"), "CHECKSUM") else {
         panic!("Honda profile fits");
     };
-    // 1D0#01C403F807080F7A: a real 2019 Civic Type R frame (see dbc/tests/e2e_profiles.rs).
-    let honda_frame = [0x01, 0xC4, 0x03, 0xF8, 0x07, 0x08, 0x0F, 0x7A];
+    // 1D0#06400C5C00000003: a real 2016 Civic frame (`tests/data/civic-2016-hack/`).
+    let honda_frame = [0x06, 0x40, 0x0C, 0x5C, 0x00, 0x00, 0x00, 0x03];
     c.bench_function("e2e_check_honda", |b| {
         b.iter(|| he.check(black_box(464), black_box(&honda_frame)));
     });

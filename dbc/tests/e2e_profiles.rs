@@ -21,14 +21,13 @@
 //! - **autosar-p5**: the AUTOSAR PRS E2E protocol's profile 5 examples (data ID 0x1234,
 //!   header at byte 0 and at byte 8) as reproduced in zariiii9003/autosar-e2e,
 //!   `test/test_p05.py`, commit 750dbd894daa178bdf29dae8683e6db4a60e5673.
-//! - **honda**: a real 2019 Honda Civic Type R, ElDominio/CANBUSlogs,
-//!   `civic 19 type r/turnonanddrive.log`, commit d09aa4d0ff39c1f3028dc36b6439ff8a4d1d0a76
-//!   (GPL-3.0; a few frames quoted, line numbers given): `WHEEL_SPEEDS` (0x1D0),
-//!   `POWERTRAIN_DATA` (0x17C, brake switch) and `VSA_STATUS` (0x1A4, brake), laid out as in
+//! - **honda**: a real 2016 Honda Civic, `tests/data/civic-2016-hack/brake-test.log`
+//!   (pixmoving-moveit/civic-hack at commit 8e79e43a51f7325f867e6d4535caedb774a340ee, MIT,
+//!   see that directory's README): every `WHEEL_SPEEDS` (0x1D0, 449), `POWERTRAIN_DATA`
+//!   (0x17C, brake switch, 899) and `VSA_STATUS` (0x1A4, 449) frame, laid out as in
 //!   commaai/opendbc `opendbc/dbc/generator/honda/_honda_common.dbc` (CHECKSUM 59|4@0+,
-//!   COUNTER 61|2@0+). Every one of that log's 803 / 1694 / 811 frames of these ids passes
-//!   opendbc's `honda_checksum` (`opendbc/car/honda/hondacan.py`, commit
-//!   7343a66d46213d5f73528afc6c6db713ebd88a9d). Extended ids: opendbc's
+//!   COUNTER 61|2@0+); opendbc's `honda_checksum` (`opendbc/car/honda/hondacan.py`, commit
+//!   7343a66d46213d5f73528afc6c6db713ebd88a9d) agrees on all of them. Extended ids: opendbc's
 //!   `opendbc/can/tests/test_checksums.py` `test_honda_checksum` (same commit), whose
 //!   "known correct" checksums 11, 10, 9, 8 (`LKAS_HUD`, 0x33D) and 4, 3, 2, 1
 //!   (`LKAS_HUD_A`, 0x33DA) for counters 0..3 are packed here by
@@ -38,21 +37,18 @@
 //!   commaai/opendbc pull request #334 (2020-12-27); algorithm
 //!   `opendbc/car/hyundai/hyundaicanfd.py`, `hkg_can_fd_checksum`, commit
 //!   7343a66d46213d5f73528afc6c6db713ebd88a9d.
-//! - **hyundai** (classic CAN nibble sum): real `EMS16` (0x260) frames of a 2018 Hyundai
-//!   Kona (ElDominio/CANBUSlogs `kona/turnonlog.log`, 914 of 914 pass) and a Genesis sedan
-//!   (`genesis/sedan/brakeAndPRND.log`, 1793 of 1793), commit
-//!   d09aa4d0ff39c1f3028dc36b6439ff8a4d1d0a76, layout from opendbc
-//!   `opendbc/dbc/generator/hyundai/hyundai_can.dbc` (Checksum 56|4@1+, AliveCounter
-//!   60|2@1+). TCS13's variant (last byte left out) and WHL_SPD11's bit count (checksum and
-//!   counter each split over two 2-bit signals): every `TCS13` (0x394, 678) and `WHL_SPD11`
-//!   (0x386, 1,084) frame of a parked 2019 Hyundai Kona EV, `tests/data/kona-ev-2019/`
-//!   (projectgus/hyundai-kona-ev-can-logs, commit 83a5cac813debf5e5e97a188e2b8e9c082ee307f,
-//!   CC0), and WHL_SPD11 frames of the 2018 Kona above (`kona/turnonlog.log`, 457 of 457
-//!   pass). Their wheel speeds are all zero, so they test the split fields and the constant,
-//!   not the bit count; that, and TCS13, are also checked against opendbc's reference code
-//!   (`opendbc/safety/tests/test_hyundai.py` `checksum`, both branches, and
-//!   `opendbc/safety/modes/hyundai.h` `hyundai_compute_checksum`, commit
-//!   7343a66d46213d5f73528afc6c6db713ebd88a9d) on random payloads.
+//! - **hyundai**: TCS13's nibble sum (last byte left out) and WHL_SPD11's bit count
+//!   (checksum and counter each split over two 2-bit signals): every `TCS13` (0x394, 678) and
+//!   `WHL_SPD11` (0x386, 1,084) frame of a parked 2019 Hyundai Kona EV,
+//!   `tests/data/kona-ev-2019/` (projectgus/hyundai-kona-ev-can-logs, commit
+//!   83a5cac813debf5e5e97a188e2b8e9c082ee307f, CC0), layout from opendbc
+//!   `opendbc/dbc/generator/hyundai/hyundai_can.dbc`. Its wheel speeds are all zero, so they
+//!   test the split fields and the constant, not the bit count; that, TCS13 and the classic
+//!   nibble sum of the other messages (`EMS16`'s layout, Checksum 56|4@1+) are checked
+//!   against opendbc's reference code (`opendbc/safety/tests/test_hyundai.py` `checksum`,
+//!   both branches, and `opendbc/safety/modes/hyundai.h` `hyundai_compute_checksum`, commit
+//!   7343a66d46213d5f73528afc6c6db713ebd88a9d) on random payloads. (Real Kona and Genesis
+//!   frames quoted from ElDominio/CANBUSlogs were dropped: that repository is GPL-3.0.)
 //! - **subaru** (global platform): no real frames were found (the Subaru logs at hand are
 //!   older platforms with other checksums). Checked against a transcription of opendbc's
 //!   `opendbc/car/subaru/subarucan.py` `subaru_checksum` (commit
@@ -398,56 +394,51 @@ fn honda_hud(id: u32) -> Message {
     )
 }
 
-/// Honda's usual layout: CHECKSUM 59|4@0+, COUNTER 61|2@0+ (low nibble / bits 4-5 of byte 7).
-fn honda_message(id: u32) -> Message {
-    message(
-        id,
-        8,
-        " SG_ CHECKSUM : 59|4@0+ (1,0) [0|15] \"\" ECU\n SG_ COUNTER : 61|2@0+ (1,0) [0|3] \"\" ECU",
-    )
+/// The Civic's frames of one id (`tests/data/civic-2016-hack/`, candump -L).
+fn civic_frames(id: u32) -> Vec<Vec<u8>> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/data/civic-2016-hack/brake-test.log");
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(2))
+        .map(cansend)
+        .filter(|(i, _)| *i == id)
+        .map(|(_, d)| d)
+        .collect()
 }
 
 #[test]
-fn honda_matches_a_real_civic_type_r() {
-    let cases = [
-        (
-            0x1D0, // WHEEL_SPEEDS
-            [
-                "01C403F807080F7A", // line 15027: (1674148796.041184) can0 1D0#01C403F807080F7A
-                "01E0043407781063", // line 15064
-                "01F804340778106A", // line 15095
-            ],
-        ),
-        (
-            0x17C, // POWERTRAIN_DATA
-            [
-                "0A1704B4B0000013", // line 15006
-                "0A1604B4B0000023", // line 15014
-                "0A1404BBB000003D", // line 15036
-            ],
-        ),
-        (
-            0x1A4, // VSA_STATUS
-            [
-                "0068042410800134", // line 15022
-                "0068042410800107", // line 15059
-                "0068042410800116", // line 15091
-            ],
-        ),
-    ];
-    for (id, rows) in cases {
-        let msg = honda_message(id);
-        let e = e2e(&msg, Profile::Honda, Some("COUNTER"), "CHECKSUM");
-        let frames: Vec<_> = rows
-            .iter()
-            .map(|r| {
-                let d = hex(r);
-                let c = (d[7] >> 4) & 0x3;
-                (d, c)
-            })
-            .collect();
+fn honda_matches_every_frame_of_a_real_civic() {
+    // The car's own opendbc DBC, as the Civic example vendors it: WHEEL_SPEEDS carries a
+    // checksum but no counter on this car.
+    let db = Database::from_path(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../examples/honda-civic-2016/honda_civic_touring_2016_can_generated.dbc"),
+    )
+    .unwrap();
+    for (name, id, count, counted) in [
+        ("WHEEL_SPEEDS", 0x1D0, 449, false),
+        ("POWERTRAIN_DATA", 0x17C, 899, true),
+        ("VSA_STATUS", 0x1A4, 449, true),
+    ] {
+        let msg = db.message_by_name(name).unwrap();
+        let e = e2e(
+            msg,
+            Profile::Honda,
+            counted.then_some("COUNTER"),
+            "CHECKSUM",
+        );
+        let rows = civic_frames(id);
+        assert_eq!(rows.len(), count, "{name}");
+        let counter = |d: &[u8]| if counted { (d[7] >> 4) & 0x3 } else { 0 };
+        let frames: Vec<_> = rows.iter().map(|d| (d.clone(), counter(d))).collect();
         verify(&e, id, &frames);
+        let counters: std::collections::BTreeSet<u8> = frames.iter().map(|f| f.1).collect();
+        assert_eq!(counters.len(), if counted { 4 } else { 1 }, "{name}");
     }
+    // The front wheels turn: the checksums cover speed bits that are not all zero.
+    assert!(civic_frames(0x1D0).iter().any(|d| d[..4] != [0, 0, 0, 0]));
 }
 
 #[test]
@@ -497,41 +488,14 @@ fn hyundai_canfd_matches_real_kia_frames() {
     verify(&e, 0x3A0, &frames);
 }
 
-/// EMS16 (0x260): Checksum 56|4@1+, AliveCounter 60|2@1+.
+/// EMS16 (0x260): Checksum 56|4@1+, AliveCounter 60|2@1+ (the classic layout, for the bit
+/// flips).
 fn ems16() -> Message {
     message(
         0x260,
         8,
         " SG_ Checksum : 56|4@1+ (1,0) [0|15] \"\" ECU\n SG_ AliveCounter : 60|2@1+ (1,0) [0|3] \"\" ECU",
     )
-}
-
-#[test]
-fn hyundai_matches_a_real_kona_and_genesis() {
-    let rows = [
-        "000006001A085F30", // kona/turnonlog.log line 4: (1733187989.937342) can0 260#000006001A085F30
-        "000006001A085F03", // kona line 25
-        "004E06101A7E6B24", // kona line 5626
-        "004D06101A7E6B34", // kona line 5643
-        "0720003000DF730E", // genesis/sedan/brakeAndPRND.log line 19
-        "072A003000D86B31", // genesis line 15479
-        "071F003000DE5D36", // genesis line 29239
-    ];
-    let e = e2e(
-        &ems16(),
-        hyundai_profile(0x260),
-        Some("AliveCounter"),
-        "Checksum",
-    );
-    let frames: Vec<_> = rows
-        .iter()
-        .map(|r| {
-            let d = hex(r);
-            let c = (d[7] >> 4) & 0x3;
-            (d, c)
-        })
-        .collect();
-    verify(&e, 0x260, &frames);
 }
 
 /// WHL_SPD11 (0x386) as opendbc's `hyundai_can.dbc` lays it out: four 14-bit wheel speeds
@@ -614,28 +578,6 @@ fn hyundai_matches_every_whl_spd11_and_tcs13_frame_of_a_real_kona_ev() {
         "{} distinct TCS13 payloads",
         payloads.len()
     );
-}
-
-#[test]
-fn hyundai_whl_spd11_matches_a_real_kona() {
-    let rows = [
-        "0040008000400080", // kona/turnonlog.log line 17: (1733187989.943929) can0 386#0040008000400080
-        "0080008000400080", // line 53
-        "00C0008000400080", // line 89
-        "0000000000400080", // line 7502
-        "0040000000400080", // line 17152
-    ];
-    let msg = whl_spd11();
-    let e = whl_spd11_e2e(&msg);
-    let frames: Vec<_> = rows
-        .iter()
-        .map(|r| {
-            let d = hex(r);
-            let c = whl_spd11_counter(&d);
-            (d, c)
-        })
-        .collect();
-    verify(&e, 0x386, &frames);
 }
 
 /// opendbc's WHL_SPD11 checksum (`test_hyundai.py` `checksum`, the 0x386 branch): the set
