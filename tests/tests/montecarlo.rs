@@ -42,13 +42,6 @@ enum Held {
     /// The 3σ coverage alone: a stop still over 0.5 m/s off while valid, but with a σ that
     /// says so.
     CoverageOnly,
-    /// A known miss of the two that always hold, held to no worse than it is: at most this
-    /// many mm/s off while valid, and at least this 3σ coverage in percent. It fails when the
-    /// stop gets worse; when it is fixed the stop goes to `Honesty`.
-    KnownMiss {
-        max_error_mm_s: u16,
-        coverage_percent: u8,
-    },
 }
 
 fn check(tag: &str, stop: Stop, (family, high_mu, wheels): (Family, bool, usize), held: Held) {
@@ -86,23 +79,6 @@ fn check(tag: &str, stop: Stop, (family, high_mu, wheels): (Family, bool, usize)
     );
     eprintln!("{numbers}");
     let bounds = Bounds::check(&stop, outcome);
-    if let Held::KnownMiss {
-        max_error_mm_s,
-        coverage_percent,
-    } = held
-    {
-        let error_ok = p
-            .max_abs_valid
-            .is_none_or(|e| e <= f64::from(max_error_mm_s) * 1e-3);
-        let coverage_ok = p
-            .coverage_3sigma()
-            .is_none_or(|c| c >= f64::from(coverage_percent) * 1e-2);
-        assert!(
-            error_ok && coverage_ok,
-            "{numbers}\nworse than the known miss it is pinned at"
-        );
-        return;
-    }
     let mut required = vec![(bounds.coverage, "3σ coverage ≥ 99 %")];
     if held != Held::CoverageOnly {
         required.push((bounds.max_error_valid, "max |error| while valid ≤ 0.5 m/s"));
@@ -367,23 +343,32 @@ fn a_creeping_slip_on_split_mu_is_held_honest() {
     }
 }
 
-/// mc-9-0018 as generated, on the corrected accelerometer: a known miss (README, "The
-/// simulator's pitch had the wrong sign"). One driven wheel of two on a 4.9 % grade; its
-/// held-slip fits lean on a bias the drive taught, and the accelerometer over-reads the
-/// braking by 1.4 %. 0.93 m/s off while valid at 86 % 3σ coverage against an
-/// `accel_scale_std` of 0.4 % as a widening of the bias; 0.56 m/s at 100 % with the scale
-/// error a state of the filter, 2 % (1σ).
+/// Held-out realism stop 92 of seed 22: one wheel's held-slip fix 2 m/s below the truth at NIS
+/// 13 against the filter (within the 16 gate) was fused, pulled v̂ 0.36 m/s down and narrowed
+/// σ to 0.17: 0.60 m/s off while valid. The distance past `fix_doubt_nis` now stays in σ.
 #[test]
-fn driven_wheel_on_an_over_reading_accelerometer_is_a_known_miss() {
-    let held = Held::KnownMiss {
-        max_error_mm_s: 600,
-        coverage_percent: 99,
-    };
+fn a_fix_far_from_the_filter_is_doubted() {
+    check(
+        "doubt-22-92",
+        generate(22, 92, true),
+        (Family::CruiseFirst, true, 3),
+        Held::Honesty,
+    );
+}
+
+/// mc-9-0018 as generated, on the corrected accelerometer (README, "The simulator's pitch had
+/// the wrong sign"). One driven wheel of two on a 4.9 % grade; its held-slip fits lean on a
+/// bias the drive taught, and the accelerometer over-reads the braking by 1.4 %. 0.93 m/s off
+/// while valid at 86 % 3σ coverage against an `accel_scale_std` of 0.4 % as a widening of the
+/// bias; 0.56 m/s at 100 % with the scale error a state of the filter, 2 % (1σ), a known miss
+/// until a fix far from the filter was doubted (`fix_doubt_nis`): never valid now.
+#[test]
+fn driven_wheel_on_an_over_reading_accelerometer_is_held_honest() {
     check(
         "traction-wheel-now",
         generate(9, 18, true),
         (Family::CruiseFirst, true, 2),
-        held,
+        Held::Honesty,
     );
 }
 

@@ -449,7 +449,18 @@ impl SpeedFusion {
         let (speed, var) = match judged {
             Some((fix, judged)) if judged.nis <= s.nis_gate => {
                 fixed = true;
-                let (wide, wide_var) = (judged.speed_mps, judged.speed_var);
+                // A fix beyond `fix_doubt_nis` of the filter is fused, but the distance past
+                // that is doubt the fused variance carries: one of the two is off by more
+                // than it claims. A fix 2 m/s below the truth at NIS 13 pulled v̂ 0.36 m/s
+                // down and narrowed σ to 0.17 (mc-22-0092 of `--realism`, 0.60 m/s off while
+                // valid).
+                let distance2 = (fix.speed_mps - prior).powi(2);
+                let doubt = if judged.nis > s.fix_doubt_nis {
+                    distance2 * (1.0 - s.fix_doubt_nis / judged.nis)
+                } else {
+                    0.0
+                };
+                let (wide, wide_var) = (judged.speed_mps, judged.speed_var + doubt);
                 let onset_var = (prior_var - self.start_excess_var).max(1e-6);
                 let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + judged.fix_var);
                 if self.start_excess_var > 0.0 && onset_nis <= s.onset_gate {
@@ -1923,14 +1934,17 @@ mod tests {
     /// Cruises 2 s at 30 m/s, then brakes at 9 m/s² with the slip held at 20 %, on an
     /// accelerometer that reads `scale` times the truth. Returns the worst error while valid
     /// (asserting each within 3σ), and the last estimate's error and validity.
-    fn under_reading_stop(settings: FusionSettings, scale: f64) -> (f64, f64, bool) {
+    /// A 30 m/s ABS stop at 9 m/s² on one wheel held at 20 % slip, its accelerometer reading
+    /// `scale` times the truth: the worst error while valid, the last error and validity, and
+    /// the worst error while valid in units of the claimed σ.
+    fn under_reading_run(settings: FusionSettings, scale: f64) -> (f64, f64, bool, f64) {
         let mut f = SpeedFusion::new(settings);
         let (mut v, dt) = (30.0, 0.01);
         for k in 0..200 {
             f.predict(dt, Some(live(0.0, k)));
             f.update_wheel(0, v / 0.25, brake(0.0));
         }
-        let mut worst_valid: f64 = 0.0;
+        let (mut worst_valid, mut worst_sigmas): (f64, f64) = (0.0, 0.0);
         for k in 0.. {
             if v < 2.0 {
                 break;
@@ -1942,15 +1956,19 @@ mod tests {
             let error = (e.speed_mps - v).abs();
             if e.valid {
                 worst_valid = worst_valid.max(error);
-                assert!(
-                    error <= 3.0 * e.speed_std_mps,
-                    "{error} against σ {}",
-                    e.speed_std_mps
-                );
+                worst_sigmas = worst_sigmas.max(error / e.speed_std_mps);
             }
         }
         let e = f.estimate();
-        (worst_valid, (e.speed_mps - v).abs(), e.valid)
+        (worst_valid, (e.speed_mps - v).abs(), e.valid, worst_sigmas)
+    }
+
+    /// [`under_reading_run`], every valid sample within 3σ.
+    fn under_reading_stop(settings: FusionSettings, scale: f64) -> (f64, f64, bool) {
+        let (worst_valid, last_error, last_valid, worst_sigmas) =
+            under_reading_run(settings, scale);
+        assert!(worst_sigmas <= 3.0, "{worst_sigmas}σ off while valid");
+        (worst_valid, last_error, last_valid)
     }
 
     /// An accelerometer that reads 3 % low carries the integral ε·Δv above the truth through
@@ -1980,6 +1998,24 @@ mod tests {
         assert!(last_error > 0.7, "{last_error}");
         assert!(!last_valid);
         assert!(worst_valid < 0.5, "{worst_valid} m/s off while valid");
+    }
+
+    /// An accelerometer 15 % low, far beyond its prior (the `accel-scale` fault's size): the
+    /// fix and the filter drift apart, within the gate for a while. Fused as if they agreed,
+    /// the speed was 0.51 m/s off while valid; with the distance beyond `fix_doubt_nis` in σ,
+    /// 0.33.
+    #[test]
+    fn a_fix_far_from_the_filter_is_doubted() {
+        let run = |doubt| {
+            let settings = FusionSettings {
+                fix_doubt_nis: doubt,
+                ..FusionSettings::default()
+            };
+            under_reading_run(settings, 0.85).0
+        };
+        let (trusted, doubted) = (run(f64::INFINITY), run(4.0));
+        assert!(trusted > 0.5, "{trusted}");
+        assert!(doubted < 0.4, "{doubted}");
     }
 
     #[test]

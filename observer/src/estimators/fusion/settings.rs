@@ -121,6 +121,14 @@ pub struct FusionSettings {
     /// the speed's value (9 is 3σ). Keeping it wrongly costs accuracy, never honesty: the σ
     /// covers both answers.
     pub onset_gate: f64,
+    /// A held-slip fix whose NIS against the filter is above this (but within `nis_gate`) is
+    /// fused, and the fused variance carries the part of its distance beyond this many times
+    /// what the two claim: `d²·(1 − fix_doubt_nis / NIS)`. At 4 (2σ) three Monte Carlo stops
+    /// with realism (of 6,600, seeds 1–22) are no longer 0.5 m/s off while valid, and valid
+    /// ≥ 90 % is lost on 3 stops; at 9 none changed. It costs validity where the
+    /// accelerometer's scale is off beyond its prior (`report/limits/accel-under-reads-5`: valid
+    /// 100 → 36 %), as a disagreement it is.
+    pub fix_doubt_nis: f64,
     /// Two wheels' held-slip fixes dispute each other by the square of their difference
     /// beyond this many times the variance that is their own (less the accelerometer bias's,
     /// which they share), and the fix used carries the dispute in its variance. Two honest
@@ -208,6 +216,7 @@ impl Default for FusionSettings {
             onset_slip_std: 0.01,
             onset_gate: 9.0,
             fix_dispute_gate: 2.0,
+            fix_doubt_nis: 4.0,
             held_slip_settle_s: 0.05,
             held_slip_min_span_s: 0.1,
             held_slip_min_spread_mps: 0.3,
@@ -263,6 +272,7 @@ impl FusionSettings {
             ("onset_slip_std", self.onset_slip_std),
             ("onset_gate", self.onset_gate),
             ("fix_dispute_gate", self.fix_dispute_gate),
+            ("fix_doubt_nis", self.fix_doubt_nis),
             ("held_slip_min_span_s", self.held_slip_min_span_s),
             ("held_slip_min_spread_mps", self.held_slip_min_spread_mps),
             ("wheel_decel_std_mps2", self.wheel_decel_std_mps2),
