@@ -436,6 +436,10 @@ fn honda_matches_every_frame_of_a_real_civic() {
         verify(&e, id, &frames);
         let counters: std::collections::BTreeSet<u8> = frames.iter().map(|f| f.1).collect();
         assert_eq!(counters.len(), if counted { 4 } else { 1 }, "{name}");
+        if !counted {
+            // No counter on this car: the bits opendbc's other Hondas count in are always 0.
+            assert!(rows.iter().all(|d| (d[7] >> 4) & 0x3 == 0), "{name}");
+        }
     }
     // The front wheels turn: the checksums cover speed bits that are not all zero.
     assert!(civic_frames(0x1D0).iter().any(|d| d[..4] != [0, 0, 0, 0]));

@@ -63,16 +63,20 @@ pub(super) struct HeldSlipFix {
 }
 
 impl HeldSlipFix {
-    /// The tightest of several wheels' fixes of the same moment, its variance widened by
-    /// what any other's disputes it: the square of their difference beyond `gate` times the
-    /// variance that is their own (less the bias's, which they share). Two slips cannot both
-    /// be held where their fixes disagree by more than the fits allow; which one is not cannot
-    /// be told, so the fix used covers the other. On snow an ABS let one wheel's slip creep
-    /// from 12 % to 25 % over a stop, and that wheel's fix, 0.55 m/s low at 2.4 m/s with σ
-    /// 0.23, was the tighter (its bias term scales with the lower speed it reads), while a dry
-    /// wheel's, 0.42 m/s above it, was 0.13 off: mc-19-0032 of the Monte Carlo, valid 0.55 m/s
-    /// off before.
-    pub(super) fn tightest(fixes: &[Option<Self>], gate: f64) -> Option<Self> {
+    /// The tightest of several wheels' fixes of the same moment, and the variance by which
+    /// any other's disputes it: the square of their difference beyond `gate` times the
+    /// variance that is their own (less the bias's, which they roughly share: each fix's bias
+    /// term scales with the speed it reads, so leaving it out overstates a dispute, the safe
+    /// way). Two slips cannot both be held where their fixes disagree by more than the fits
+    /// allow; which one is not cannot be told, so the speed's variance must cover the other.
+    /// The dispute is returned apart, for the fused speed's variance: added to the fix's own,
+    /// it would lower the fix's NIS against the filter and so the doubt it earns there, and
+    /// narrow σ (found in review). On snow an ABS let one wheel's slip creep from 12 % to 25 %
+    /// over a stop, and that wheel's fix, 0.55 m/s low at 2.4 m/s with σ 0.23, was the
+    /// tighter (its bias term scales with the lower speed it reads), while a dry wheel's,
+    /// 0.42 m/s above it, was 0.13 off: mc-19-0032 of the Monte Carlo, valid 0.55 m/s off
+    /// before.
+    pub(super) fn tightest(fixes: &[Option<Self>], gate: f64) -> Option<(Self, f64)> {
         let best = fixes
             .iter()
             .flatten()
@@ -85,10 +89,7 @@ impl HeldSlipFix {
                     - gate * (other.own_variance_mps2() + best.own_variance_mps2())
             })
             .fold(0.0, f64::max);
-        Some(Self {
-            variance_mps2: best.variance_mps2 + dispute,
-            ..*best
-        })
+        Some((*best, dispute))
     }
 
     fn own_variance_mps2(&self) -> f64 {
@@ -313,7 +314,10 @@ mod tests {
             fix(10.1, 0.4, 0.2),
             fix(9.9, 0.5, 0.1),
         ];
-        assert_eq!(HeldSlipFix::tightest(&fixes, 2.0), fixes[0]);
+        assert_eq!(
+            HeldSlipFix::tightest(&fixes, 2.0),
+            fixes[0].map(|f| (f, 0.0))
+        );
         assert_eq!(HeldSlipFix::tightest(&[None, None], 2.0), None);
     }
 
@@ -323,13 +327,16 @@ mod tests {
         // and a dry wheel's 2.302 (σ 0.267, 0.263 the bias's); the truth 2.43. Their
         // difference is within their whole σ but far beyond what is their own.
         let fixes = [fix(1.885, 0.231, 0.216), fix(2.302, 0.267, 0.263)];
-        let used = HeldSlipFix::tightest(&fixes, 2.0).expect("a fix");
-        assert_eq!(used.speed_mps, 1.885);
-        let sigma = used.variance_mps2.sqrt();
+        let (used, dispute) = HeldSlipFix::tightest(&fixes, 2.0).expect("a fix");
+        assert_eq!(used, fixes[0].expect("a fix"));
+        let sigma = (used.variance_mps2 + dispute).sqrt();
         assert!(sigma > 0.3, "no longer valid: σ {sigma}");
         assert!((2.43 - used.speed_mps).abs() <= 3.0 * sigma);
         // The same two as honest neighbours, their own σ wide enough: no dispute.
         let fixes = [fix(1.885, 0.3, 0.1), fix(2.302, 0.35, 0.1)];
-        assert_eq!(HeldSlipFix::tightest(&fixes, 2.0), fixes[0]);
+        assert_eq!(
+            HeldSlipFix::tightest(&fixes, 2.0),
+            fixes[0].map(|f| (f, 0.0))
+        );
     }
 }

@@ -443,9 +443,9 @@ impl SpeedFusion {
         let filter = &at.filter;
         let (prior, prior_var) = (filter.speed(), filter.speed_var());
         let mut fixed = false;
-        let judged = self
-            .best_fix(at)
-            .map(|fix| (fix, filter.judge_fix(fix.speed_mps, fix.variance_mps2)));
+        let (best, dispute) = self.best_fix(at).unzip();
+        let dispute = dispute.unwrap_or(0.0);
+        let judged = best.map(|fix| (fix, filter.judge_fix(fix.speed_mps, fix.variance_mps2)));
         let (speed, var) = match judged {
             Some((fix, judged)) if judged.nis <= s.nis_gate => {
                 fixed = true;
@@ -460,7 +460,7 @@ impl SpeedFusion {
                 } else {
                     0.0
                 };
-                let (wide, wide_var) = (judged.speed_mps, judged.speed_var + doubt);
+                let (wide, wide_var) = (judged.speed_mps, judged.speed_var + doubt + dispute);
                 let onset_var = (prior_var - self.start_excess_var).max(1e-6);
                 let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + judged.fix_var);
                 if self.start_excess_var > 0.0 && onset_nis <= s.onset_gate {
@@ -477,7 +477,7 @@ impl SpeedFusion {
             // slope absorbs the scale): on a 30 m/s stop at ε = 3 %, 0.9 m/s apart at the
             // end, where each claimed 0.15. The speed stays the filter's, and its variance
             // covers the distance, so the claim holds whichever is right.
-            Some((fix, _)) => (prior, prior_var + (fix.speed_mps - prior).powi(2)),
+            Some((fix, _)) => (prior, prior_var + (fix.speed_mps - prior).powi(2) + dispute),
             None => (prior, prior_var),
         };
         // A held-slip fix narrows σ without the filter's check of the wheels' lower bound: a
@@ -540,8 +540,9 @@ impl SpeedFusion {
     }
 
     /// The tightest fresh held-slip fix among the wheels, carried to `at`'s time and
-    /// integral, widened by any other wheel's that disputes it ([`HeldSlipFix::tightest`]).
-    fn best_fix(&self, at: &Ahead) -> Option<HeldSlipFix> {
+    /// integral, and the variance by which another wheel's disputes it
+    /// ([`HeldSlipFix::tightest`]).
+    fn best_fix(&self, at: &Ahead) -> Option<(HeldSlipFix, f64)> {
         if !at.has_accel {
             return None;
         }
@@ -1931,9 +1932,6 @@ mod tests {
         assert!(!e.valid || error <= 0.5);
     }
 
-    /// Cruises 2 s at 30 m/s, then brakes at 9 m/s² with the slip held at 20 %, on an
-    /// accelerometer that reads `scale` times the truth. Returns the worst error while valid
-    /// (asserting each within 3σ), and the last estimate's error and validity.
     /// A 30 m/s ABS stop at 9 m/s² on one wheel held at 20 % slip, its accelerometer reading
     /// `scale` times the truth: the worst error while valid, the last error and validity, and
     /// the worst error while valid in units of the claimed σ.
@@ -2016,6 +2014,48 @@ mod tests {
         let (trusted, doubted) = (run(f64::INFINITY), run(4.0));
         assert!(trusted > 0.5, "{trusted}");
         assert!(doubted < 0.4, "{doubted}");
+    }
+
+    /// Two tight fixes (σ 0.02) above the filter after a 5 m/s cruise, 0.4–0.6 m/s off it and
+    /// 0.15–0.3 apart: counting their dispute never narrows σ, nor makes the speed valid
+    /// where it was not. (Added to the fix's own variance, the dispute lowered the fix's NIS
+    /// and the doubt it earns: here σ 0.45, invalid, became 0.08, valid; found in review.)
+    #[test]
+    fn a_dispute_never_narrows_sigma() {
+        for (off, apart) in [(0.45, 0.2), (0.5, 0.15), (0.6, 0.3), (0.4, 0.2)] {
+            let run = |gate: f64| {
+                let mut f = SpeedFusion::new(FusionSettings {
+                    fix_dispute_gate: gate,
+                    ..FusionSettings::default()
+                });
+                let v = 5.0;
+                for k in 0..500 {
+                    f.predict(0.01, Some(live(0.0, k)));
+                    for i in 0..4 {
+                        f.update_wheel(i, v / 0.25, brake(0.0));
+                    }
+                }
+                let at = f.estimate().speed_mps;
+                for (i, dv) in [(0, off), (1, off + apart)] {
+                    let fix = HeldSlipFix {
+                        speed_mps: at + dv,
+                        variance_mps2: 0.0004,
+                        common_variance_mps2: 0.0001,
+                    };
+                    f.wheels[i].fix = Some((fix, f.integral_mps));
+                    f.wheels[i].fix_time_s = Some(f.time_s);
+                }
+                f.estimate()
+            };
+            let (with, without) = (run(2.0), run(f64::INFINITY));
+            assert!(
+                with.speed_std_mps >= without.speed_std_mps,
+                "{off} {apart}: σ {} against {}",
+                with.speed_std_mps,
+                without.speed_std_mps
+            );
+            assert!(!with.valid || without.valid, "{off} {apart}");
+        }
     }
 
     #[test]

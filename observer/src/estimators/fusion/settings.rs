@@ -131,8 +131,9 @@ pub struct FusionSettings {
     pub fix_doubt_nis: f64,
     /// Two wheels' held-slip fixes dispute each other by the square of their difference
     /// beyond this many times the variance that is their own (less the accelerometer bias's,
-    /// which they share), and the fix used carries the dispute in its variance. Two honest
-    /// fixes differ by about √1 of that on average; at 2 the three held-out split-μ stops that
+    /// which they share), and the speed's variance carries the dispute. Two honest fixes'
+    /// squared difference is about their own variances' sum on average, so at 2 an honest pair
+    /// is disputed about one time in six, by a little; at 2 the three held-out split-μ stops that
     /// were 0.51–0.67 m/s off while valid were held honest, and no stop of the 4,800 of seeds
     /// 1–16 lost validity (valid ≥ 90 % on 1,759 before and after, without realism).
     pub fix_dispute_gate: f64,
