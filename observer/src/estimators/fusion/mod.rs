@@ -462,7 +462,7 @@ impl SpeedFusion {
                 };
                 let (wide, wide_var) = (judged.speed_mps, judged.speed_var + doubt + dispute);
                 let onset_var = (prior_var - self.start_excess_var).max(1e-6);
-                let onset_nis = (fix.speed_mps - prior).powi(2) / (onset_var + judged.fix_var);
+                let onset_nis = distance2 / (onset_var + judged.fix_var);
                 if self.start_excess_var > 0.0 && onset_nis <= s.onset_gate {
                     let k = onset_var / (onset_var + judged.fix_var);
                     let onset = prior + k * (fix.speed_mps - prior);

@@ -124,18 +124,18 @@ pub struct FusionSettings {
     /// A held-slip fix whose NIS against the filter is above this (but within `nis_gate`) is
     /// fused, and the fused variance carries the part of its distance beyond this many times
     /// what the two claim: `d²·(1 − fix_doubt_nis / NIS)`. At 4 (2σ) three Monte Carlo stops
-    /// with realism (of 6,600, seeds 1–22) are no longer 0.5 m/s off while valid, and valid
-    /// ≥ 90 % is lost on 3 stops; at 9 none changed. It costs validity where the
-    /// accelerometer's scale is off beyond its prior (`report/limits/accel-under-reads-5`: valid
-    /// 100 → 36 %), as a disagreement it is.
+    /// with realism (of 6,600, seeds 1–22) are no longer 0.5 m/s off while valid; at 9 none
+    /// changed. It costs validity where the accelerometer's scale is off beyond its prior
+    /// (`report/limits/accel-under-reads-5`: valid 100 → 36 %), as a disagreement it is.
     pub fix_doubt_nis: f64,
     /// Two wheels' held-slip fixes dispute each other by the square of their difference
     /// beyond this many times the variance that is their own (less the accelerometer bias's,
     /// which they share), and the speed's variance carries the dispute. Two honest fixes'
     /// squared difference is about their own variances' sum on average, so at 2 an honest pair
     /// is disputed about one time in six, by a little; at 2 the three held-out split-μ stops that
-    /// were 0.51–0.67 m/s off while valid were held honest, and no stop of the 4,800 of seeds
-    /// 1–16 lost validity (valid ≥ 90 % on 1,759 before and after, without realism).
+    /// were 0.51–0.67 m/s off while valid were held honest. With both this and
+    /// `fix_doubt_nis`, valid ≥ 90 % on 1,742 of the 4,800 stops of seeds 1–16 without
+    /// realism (1,759 with neither).
     pub fix_dispute_gate: f64,
     /// Held-slip fit: time after brake onset before a braked wheel's samples enter the fit, s
     /// (the slip is still rising).
