@@ -51,6 +51,10 @@ pub struct FusionSettings {
     /// the filter has had this long to take the wheels' new slip into v̂ (1 s cost the RAV4
     /// drive with logger gaps 0.01 m/s RMSE and bought the Monte Carlo stops little).
     pub drive_change_tau_s: f64,
+    /// A drive change this large, m/s², is under way: a wheel's step against the integral is
+    /// measured from its start (`drive::SeenStep`). Three times the short average's noise at
+    /// the default sensor noise, so that cruising is no change.
+    pub drive_change_min_mps2: f64,
     /// How many wheel samples teach the bias one drive step together: the step holds as long
     /// as the drive does, so a second of one wheel's readings at 100 Hz. Counted as the 30
     /// samples of `drive_change_tau_s` instead, it left held-out mc-9-0018 1.1 m/s off while
@@ -60,6 +64,20 @@ pub struct FusionSettings {
     /// relative: cornering and its own radius move it off the body's speed, and with no other
     /// wheel to disagree with, nothing shows by how much.
     pub lone_wheel_spread: f64,
+    /// Slip a lone free wheel may carry per m/s² of the force the accelerometer reads while no
+    /// brake is on, relative, beyond `lone_wheel_spread`: it may be the driven wheel, and
+    /// nothing shows how soft its road is. 1/(g·μ'(0)) for μ'(0) = 2.3, a Pacejka curve of
+    /// peak μ 0.15 (B 10.5, C 1.41, D 0.154): a lone driven wheel there spun 3.7 % (0.55 m/s)
+    /// above v under 0.84 m/s², and was taken as exact (held-out mc-26-0225 of `--realism`).
+    /// Carried with the spread, as systematic: the slip holds as long as the drive does.
+    pub lone_drive_slip_per_mps2: f64,
+    /// A forward force the accelerometer's short average reads up to this, m/s², may be its
+    /// offset and noise (the simulator's default offset is 0.05, the Monte Carlo's up to
+    /// ±0.1; the short average's noise is 0.03 at the default sensor noise): only the force
+    /// beyond it gives a lone wheel drive slip. (Without it, one wheel cruising at 33 m/s on
+    /// a 0.05 m/s² offset was given 0.09 m/s of slip it did not have, and the built-in `ramp`
+    /// was invalid on 17 % of its braking.)
+    pub drive_force_min_mps2: f64,
     /// Most of the free wheels' spread a wheel's lower bound carries, 1σ, relative to its
     /// reading (5 %: beyond a turn's outer wheel, a tyre whose radius is off, and a driven
     /// wheel's traction slip). The spread is learnt from the wheels the brake reports
@@ -197,9 +215,12 @@ impl Default for FusionSettings {
             traction_slip_per_mps2: 0.007,
             drive_slip_per_mps2: 0.0125,
             drive_change_tau_s: 0.3,
+            drive_change_min_mps2: 0.1,
             drive_step_samples: 100.0,
             // Half the left–right difference in a 0.2 rad/s turn at 30 m/s (a 1.5 m track).
             lone_wheel_spread: 0.005,
+            lone_drive_slip_per_mps2: 0.044,
+            drive_force_min_mps2: 0.1,
             bound_spread_max: 0.05,
             rolling_radius_std: 0.005,
             release_settle_s: 0.2,
@@ -290,6 +311,7 @@ impl FusionSettings {
             ("accel_hold_s", self.accel_hold_s),
             ("valid_max_stddev_mps", self.valid_max_stddev_mps),
             ("drive_change_tau_s", self.drive_change_tau_s),
+            ("drive_change_min_mps2", self.drive_change_min_mps2),
             ("scale_input_tau_s", self.scale_input_tau_s),
             ("release_confirm_braked_s", self.release_confirm_braked_s),
         ];
@@ -303,6 +325,8 @@ impl FusionSettings {
             ("drive_slip_per_mps2", self.drive_slip_per_mps2),
             ("drive_step_samples", self.drive_step_samples),
             ("lone_wheel_spread", self.lone_wheel_spread),
+            ("lone_drive_slip_per_mps2", self.lone_drive_slip_per_mps2),
+            ("drive_force_min_mps2", self.drive_force_min_mps2),
             ("bound_spread_max", self.bound_spread_max),
             ("rolling_radius_std", self.rolling_radius_std),
             ("settle_timeout_s", self.settle_timeout_s),
