@@ -376,10 +376,9 @@ fn driven_wheel_on_an_over_reading_accelerometer_is_held_honest() {
 /// spinning 3.7 % (0.55 m/s) above v under the drive, taken as exact while the car cruised
 /// (σ 0.11); when the drive ended, its loss of that slip taught the bias 0.22 m/s² it never had,
 /// and the held-slip fits of the stop that followed were 1.15 m/s off while valid (3σ coverage
-/// 80 %). Now the lone wheel's σ carries the slip a soft road may need for the force the
-/// accelerometer reads (`lone_drive_slip_per_mps2`), and the step it showed with the drive
-/// keeps it out of the bias (`drive::SeenStep`): 0.03 m/s at worst while valid (valid 5.9 % of
-/// the braking).
+/// 80 %). Now the lone wheel's σ carries the slip a soft road may need for the forward force
+/// the accelerometer reads (`lone_drive_slip_per_mps2`), which also keeps it out of the bias:
+/// 0.10 m/s at worst while valid (valid 7.7 % of the braking).
 #[test]
 fn a_lone_driven_wheel_on_a_soft_road_is_held_honest() {
     check(

@@ -72,53 +72,6 @@ impl DriveChange {
     }
 }
 
-/// How far one wheel's reading has stepped against the accelerometer's integral since the
-/// current drive change began: the traction slip it gained or lost, as measured.
-///
-/// The step a change gives is modelled from the tyre's stiffness (`drive_slip_per_mps2`), but a
-/// tyre on ice is far softer than any dry curve: a lone driven wheel on μ 0.15 lost 3.7 % slip
-/// (0.55 m/s) in 0.3 s as the drive ended, six times the modelled step, and taught the bias
-/// 0.22 m/s² it never had (held-out mc-26-0225 of `--realism`: the held-slip fits of the stop
-/// that followed were 1.15 m/s off while valid). What the wheel shows is taken where it is the
-/// larger.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub(super) struct SeenStep {
-    /// The wheel's gap `R·ω − ∫a` when the change began; `None` once the step is over.
-    start_gap_mps: Option<f64>,
-    /// When the change was last seen under way, s.
-    changing_s: f64,
-}
-
-impl SeenStep {
-    /// Takes a reading's gap to the integral at `time_s`; returns its step since the change
-    /// began. The start is kept past the change's end until the wheel is `fused` or `hold_s`
-    /// has passed: a driven wheel's slip lags its force, and when the drive ends it is still
-    /// spinning (a start dropped there, or where the change crossed zero, let a spinning pair
-    /// re-anchor v̂ on itself).
-    pub fn observe(
-        &mut self,
-        time_s: f64,
-        gap_mps: f64,
-        changing: bool,
-        fused: bool,
-        hold_s: f64,
-    ) -> f64 {
-        if changing {
-            self.changing_s = time_s;
-        } else if fused || time_s - self.changing_s > hold_s {
-            self.start_gap_mps = None;
-        }
-        match self.start_gap_mps {
-            Some(start) => gap_mps - start,
-            None if changing => {
-                self.start_gap_mps = Some(gap_mps);
-                0.0
-            }
-            None => 0.0,
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -171,22 +124,6 @@ mod tests {
             d.observe(0.01, 1.0, 0.3, true);
         }
         assert!(d.change_mps2() < 0.01, "{}", d.change_mps2());
-    }
-
-    #[test]
-    fn a_wheels_step_is_measured_from_the_changes_start() {
-        let mut step = SeenStep::default();
-        assert_eq!(step.observe(0.0, 0.5, false, true, 1.0), 0.0);
-        assert_eq!(step.observe(0.1, 0.5, true, true, 1.0), 0.0);
-        assert!((step.observe(0.2, 0.2, true, true, 1.0) + 0.3).abs() < 1e-12);
-        // Past the change, held while the wheel is not fused and for `hold_s` at most.
-        assert!((step.observe(0.5, 0.3, false, false, 1.0) + 0.2).abs() < 1e-12);
-        assert!((step.observe(1.2, 0.4, false, false, 1.0) + 0.1).abs() < 1e-12);
-        assert_eq!(step.observe(1.3, 0.4, false, false, 1.0), 0.0);
-        // A fused wheel's step is in v̂: the next change starts from its own first gap.
-        assert_eq!(step.observe(1.4, -0.1, true, false, 1.0), 0.0);
-        assert!((step.observe(1.5, 0.3, true, false, 1.0) - 0.4).abs() < 1e-12);
-        assert_eq!(step.observe(1.6, 0.3, false, true, 1.0), 0.0);
     }
 
     #[test]

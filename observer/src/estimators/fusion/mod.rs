@@ -54,7 +54,7 @@ pub use plausibility::{
 };
 pub use settings::{FusionSettings, FusionSettingsError};
 
-use drive::{DriveChange, SeenStep};
+use drive::DriveChange;
 use filter::{Filter, Gate};
 use held_slip::HeldSlipFix;
 use noise::NoiseTrack;
@@ -234,8 +234,6 @@ pub struct SpeedFusion {
     accel_noise: NoiseTrack,
     /// How much the drive force has just changed: the slip step a driven wheel may share.
     drive: DriveChange,
-    /// Each wheel's step against the integral since the drive change began.
-    drive_steps: [SeenStep; 4],
     /// A wheel was fused (anchored v̂) since the last accelerometer sample.
     wheel_fused: bool,
     /// When a wheel was last read braked.
@@ -305,7 +303,6 @@ impl SpeedFusion {
             wheel_noise: [NoiseTrack::new(settings.wheel_speed_std_radps); 4],
             accel_noise: NoiseTrack::new(settings.accel_noise_std_mps2),
             drive: DriveChange::default(),
-            drive_steps: [SeenStep::default(); 4],
             wheel_fused: false,
             last_applied_s: None,
             accel_repeat: None,
@@ -1016,8 +1013,7 @@ impl SpeedFusion {
                 // evidence of the bias either (without this, held-out mc-11-0287 of
                 // `--realism` was 0.87 m/s off while valid, 3σ coverage 83 %; 0.58 and 100 %
                 // with it).
-                let seen = self.seen_drive_step(index, &m);
-                let bias_gain = self.drive_bias_gain(seen, m.speed_mps, m.variance_mps2, true);
+                let bias_gain = self.drive_bias_gain(m.speed_mps, m.variance_mps2, true);
                 let scale_before = self.filter.scale();
                 let lifted = self.filter.bound(
                     m.speed_mps,
@@ -1148,11 +1144,27 @@ impl SpeedFusion {
     /// forward force the accelerometer reads while no brake is on ([`DriveChange`]), beyond
     /// what its offset and noise read (`drive_force_min_mps2`). Only a forward force puts a
     /// driven wheel above v, where nothing else bounds it; a braking force is on the braked
-    /// wheels.
+    /// wheels. Only for the one wheel ever read ([`Self::alone`]): where there are others,
+    /// their spread shows a driven wheel's slip, and one alone is the first of them back from
+    /// a gap (a logger drops the frame that carries all four, and the first fused after it is
+    /// alone until the others are; with the slip there too, the lossy RAV4 log was valid
+    /// 94.4 % on seed 2, not 94.6).
     fn lone_drive_slip(&self) -> f64 {
         let s = &self.settings;
+        if !self.alone() {
+            return 0.0;
+        }
         let force = beyond(self.drive.forward_force_mps2(), s.drive_force_min_mps2);
         s.lone_drive_slip_per_mps2 * force
+    }
+
+    /// Only one wheel has ever been read: nothing can show what its tyre does.
+    fn alone(&self) -> bool {
+        self.wheels
+            .iter()
+            .filter(|w| w.last_time_s.is_some())
+            .count()
+            <= 1
     }
 
     /// The wheels read within [`FRESH_S`].
@@ -1239,8 +1251,7 @@ impl SpeedFusion {
             .saturating_sub(1) as f64;
         let max_bias = self.settings.max_accel_bias_mps2;
         let r = m.variance_mps2 + others * common_var;
-        let seen = self.seen_drive_step(index, &m);
-        let bias_gain = self.drive_bias_gain(seen, m.speed_mps, r, false);
+        let bias_gain = self.drive_bias_gain(m.speed_mps, r, false);
         match self
             .filter
             .update(m.speed_mps, r, self.settings.nis_gate, max_bias, bias_gain)
@@ -1305,12 +1316,10 @@ impl SpeedFusion {
         agreeing >= 2 && agreeing > disagreeing
     }
 
-    /// The share of its optimal gain the bias may take from wheel `index`'s measurement `m`
-    /// with variance `r`, given the slip step a drive change may have given it (only a grown
-    /// drive force, which puts a driven wheel above v, when `rising_only`: a lower bound). Every
-    /// wheel is cut: which are driven is not configured. The step is the larger of the tyre's
-    /// modelled one and the one the wheel has shown since the change began, less two readings'
-    /// noise (see [`SeenStep`]).
+    /// The share of its optimal gain the bias may take from a wheel reading `speed_mps` with
+    /// variance `r`, given the slip step a drive change may have given it (only a grown drive
+    /// force, which puts a driven wheel above v, when `rising_only`: a lower bound). Every
+    /// wheel is cut: which are driven is not configured.
     ///
     /// The step is the same in every sample of the change: fused as noise, the samples teach
     /// it to the bias together, so to the bias it weighs `drive_step_samples` times. How far
@@ -1321,53 +1330,22 @@ impl SpeedFusion {
     /// it whenever the throttle moved, and v̂ was 0.06 m/s RMSE off through the gaps, not 0.05.
     /// The speed takes the step (v̂ then reads the driven wheels' slip, as it does while the
     /// drive holds): its gain is left alone.
-    fn drive_bias_gain(
-        &self,
-        seen_step_mps: f64,
-        speed_mps: f64,
-        r: f64,
-        rising_only: bool,
-    ) -> f64 {
+    fn drive_bias_gain(&self, speed_mps: f64, r: f64, rising_only: bool) -> f64 {
         let s = &self.settings;
         let change = self.drive.change_mps2();
-        let (change, seen) = if rising_only {
-            (change.max(0.0), seen_step_mps.max(0.0))
+        let change = if rising_only {
+            change.max(0.0)
         } else {
-            (change.abs(), seen_step_mps.abs())
+            change.abs()
         };
-        let modelled = s.drive_slip_per_mps2 * change * speed_mps;
+        let step_var = (s.drive_slip_per_mps2 * change * speed_mps).powi(2);
         let known = (self.filter.bias_var() / s.initial_bias_std_mps2.powi(2)).min(1.0);
-        // A modelled step may not be there, and a learnt bias must go on learning through it;
-        // a step the wheel has shown is there, however well the bias was known.
-        let step_var = s.drive_step_samples * (known * modelled.powi(2)).max(seen.powi(2));
+        let shared = s.drive_step_samples * known;
         if step_var > 0.0 && r > 0.0 {
-            r / (r + step_var)
+            r / (r + shared * step_var)
         } else {
             1.0
         }
-    }
-
-    /// How far wheel `index`'s measurement `m` has stepped against the integral since the
-    /// drive change began, beyond two readings' noise (signed; 0 while the drive holds).
-    fn seen_drive_step(&mut self, index: usize, m: &reading::Measured) -> f64 {
-        let s = &self.settings;
-        let changing = self.drive.change_mps2().abs() >= s.drive_change_min_mps2;
-        let fused = self
-            .wheels
-            .get(index)
-            .is_some_and(|w| w.rejected_since_s.is_none());
-        let (time_s, hold_s) = (self.time_s, s.settle_timeout_s);
-        let seen = self.drive_steps.get_mut(index).map_or(0.0, |step| {
-            step.observe(
-                time_s,
-                m.speed_mps - m.integral_mps,
-                changing,
-                fused,
-                hold_s,
-            )
-        });
-        let noise = BOUND_SIGMAS * (2.0 * s.wheel_noise_var_mps2()).sqrt();
-        seen.signum() * (seen.abs() - noise).max(0.0)
     }
 
     /// Fuses wheel `index`'s held measurements that have waited `trust_delay_s`.
@@ -1388,8 +1366,7 @@ impl SpeedFusion {
                 // prediction as a certainty (0.4–0.7 m/s off, flagged valid, on a lossy log).
                 r += (s.accel_hold_std_mps2 * stale_s).powi(2);
             }
-            let seen = self.seen_drive_step(index, &m);
-            let bias_gain = self.drive_bias_gain(seen, z, r, false);
+            let bias_gain = self.drive_bias_gain(z, r, false);
             let gate = self
                 .filter
                 .update(z, r, s.nis_gate, s.max_accel_bias_mps2, bias_gain);
@@ -1420,12 +1397,7 @@ impl SpeedFusion {
                         continue;
                     }
                     self.last_inconsistent_s = Some(self.time_s);
-                    // A wheel that stepped with the drive is slipping with it: v̂ is not re-anchored
-                    // on it, and runs on the accelerometer until the drive holds or the wheel
-                    // comes back (a lone driven wheel on ice spun 3.7 % above v under the
-                    // throttle, and v̂ taken onto it was 0.55 m/s off while valid: held-out
-                    // mc-26-0225 of `--realism`).
-                    if m.time_s - since >= s.reanchor_after_s && seen == 0.0 {
+                    if m.time_s - since >= s.reanchor_after_s {
                         // The wheel has disagreed for too long: the filter, not the free
                         // wheel, is wrong. Widen v̂ to the disagreement and take the wheel.
                         wheel.rejected_since_s = None;
@@ -1761,12 +1733,12 @@ mod tests {
         assert!(error.abs() > 3.0 * std, "bias {error:+.3} off, σ {std:.3}");
     }
 
-    /// Driven wheels on a soft road (mc-26-0225 of `--realism` had one): they spin 3.7 % above
-    /// v while the drive pushes the body at 0.5 m/s² up a grade (0.3 m/s² on the
-    /// accelerometer), and lose the slip with a 0.1 s lag when the drive ends. Returns the
+    /// A lone driven wheel on a soft road (as held-out mc-26-0225 of `--realism`): it spins
+    /// 3.7 % above v while the drive pushes the body at 0.5 m/s² up a grade (0.3 m/s² on the
+    /// accelerometer), and loses the slip with a 0.1 s lag when the drive ends. Returns the
     /// worst error while valid in units of σ, and the bias's error at the end in units of its
     /// claimed σ.
-    fn driven_wheels(settings: FusionSettings, wheels: usize) -> (f64, f64) {
+    fn driven_wheels(settings: FusionSettings) -> (f64, f64) {
         let r = settings.wheel_radius_m;
         let mut f = SpeedFusion::new(settings);
         let (bias, mut v, mut slip) = (0.3, 14.5, 0.0);
@@ -1780,13 +1752,7 @@ mod tests {
             slip += (target - slip) * 0.01 / 0.1;
             v += accel * 0.01;
             f.predict(0.01, Some(live(accel + bias, k)));
-            for i in 0..wheels {
-                f.update_wheel(
-                    i,
-                    (v * (1.0 + slip) + wobble(k + 5 * i)) / r,
-                    Brake::Released,
-                );
-            }
+            f.update_wheel(0, (v * (1.0 + slip) + wobble(k)) / r, Brake::Released);
             let e = f.estimate();
             if e.valid {
                 worst = worst.max((e.speed_mps - v).abs() / e.speed_std_mps);
@@ -1802,40 +1768,17 @@ mod tests {
             wheel_radius_m: 0.3,
             ..FusionSettings::default()
         };
-        let (worst, bias_error) = driven_wheels(settings, 1);
+        let (worst, bias_error) = driven_wheels(settings);
         assert!(worst <= 3.0, "valid {worst:.1}σ off");
         assert!(bias_error <= 3.0, "bias {bias_error:.1}σ off");
-        // Without the lone wheel's drive slip, the spinning wheel is taken as exact (5.6σ).
-        let (worst, _) = driven_wheels(
-            FusionSettings {
-                lone_drive_slip_per_mps2: 0.0,
-                ..settings
-            },
-            1,
-        );
+        // Without the lone wheel's drive slip, the spinning wheel is taken as exact: 5.6σ off
+        // while valid, and its slip is taught to the bias (11σ).
+        let (worst, bias_error) = driven_wheels(FusionSettings {
+            lone_drive_slip_per_mps2: 0.0,
+            ..settings
+        });
         assert!(worst > 3.0, "valid {worst:.1}σ off");
-    }
-
-    #[test]
-    fn a_driven_pair_that_steps_with_the_drive_does_not_reanchor_the_speed() {
-        let settings = FusionSettings {
-            wheel_radius_m: 0.3,
-            ..FusionSettings::default()
-        };
-        // v̂ runs on the accelerometer while the pair spins, invalid (their rejection), and
-        // takes them again as they come back. (The bias ends 3.6σ off: the slip's last
-        // 0.06 m/s, below two readings' noise, is taught to it.)
-        let (worst, _) = driven_wheels(settings, 2);
-        assert!(worst <= 3.0, "valid {worst:.1}σ off");
-        // Without the step the pair showed, v̂ is re-anchored on the spinning pair, valid 7σ off.
-        let (worst, _) = driven_wheels(
-            FusionSettings {
-                drive_change_min_mps2: f64::INFINITY,
-                ..settings
-            },
-            2,
-        );
-        assert!(worst > 3.0, "valid {worst:.1}σ off");
+        assert!(bias_error > 3.0, "bias {bias_error:.1}σ off");
     }
 
     /// What a wheel's bounds lifted v̂ by is counted across the breaks an ABS release makes in

@@ -51,10 +51,6 @@ pub struct FusionSettings {
     /// the filter has had this long to take the wheels' new slip into v̂ (1 s cost the RAV4
     /// drive with logger gaps 0.01 m/s RMSE and bought the Monte Carlo stops little).
     pub drive_change_tau_s: f64,
-    /// A drive change this large, m/s², is under way: a wheel's step against the integral is
-    /// measured from its start (`drive::SeenStep`). Three times the short average's noise at
-    /// the default sensor noise, so that cruising is no change.
-    pub drive_change_min_mps2: f64,
     /// How many wheel samples teach the bias one drive step together: the step holds as long
     /// as the drive does, so a second of one wheel's readings at 100 Hz. Counted as the 30
     /// samples of `drive_change_tau_s` instead, it left held-out mc-9-0018 1.1 m/s off while
@@ -64,9 +60,9 @@ pub struct FusionSettings {
     /// relative: cornering and its own radius move it off the body's speed, and with no other
     /// wheel to disagree with, nothing shows by how much.
     pub lone_wheel_spread: f64,
-    /// Slip a lone free wheel may carry per m/s² of the force the accelerometer reads while no
-    /// brake is on, relative, beyond `lone_wheel_spread`: it may be the driven wheel, and
-    /// nothing shows how soft its road is. 1/(g·μ'(0)) for μ'(0) = 2.3, a Pacejka curve of
+    /// Slip the only wheel ever read may carry per m/s² of the force the accelerometer reads
+    /// while no brake is on, relative, beyond `lone_wheel_spread`: it may be a driven wheel,
+    /// and nothing shows how soft its road is (with other wheels, their spread does). 1/(g·μ'(0)) for μ'(0) = 2.3, a Pacejka curve of
     /// peak μ 0.15 (B 10.5, C 1.41, D 0.154): a lone driven wheel there spun 3.7 % (0.55 m/s)
     /// above v under 0.84 m/s², and was taken as exact (held-out mc-26-0225 of `--realism`).
     /// Carried with the spread, as systematic: the slip holds as long as the drive does.
@@ -215,7 +211,6 @@ impl Default for FusionSettings {
             traction_slip_per_mps2: 0.007,
             drive_slip_per_mps2: 0.0125,
             drive_change_tau_s: 0.3,
-            drive_change_min_mps2: 0.1,
             drive_step_samples: 100.0,
             // Half the left–right difference in a 0.2 rad/s turn at 30 m/s (a 1.5 m track).
             lone_wheel_spread: 0.005,
@@ -311,7 +306,6 @@ impl FusionSettings {
             ("accel_hold_s", self.accel_hold_s),
             ("valid_max_stddev_mps", self.valid_max_stddev_mps),
             ("drive_change_tau_s", self.drive_change_tau_s),
-            ("drive_change_min_mps2", self.drive_change_min_mps2),
             ("scale_input_tau_s", self.scale_input_tau_s),
             ("release_confirm_braked_s", self.release_confirm_braked_s),
         ];
