@@ -385,7 +385,8 @@ fn a_lone_driven_wheel_on_a_soft_road_is_held_honest() {
         "lone-driven-26-225",
         generate(26, 225, true),
         (Family::CruiseFirst, false, 1),
-        Held::Honesty,
+        // Valid 7.7 %: held honest by being valid, not by being invalid throughout.
+        Held::HonestValidAtLeastPercent(5),
     );
 }
 

@@ -64,9 +64,9 @@ impl DriveChange {
         self.averages.map_or(0.0, |(fast, slow)| fast - slow)
     }
 
-    /// The forward force per unit mass the accelerometer reads now (its short average, raw:
-    /// a grade is no force on the tyres, and its offset cannot be told from one), m/s²; 0
-    /// while braked or backward.
+    /// The forward force per unit mass the accelerometer reads now, m/s² (its short average,
+    /// raw: a climb takes tyre force, which the reading includes and the bias would take out;
+    /// its offset cannot be told from force); 0 while braked or backward.
     pub fn forward_force_mps2(&self) -> f64 {
         self.averages.map_or(0.0, |(fast, _)| fast.max(0.0))
     }

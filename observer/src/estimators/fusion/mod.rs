@@ -1144,7 +1144,7 @@ impl SpeedFusion {
     /// forward force the accelerometer reads while no brake is on ([`DriveChange`]), beyond
     /// what its offset and noise read (`drive_force_min_mps2`). Only a forward force puts a
     /// driven wheel above v, where nothing else bounds it; a braking force is on the braked
-    /// wheels. Only for the one wheel ever read ([`Self::alone`]): where there are others,
+    /// wheels. Only for a wheel read alone ([`Self::alone`]): where there are others,
     /// their spread shows a driven wheel's slip, and one alone is the first of them back from
     /// a gap (a logger drops the frame that carries all four, and the first fused after it is
     /// alone until the others are; with the slip there too, the lossy RAV4 log was valid
@@ -1158,7 +1158,8 @@ impl SpeedFusion {
         s.lone_drive_slip_per_mps2 * force
     }
 
-    /// Only one wheel has ever been read: nothing can show what its tyre does.
+    /// Only one wheel has been read since the last reset (a wheel forgotten as faulty no longer
+    /// counts): nothing can show what its tyre does.
     fn alone(&self) -> bool {
         self.wheels
             .iter()
@@ -1736,14 +1737,14 @@ mod tests {
     /// A lone driven wheel on a soft road (as held-out mc-26-0225 of `--realism`): it spins
     /// 3.7 % above v while the drive pushes the body at 0.5 m/s² up a grade (0.3 m/s² on the
     /// accelerometer), and loses the slip with a 0.1 s lag when the drive ends. Returns the
-    /// worst error while valid in units of σ, and the bias's error at the end in units of its
-    /// claimed σ.
-    fn driven_wheels(settings: FusionSettings) -> (f64, f64) {
+    /// worst error while valid in units of σ, the bias's error at the end in units of its
+    /// claimed σ, and the share of the run that was valid.
+    fn driven_wheels(settings: FusionSettings) -> (f64, f64, f64) {
         let r = settings.wheel_radius_m;
         let mut f = SpeedFusion::new(settings);
         let (bias, mut v, mut slip) = (0.3, 14.5, 0.0);
         let wobble = |k: usize| 0.02 * (1.7 * k as f64).sin();
-        let mut worst = 0.0f64;
+        let (mut worst, mut valid) = (0.0f64, 0u32);
         for k in 0..900 {
             let t = k as f64 * 0.01;
             let driven = (3.0..6.0).contains(&t);
@@ -1755,11 +1756,12 @@ mod tests {
             f.update_wheel(0, (v * (1.0 + slip) + wobble(k)) / r, Brake::Released);
             let e = f.estimate();
             if e.valid {
+                valid += 1;
                 worst = worst.max((e.speed_mps - v).abs() / e.speed_std_mps);
             }
         }
         let bias_error = (f.estimate().accel_bias_mps2 - bias).abs() / f.filter.bias_var().sqrt();
-        (worst, bias_error)
+        (worst, bias_error, f64::from(valid) / 900.0)
     }
 
     #[test]
@@ -1768,12 +1770,14 @@ mod tests {
             wheel_radius_m: 0.3,
             ..FusionSettings::default()
         };
-        let (worst, bias_error) = driven_wheels(settings);
+        let (worst, bias_error, valid) = driven_wheels(settings);
+        // Honest by being right, not by being invalid throughout (61 %).
+        assert!(valid >= 0.5, "valid {:.0} % of the run", 100.0 * valid);
         assert!(worst <= 3.0, "valid {worst:.1}σ off");
         assert!(bias_error <= 3.0, "bias {bias_error:.1}σ off");
         // Without the lone wheel's drive slip, the spinning wheel is taken as exact: 5.6σ off
         // while valid, and its slip is taught to the bias (11σ).
-        let (worst, bias_error) = driven_wheels(FusionSettings {
+        let (worst, bias_error, _) = driven_wheels(FusionSettings {
             lone_drive_slip_per_mps2: 0.0,
             ..settings
         });

@@ -60,9 +60,10 @@ pub struct FusionSettings {
     /// relative: cornering and its own radius move it off the body's speed, and with no other
     /// wheel to disagree with, nothing shows by how much.
     pub lone_wheel_spread: f64,
-    /// Slip the only wheel ever read may carry per m/s² of the force the accelerometer reads
-    /// while no brake is on, relative, beyond `lone_wheel_spread`: it may be a driven wheel,
-    /// and nothing shows how soft its road is (with other wheels, their spread does). 1/(g·μ'(0)) for μ'(0) = 2.3, a Pacejka curve of
+    /// Slip the only wheel read (since the last reset, and not forgotten as faulty) may carry
+    /// per m/s² of the force the accelerometer reads while no brake is on, relative, beyond
+    /// `lone_wheel_spread`: it may be a driven wheel, and nothing shows how soft its road is
+    /// (with other wheels, their spread does). 1/(g·μ'(0)) for μ'(0) = 2.3, a Pacejka curve of
     /// peak μ 0.15 (B 10.5, C 1.41, D 0.154): a lone driven wheel there spun 3.7 % (0.55 m/s)
     /// above v under 0.84 m/s², and was taken as exact (held-out mc-26-0225 of `--realism`).
     /// Carried with the spread, as systematic: the slip holds as long as the drive does.
