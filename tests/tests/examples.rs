@@ -703,3 +703,86 @@ fn toyota_rav4_2017_replays_the_real_drive() {
     // No worse against SPEED than the wheels themselves are, beyond a few cm/s.
     assert!(rmse(&vs_speed) <= rmse(&median_vs_speed) + 0.03);
 }
+
+/// A second brand's real drive, through the daemon: a Subaru WRX (pre-global platform) pulling
+/// through its gears from 22 to 94 km/h and braking at 2.5 m/s² for its last 1.7 s, logged by
+/// its owner and read with opendbc's `subaru_outback_2015_generated.dbc`
+/// (`tests/data/eldominio-subaru-wrx/`, see its README for the sources and licences). No
+/// frame is lost; the reference is the wheels' median (the car's `Brake_Pedal.Speed` reads
+/// about 5 % below its wheels).
+#[test]
+fn subaru_wrx_replays_a_real_drive() {
+    let data = workspace_root().join("tests/data/eldominio-subaru-wrx");
+    let config = data.join("estimatord.toml");
+    let input = data.join("allgears.log");
+    let stdout = check(
+        &config,
+        Some(&input),
+        &[],
+        "estimatord check of the Subaru config",
+    );
+    assert_eq!(stdout.lines().last(), Some("ok"), "{stdout}");
+    let dir = scratch_dir("examples-subaru-real").unwrap();
+    let output = dir.join("out.log");
+    let out = replay(
+        &config,
+        &input,
+        &output,
+        &[],
+        "estimatord replay of the WRX drive",
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let summary = stderr.lines().rfind(|l| l.contains("frames in=")).unwrap();
+    assert!(
+        summary.contains(" rejected=0 ") && summary.contains("sensor_isolations=0"),
+        "{summary}"
+    );
+
+    let car = Database::from_path(&dbc_of(&config)).unwrap();
+    let wheels = car.message_by_name("Wheel_Speeds").unwrap();
+    let in_log = parse_log("WRX log", &std::fs::read_to_string(&input).unwrap()).unwrap();
+    let codec = Codec::builtin().unwrap();
+    let out_log = parse_log("output log", &std::fs::read_to_string(&output).unwrap()).unwrap();
+    let (mut median, mut next) = (None, in_log.iter().peekable());
+    let (mut estimates, mut errors, mut covered) = (0usize, Vec::new(), 0usize);
+    for rec in out_log
+        .iter()
+        .filter(|r| codec.value(&r.frame, "VehicleSpeed").is_some())
+    {
+        while let Some(i) = next.next_if(|i| i.time_us <= rec.time_us) {
+            if i.frame.id() == wheels.id() {
+                let mut w = ["FL", "FR", "RL", "RR"].map(|c| {
+                    let s = wheels.signal(c).unwrap();
+                    s.raw_to_physical(s.decode_raw(i.frame.data()).unwrap()) / 3.6
+                });
+                w.sort_by(f64::total_cmp);
+                median = Some(0.5 * (w[1] + w[2]));
+            }
+        }
+        estimates += 1;
+        if !codec.flag(rec, "VehicleSpeedValid").unwrap() {
+            continue;
+        }
+        let error = codec.require(rec, "VehicleSpeed").unwrap() - median.unwrap();
+        let sigma = codec.require(rec, "VehicleSpeedStdDev").unwrap();
+        covered += usize::from(error.abs() <= 3.0 * sigma);
+        errors.push(error);
+    }
+    let share = errors.len() as f64 / estimates as f64;
+    let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+    let worst = errors.iter().fold(0.0f64, |m, e| e.abs().max(m));
+    let coverage = covered as f64 / errors.len() as f64;
+    eprintln!(
+        "Subaru WRX drive: {estimates} estimates, valid {:.1} %; VehicleSpeed vs the wheels' \
+         median while valid: RMSE {rmse:.3} m/s, max |error| {worst:.3} m/s, 3σ coverage {:.1} %",
+        100.0 * share,
+        100.0 * coverage
+    );
+    // Measured: valid 85.9 %, RMSE 0.064, max 0.225, coverage 100 %. Invalid mostly in the
+    // braking (valid 5 % of it: light braking leaves the wheels lower bounds only, and the
+    // accelerometer reads 0.83 ± 0.12 per m/s² on this drive, as `check` says).
+    assert!(share >= 0.80, "valid share {share}");
+    assert!(rmse <= 0.10, "RMSE {rmse}");
+    assert!(worst < 0.5, "max |error| while valid {worst}");
+    assert!(coverage >= 0.99, "3σ coverage {coverage}");
+}
