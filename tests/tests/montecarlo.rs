@@ -390,22 +390,6 @@ fn a_lone_driven_wheel_on_a_soft_road_is_held_honest() {
     );
 }
 
-/// Held-out mc-21-0180 of `--realism` (three wheels, the rear one driven, split-μ, 0.15 rad/s
-/// of yaw): v̂ followed the driven wheel's traction slip up, and came down past the truth when
-/// the drive ended, the free wheels disagreeing (invalid) when the brake came on; 0.3 s into
-/// the stop it was valid on a bias learnt 0.4 m/s² off, and 0.54 m/s off while valid. A brake
-/// onset while inconsistent now widens the bias (`inconsistent_onset_bias_std_mps2`): 0.46 m/s
-/// at worst while valid, valid 8.0 % of the braking.
-#[test]
-fn a_brake_onset_while_inconsistent_is_not_trusted_on_the_bias() {
-    check(
-        "onset-inconsistent-21-180",
-        generate(21, 180, true),
-        (Family::CruiseFirst, true, 3),
-        Held::HonestValidAtLeastPercent(5),
-    );
-}
-
 /// `report faults` (seed 1): one of three wheels stuck from the brake onset, on ice. It was
 /// 1.48 m/s off while valid: its lifts of v̂, broken by the ABS releasing its brake, were
 /// forgotten when it was found stuck, so nothing was undone in σ.

@@ -321,26 +321,6 @@ impl SpeedFusion {
     /// back from a gap is then not taken as free at once (see [`SpeedFusion::update_wheel`]),
     /// whichever wheel is read first.
     pub fn brake_applied(&mut self) {
-        self.note_applied();
-    }
-
-    /// A brake is heard applied now. At its onset, while the wheels have just disagreed with
-    /// v̂, the bias is widened (`inconsistent_onset_bias_std_mps2`): held-out cruise-first stops
-    /// of `--realism` with a driven wheel's traction slip before the brake (mc-21-0138,
-    /// mc-21-0180) were invalid at the onset and valid 0.3 s into the stop on a bias learnt
-    /// 0.4–0.5 m/s² off, then 0.75 and 0.54 m/s off while valid.
-    fn note_applied(&mut self) {
-        let s = &self.settings;
-        let onset = self
-            .last_applied_s
-            .is_none_or(|t| self.time_s - t > s.release_settle_s);
-        let inconsistent = self
-            .last_inconsistent_s
-            .is_some_and(|t| self.time_s - t < s.inconsistency_hold_s);
-        if onset && inconsistent && self.initialised {
-            self.filter
-                .widen_bias(s.inconsistent_onset_bias_std_mps2.powi(2));
-        }
         self.last_applied_s = Some(self.time_s);
     }
 
@@ -870,7 +850,7 @@ impl SpeedFusion {
             Brake::Released => self.brake_was_known = true,
             Brake::Applied => {
                 self.brake_was_known = true;
-                self.note_applied();
+                self.last_applied_s = Some(self.time_s);
                 if let Some(seen) = self.braked_seen.get_mut(index) {
                     *seen = true;
                 }

@@ -125,11 +125,6 @@ pub struct FusionSettings {
     pub reanchor_after_s: f64,
     /// After a trusted wheel was rejected, `valid` stays false for this long, s.
     pub inconsistency_hold_s: f64,
-    /// A brake that comes on while the speed is inconsistent (within `inconsistency_hold_s`
-    /// of a rejection): the bias's variance widens by this squared, m/s² (1σ). The free wheels
-    /// had just disagreed with v̂, and what drove it off (a bias learnt on a driven wheel's
-    /// traction slip) is carried into the stop, where no free wheel is left to show it.
-    pub inconsistent_onset_bias_std_mps2: f64,
     /// Slip a first braked wheel reading may already carry, 1σ, relative: the prior of v
     /// when the filter starts on a braked wheel.
     pub braked_start_slip_std: f64,
@@ -235,7 +230,6 @@ impl Default for FusionSettings {
             nis_gate: 16.0,
             reanchor_after_s: 0.1,
             inconsistency_hold_s: 0.5,
-            inconsistent_onset_bias_std_mps2: 0.5,
             braked_start_slip_std: 0.1,
             onset_slip_std: 0.01,
             onset_gate: 9.0,
@@ -327,10 +321,6 @@ impl FusionSettings {
             ("drive_step_samples", self.drive_step_samples),
             ("lone_wheel_spread", self.lone_wheel_spread),
             ("lone_drive_slip_per_mps2", self.lone_drive_slip_per_mps2),
-            (
-                "inconsistent_onset_bias_std_mps2",
-                self.inconsistent_onset_bias_std_mps2,
-            ),
             ("drive_force_min_mps2", self.drive_force_min_mps2),
             ("bound_spread_max", self.bound_spread_max),
             ("rolling_radius_std", self.rolling_radius_std),
