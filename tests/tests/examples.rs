@@ -598,20 +598,18 @@ fn hyundai_kona_ev_2019_reads_the_real_cars_frames() {
     assert!(speeds.iter().filter(|s| s.1).all(|s| s.0.abs() <= 0.05));
 }
 
-/// The RAV4 example on the real comma2k19 drive, through the daemon.
-#[test]
-fn toyota_rav4_2017_replays_the_real_drive() {
-    let config = config("toyota-rav4-2017");
-    let data = workspace_root().join("tests/data/comma2k19");
-    let input = data.join("rav4-2017-segment40.log");
-    let dir = scratch_dir("examples-rav4-real").unwrap();
-    let output = dir.join("out.log");
+/// `estimatord replay` of a real drive into `target/e2e-tests/examples-<tag>-real/out.log`
+/// (returned), which must accept every frame and isolate no sensor.
+fn replay_real_drive(config: &Path, input: &Path, tag: &str, what: &str) -> PathBuf {
+    let output = scratch_dir(&format!("examples-{tag}-real"))
+        .unwrap()
+        .join("out.log");
     let out = replay(
-        &config,
-        &input,
+        config,
+        input,
         &output,
         &[],
-        "estimatord replay of the comma2k19 drive",
+        &format!("estimatord replay of {what}"),
     );
     let stderr = String::from_utf8_lossy(&out.stderr);
     let summary = stderr.lines().rfind(|l| l.contains("frames in=")).unwrap();
@@ -619,6 +617,16 @@ fn toyota_rav4_2017_replays_the_real_drive() {
         summary.contains(" rejected=0 ") && summary.contains("sensor_isolations=0"),
         "{summary}"
     );
+    output
+}
+
+/// The RAV4 example on the real comma2k19 drive, through the daemon.
+#[test]
+fn toyota_rav4_2017_replays_the_real_drive() {
+    let config = config("toyota-rav4-2017");
+    let data = workspace_root().join("tests/data/comma2k19");
+    let input = data.join("rav4-2017-segment40.log");
+    let output = replay_real_drive(&config, &input, "rav4", "the comma2k19 drive");
 
     let car = Database::from_path(&dbc_of(&config)).unwrap();
     let value = |rec: &Record, message: &str, signal: &str| -> f64 {
@@ -722,29 +730,20 @@ fn subaru_wrx_replays_a_real_drive() {
         "estimatord check of the Subaru config",
     );
     assert_eq!(stdout.lines().last(), Some("ok"), "{stdout}");
-    let dir = scratch_dir("examples-subaru-real").unwrap();
-    let output = dir.join("out.log");
-    let out = replay(
-        &config,
-        &input,
-        &output,
-        &[],
-        "estimatord replay of the WRX drive",
-    );
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    let summary = stderr.lines().rfind(|l| l.contains("frames in=")).unwrap();
-    assert!(
-        summary.contains(" rejected=0 ") && summary.contains("sensor_isolations=0"),
-        "{summary}"
-    );
+    let output = replay_real_drive(&config, &input, "subaru", "the WRX drive");
 
     let car = Database::from_path(&dbc_of(&config)).unwrap();
     let wheels = car.message_by_name("Wheel_Speeds").unwrap();
+    let pedal = car.message_by_name("Brake_Pedal").unwrap();
+    let pedal_value = pedal.signal("Brake_Pedal").unwrap();
     let in_log = parse_log("WRX log", &std::fs::read_to_string(&input).unwrap()).unwrap();
     let codec = Codec::builtin().unwrap();
     let out_log = parse_log("output log", &std::fs::read_to_string(&output).unwrap()).unwrap();
     let (mut median, mut next) = (None, in_log.iter().peekable());
     let (mut estimates, mut errors, mut covered) = (0usize, Vec::new(), 0usize);
+    // From the first frame with the pedal pressed: every estimate, and the valid ones.
+    let (mut braked, mut braking, mut braking_valid, mut braking_worst) =
+        (false, 0u32, 0u32, 0.0f64);
     for rec in out_log
         .iter()
         .filter(|r| codec.value(&r.frame, "VehicleSpeed").is_some())
@@ -757,13 +756,21 @@ fn subaru_wrx_replays_a_real_drive() {
                 });
                 w.sort_by(f64::total_cmp);
                 median = Some(0.5 * (w[1] + w[2]));
+            } else if i.frame.id() == pedal.id() {
+                braked |= pedal_value.decode_raw(i.frame.data()).unwrap() > 0;
             }
         }
         estimates += 1;
-        if !codec.flag(rec, "VehicleSpeedValid").unwrap() {
+        let error = codec.require(rec, "VehicleSpeed").unwrap() - median.unwrap();
+        let valid = codec.flag(rec, "VehicleSpeedValid").unwrap();
+        if braked {
+            braking += 1;
+            braking_valid += u32::from(valid);
+            braking_worst = braking_worst.max(error.abs());
+        }
+        if !valid {
             continue;
         }
-        let error = codec.require(rec, "VehicleSpeed").unwrap() - median.unwrap();
         let sigma = codec.require(rec, "VehicleSpeedStdDev").unwrap();
         covered += usize::from(error.abs() <= 3.0 * sigma);
         errors.push(error);
@@ -774,13 +781,17 @@ fn subaru_wrx_replays_a_real_drive() {
     let coverage = covered as f64 / errors.len() as f64;
     eprintln!(
         "Subaru WRX drive: {estimates} estimates, valid {:.1} %; VehicleSpeed vs the wheels' \
-         median while valid: RMSE {rmse:.3} m/s, max |error| {worst:.3} m/s, 3σ coverage {:.1} %",
+         median while valid: RMSE {rmse:.3} m/s, max |error| {worst:.3} m/s, 3σ coverage {:.1} %; \
+         from the brake pedal on, {braking} estimates, valid {:.1} %, at most {braking_worst:.3} \
+         m/s off valid or not",
         100.0 * share,
-        100.0 * coverage
+        100.0 * coverage,
+        100.0 * f64::from(braking_valid) / f64::from(braking.max(1))
     );
     // Measured: valid 85.9 %, RMSE 0.064, max 0.225, coverage 100 %. Invalid mostly in the
-    // braking (valid 5 % of it: light braking leaves the wheels lower bounds only, and the
-    // accelerometer reads 0.83 ± 0.12 per m/s² on this drive, as `check` says).
+    // braking (valid 2.3 % of it, up to 0.99 m/s off while invalid: light braking leaves the
+    // wheels lower bounds only, and the accelerometer reads 0.83 ± 0.12 per m/s² on this
+    // drive, as `check` says).
     assert!(share >= 0.80, "valid share {share}");
     assert!(rmse <= 0.10, "RMSE {rmse}");
     assert!(worst < 0.5, "max |error| while valid {worst}");
